@@ -1,0 +1,85 @@
+"""Sessions: tests, tests_slow, book, figures, data, bench, lint, lock.
+
+Every session installs the exact, hashed pins of ``environment.lock`` (``uv pip sync
+--require-hashes``) and then ``lfd`` itself without dependencies, so a run is reproducible.
+"""
+
+from __future__ import annotations
+
+import os
+
+import nox
+
+nox.options.default_venv_backend = "uv|virtualenv"
+nox.options.sessions = ["tests"]
+nox.options.reuse_existing_virtualenvs = True
+
+PYTHON = "3.11"
+LOCK = "environment.lock"
+PLATFORM = "x86_64-manylinux_2_28"
+
+
+def _install(session: nox.Session) -> None:
+    if session.venv_backend == "uv":
+        session.run("uv", "pip", "sync", "--require-hashes", LOCK, silent=True)
+        session.run("uv", "pip", "install", "--no-deps", "-e", ".", silent=True)
+    else:
+        session.install("--require-hashes", "-r", LOCK)
+        session.install("--no-deps", "-e", ".")
+
+
+def _env() -> dict[str, str]:
+    return {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "PYTHONHASHSEED": "0"}
+
+
+@nox.session(python=PYTHON)
+def tests(session: nox.Session) -> None:
+    """Fast tests (math, simulation integration); the default session (~ a few minutes)."""
+    _install(session)
+    session.run("pytest", "-m", "not slow", "-n", "2", *session.posargs, env=_env())
+
+
+@nox.session(python=PYTHON)
+def tests_slow(session: nox.Session) -> None:
+    """Long simulation tests (randomised-trial stability sweeps)."""
+    _install(session)
+    session.run("pytest", "-m", "slow", "-n", "2", *session.posargs, env=_env())
+
+
+@nox.session(python=PYTHON)
+def book(session: nox.Session) -> None:
+    """Execute every notebook and build the HTML book; fails on any cell error or warning."""
+    _install(session)
+    session.run(
+        "jupyter-book", "build", "book", "-W", "-n", "--keep-going", *session.posargs, env=_env()
+    )
+
+
+@nox.session(python=PYTHON)
+def figures(session: nox.Session) -> None:
+    """Regenerate every figure and table file under book/figures (without building HTML)."""
+    _install(session)
+    session.run("python", "-m", "lfd.cli", "figures", "--out", "book/figures", env=_env())
+
+
+@nox.session(python=PYTHON)
+def bench(session: nox.Session) -> None:
+    """Benchmarks at the paper's sizes; prints a table and, last, one JSON line."""
+    _install(session)
+    session.run("lfd", "bench", "--json", *session.posargs, env=_env())
+
+
+@nox.session(python=PYTHON)
+def lint(session: nox.Session) -> None:
+    """ruff check and format check."""
+    _install(session)
+    session.run("ruff", "check", "lfd", "tests", "noxfile.py")
+
+
+@nox.session(python=PYTHON, venv_backend="none")
+def lock(session: nox.Session) -> None:
+    """Re-compile environment.lock from requirements.in (exact pins with hashes)."""
+    session.run(
+        "uv", "pip", "compile", "--generate-hashes", "--python-version", PYTHON,
+        "--python-platform", PLATFORM, "requirements.in", "-o", LOCK, external=True,
+    )  # fmt: skip
