@@ -1,0 +1,611 @@
+"""Cartesian impedance controller on R^3 x S^3: paper eq. 4 (and eq. 9 at execution time).
+
+The paper's controller (Le et al. 2021, eq. 4; eq. 9 with the learned attractor y*):
+
+    F = K (x_d - x) + D (xd_dot - x_dot) + Lambda(q) xd_ddot + Omega(q, qdot)
+
+with ``F`` the control input projected to task space, ``K`` the stiffness (``K^rho``), ``D`` the
+damping (``K^nu``), ``Lambda(q)`` the task-space inertia and ``Omega`` the task-space internal
+dynamics. We implement it as follows (all task-space quantities at the TCP, world frame):
+
+- ``x_d - x`` is the logarithmic map of the pose manifold (paper Sec. IV-C): the position
+  difference, and the full-angle rotation vector of ``q_d * q^-1`` (world frame, the shorter of
+  ``q_d q^-1`` and ``-q_d q^-1``), see :func:`orientation_error`. ``K`` is then in N/m and Nm/rad.
+- ``x_dot = J(q) qdot`` (6,), world-frame linear velocity of the TCP and world angular velocity.
+- ``Lambda = (J M^-1 J^T + lambda_reg I)^-1``; ``lambda_reg`` (default 1e-6, relative to entries of
+  order 1 /kg) only matters next to a singularity, where it bounds ``Lambda``.
+- ``Omega = Jbar^T C(q, qdot) qdot - Lambda Jdot qdot`` with ``Jbar = M^-1 J^T Lambda`` the
+  dynamically consistent generalised inverse (Khatib 1987): the task-space Coriolis/centrifugal
+  force. ``Jdot qdot`` is the frame's classical acceleration at zero joint acceleration.
+- joint torques:
+
+      tau = J^T F + N^T tau_0 + N^T C qdot + g(q),     N^T = I - J^T Jbar^T,
+      tau_0 = K_0 (q_0 - q) - D_0 qdot                 (null-space posture, joint space)
+
+  ``N^T`` is the dynamically consistent null-space projector, so the posture torque does not
+  disturb the task-space behaviour; ``J^T Jbar^T C qdot + N^T C qdot = C qdot`` is the full
+  Coriolis compensation. With exact model and no contact, the closed loop is
+  ``Lambda e_ddot + D e_dot + K e = -f_ext`` (mass-spring-damper with the robot's own inertia).
+- If ``D`` is not given, ``D = 2 sqrtm(K)`` (matrix square root): critical damping of a unit
+  mass, which is the paper's choice (K = 400 I, D = 40 I, Sec. V, "Skill Learning"). The
+  Panda's task inertia is not unit: at ``Q_HOME`` (with armature) ``Lambda_xx`` = 12.4 kg,
+  ``Lambda_zz`` = 6.3 kg, rotational 0.05-0.6 kg m^2. Translation is then under-damped (slowest
+  closed-loop mode -1.6 +- 4.7j rad/s: a 2 cm step settles to < 1 mm in ~2-3 s) and rotation
+  over-damped (time constant ~D/K = 0.3 s at 40 Nm/rad). Pass ``D`` to choose otherwise.
+- Torque limits: ``tau`` is the total command (gravity included), saturated at
+  :data:`lfd.sim.robot.TORQUE_LIMITS`. The torque-rate limit (:data:`TORQUE_RATE_LIMIT`,
+  1000 Nm/s, i.e. 1 Nm per 1 ms step) acts on ``tau - g(q)``, like libfranka's ``limitRate``
+  on the user torque (the Franka adds gravity compensation itself).
+- Teaching mode (kinesthetic demonstrations): ``tau = g(q) - d_teach qdot``, gravity
+  compensation plus optional viscous joint damping, so an external wrench moves the robot.
+
+``J``, ``M``, ``Lambda``, ``Omega`` and ``g`` come from the controller's Pinocchio model
+(:class:`lfd.sim.robot.PinocchioPanda`), never from MuJoCo: a real Franka has a model, not the
+world. The numeric kernel is compiled with numba (``cache=True``); with Pinocchio's
+``computeAllTerms`` one control step costs a few microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+import pinocchio as pin
+
+from lfd.sim.robot import (
+    Q_HOME,
+    TORQUE_LIMITS,
+    TORQUE_RATE_LIMIT,
+    PinocchioPanda,
+    _check_pose,
+    _check_vec,
+    _mat2quat,
+)
+
+__all__ = [
+    "DEFAULT_NULLSPACE_STIFFNESS",
+    "DEFAULT_ROTATIONAL_STIFFNESS",
+    "DEFAULT_STIFFNESS",
+    "DEFAULT_TRANSLATIONAL_STIFFNESS",
+    "CartesianImpedanceController",
+    "critical_damping",
+    "orientation_error",
+    "stiffness_matrix",
+]
+
+DEFAULT_TRANSLATIONAL_STIFFNESS = 400.0
+"""Paper Sec. V ("Skill Learning"): initial stiffness 400 (N/m here), damping 40."""
+DEFAULT_ROTATIONAL_STIFFNESS = 40.0
+"""Rotational stiffness [Nm/rad]. The paper gives 400 "with appropriate dimensions"; 400 Nm/rad
+would be far stiffer than the translational part at the fingertips (lever ~0.1 m), so we use a
+tenth: 1 deg of error gives 0.7 Nm, D = 2 sqrt(40) = 12.6 Nm s/rad."""
+DEFAULT_STIFFNESS = np.diag(
+    [DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3
+)
+"""Default 6x6 stiffness: diag(400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
+DEFAULT_STIFFNESS.setflags(write=False)
+DEFAULT_NULLSPACE_STIFFNESS = 10.0
+"""Joint-space posture stiffness [Nm/rad] of the null-space task (damping 2 sqrt(k))."""
+
+
+# --------------------------------------------------------------------------------------------
+# Input validation and helpers
+# --------------------------------------------------------------------------------------------
+
+
+_vec = _check_vec
+
+
+def _mat6(x, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape == (6,):
+        a = np.diag(a)
+    if a.shape != (6, 6):
+        raise ValueError(f"{name} must be a 6x6 matrix or a 6-vector (diagonal), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-9 * max(1.0, float(np.abs(a).max()))):
+        raise ValueError(f"{name} must be symmetric")
+    return 0.5 * (a + a.T)
+
+
+def _check_spd(K: np.ndarray, name: str) -> None:
+    try:
+        np.linalg.cholesky(K)
+    except np.linalg.LinAlgError:
+        ev = np.linalg.eigvalsh(K)
+        raise ValueError(f"{name} must be symmetric positive definite; eigenvalues {ev}") from None
+
+
+def _check_psd(D: np.ndarray, name: str) -> None:
+    ev = np.linalg.eigvalsh(D)
+    if ev.min() < -1e-9 * max(1.0, float(np.abs(ev).max())):
+        raise ValueError(f"{name} must be symmetric positive semi-definite; eigenvalues {ev}")
+
+
+def stiffness_matrix(
+    translational: float | Sequence[float], rotational: float | Sequence[float]
+) -> np.ndarray:
+    """6x6 diagonal stiffness ``diag(kt, kt, kt, kr, kr, kr)`` [N/m, Nm/rad].
+
+    ``translational`` and ``rotational`` are scalars or 3-vectors.
+    """
+    t = np.broadcast_to(np.asarray(translational, dtype=float), (3,))
+    r = np.broadcast_to(np.asarray(rotational, dtype=float), (3,))
+    return np.diag(np.concatenate([t, r]))
+
+
+def critical_damping(K: np.ndarray) -> np.ndarray:
+    """``D = 2 sqrtm(K)``: critical damping of a unit mass (paper: K = 400 I -> D = 40 I).
+
+    ``K`` (6x6, or a 6-vector diagonal) must be symmetric positive semi-definite.
+    """
+    K = _mat6(K, "K")
+    w, V = np.linalg.eigh(K)
+    if w.min() < -1e-9 * max(1.0, float(np.abs(w).max())):
+        raise ValueError(f"K must be positive semi-definite; eigenvalues {w}")
+    return 2.0 * (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
+def orientation_error(q_d: Sequence[float], q: Sequence[float]) -> np.ndarray:
+    """Full-angle rotation vector ``Log(q_d * q^-1)`` (world frame, rad); quaternions (w, x, y, z).
+
+    The shorter of ``q_d q^-1`` and its negative is used, so the angle is in [0, pi].
+    """
+    qd = _vec(q_d, 4, "q_d")
+    qq = _vec(q, 4, "q")
+    for a, nm in ((qd, "q_d"), (qq, "q")):
+        if abs(np.linalg.norm(a) - 1.0) > 1e-6:
+            raise ValueError(f"{nm} = {a} is not a unit quaternion")
+    out = np.empty(3)
+    _quat_err(qd / np.linalg.norm(qd), qq / np.linalg.norm(qq), out)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# numba kernels (pure numerics, no allocation)
+# --------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _quat_err(qd, q, out):  # pragma: no cover - numba
+    """out = Log(qd * conj(q)) as a full-angle rotation vector (shorter way)."""
+    wd, xd, yd, zd = qd[0], qd[1], qd[2], qd[3]
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    ew = wd * w + xd * x + yd * y + zd * z
+    ex = -wd * x + w * xd - yd * z + zd * y
+    ey = -wd * y + w * yd - zd * x + xd * z
+    ez = -wd * z + w * zd - xd * y + yd * x
+    if ew < 0.0:
+        ew, ex, ey, ez = -ew, -ex, -ey, -ez
+    s = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if s < 1e-12:
+        f = 2.0 / ew if ew > 0.0 else 2.0
+    else:
+        f = 2.0 * math.atan2(s, ew) / s
+    out[0] = f * ex
+    out[1] = f * ey
+    out[2] = f * ez
+
+
+@numba.njit(cache=True)
+def _limit_torque(tau_user, grav, limits, state, out):  # pragma: no cover - numba
+    """Rate-limit ``tau_user`` against ``state`` (previous user torque), add gravity, saturate.
+
+    limits = [tau_max (7), dtau_max]; writes the total torque to out[:7], updates state.
+    Returns True if all outputs are finite.
+    """
+    dmax = limits[7]
+    ok = True
+    for i in range(7):
+        du = tau_user[i] - state[i]
+        if du > dmax:
+            du = dmax
+        elif du < -dmax:
+            du = -dmax
+        t = state[i] + du + grav[i]
+        lim = limits[i]
+        if t > lim:
+            t = lim
+        elif t < -lim:
+            t = -lim
+        out[i] = t
+        state[i] = t - grav[i]
+        if not math.isfinite(t):
+            ok = False
+    return ok
+
+
+@numba.njit(cache=True)
+def _impedance_kernel(
+    J, Mu, nle, grav, jdqd, H, q, qd, target, K, D, nullspace, limits, params, state, out, work
+):  # pragma: no cover - numba
+    """One step of the eq. 4 controller. See the module docstring for the equations.
+
+    J (6,7) world-aligned TCP Jacobian; Mu (7,7) mass matrix, upper triangle valid; nle (7)
+    C qd + g; grav (7) g; jdqd (6) Jdot qd; H (4,4) homogeneous TCP pose; q, qd (7).
+    target = [p_d (3), quat_d wxyz (4), v_d (6), a_d (6)]; K, D (6,6);
+    nullspace = [q_0 (7), K_0 diag (7), D_0 diag (7)]; limits = [tau_max (7), dtau_max];
+    params = [coriolis (0/1), lambda_reg]; state (7) previous user torque (in/out);
+    out = [tau (7), F (6), e (6), xdot (6)]; work: scratch (>= 200).
+    Returns True if the torque is finite.
+    """
+    coriolis = params[0] != 0.0
+    reg = params[1]
+    L = work[0:49].reshape((7, 7))
+    X = work[49:91].reshape((7, 6))
+    A = work[91:127].reshape((6, 6))
+    Lam = work[127:163].reshape((6, 6))
+    quat = work[163:167]
+    u = work[167:173]
+    fvec = work[173:179]
+    tau = work[179:186]
+    tmp7 = work[186:193]
+    y6 = work[193:199]
+    F = out[7:13]
+    e = out[13:19]
+    xdot = out[19:25]
+
+    # Pose error (log map) and twist error.
+    _mat2quat(H, quat)
+    for i in range(3):
+        e[i] = target[i] - H[i, 3]
+    _quat_err(target[3:7], quat, e[3:6])
+    for i in range(6):
+        s = 0.0
+        for j in range(7):
+            s += J[i, j] * qd[j]
+        xdot[i] = s
+
+    # Cholesky of M (lower L, M = L L^T), M[i, j] = Mu[min, max].
+    for i in range(7):
+        for j in range(i + 1):
+            s = Mu[j, i]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+        for j in range(i + 1, 7):
+            L[i, j] = 0.0
+    # X = M^-1 J^T (7x6).
+    for c in range(6):
+        for i in range(7):
+            s = J[c, i]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / L[i, i]
+        for i in range(6, -1, -1):
+            s = X[i, c]
+            for k in range(i + 1, 7):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / L[i, i]
+    # A = J M^-1 J^T + reg I; Lambda = A^-1 by Cholesky (A overwritten by its factor).
+    for i in range(6):
+        for j in range(6):
+            s = 0.0
+            for k in range(7):
+                s += J[i, k] * X[k, j]
+            A[i, j] = s
+        A[i, i] += reg
+    for i in range(6):
+        for j in range(i + 1):
+            s = 0.5 * (A[i, j] + A[j, i]) if i != j else A[i, i]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            if i == j:
+                A[i, i] = math.sqrt(s)
+            else:
+                A[i, j] = s / A[j, j]
+    for c in range(6):
+        for i in range(6):
+            s = 1.0 if i == c else 0.0
+            for k in range(i):
+                s -= A[i, k] * Lam[k, c]
+            Lam[i, c] = s / A[i, i]
+        for i in range(5, -1, -1):
+            s = Lam[i, c]
+            for k in range(i + 1, 6):
+                s -= A[k, i] * Lam[k, c]
+            Lam[i, c] = s / A[i, i]
+
+    # u = a_d - Jdot qd (with Omega) or a_d (without). fvec = K e + D (v_d - xdot) + Lambda u.
+    for i in range(6):
+        u[i] = target[13 + i] - (jdqd[i] if coriolis else 0.0)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += K[i, j] * e[j] + D[i, j] * (target[7 + j] - xdot[j]) + Lam[i, j] * u[j]
+        fvec[i] = s
+    # tau = J^T fvec
+    for j in range(7):
+        s = 0.0
+        for i in range(6):
+            s += J[i, j] * fvec[i]
+        tau[j] = s
+    # Null-space posture torque tau_0, projected by N^T = I - J^T Lambda J M^-1
+    # = I - J^T Lambda X^T.
+    for j in range(7):
+        tmp7[j] = nullspace[7 + j] * (nullspace[j] - q[j]) - nullspace[14 + j] * qd[j]
+    for i in range(6):  # y6 = X^T tau_0 (= J M^-1 tau_0)
+        s = 0.0
+        for j in range(7):
+            s += X[j, i] * tmp7[j]
+        y6[i] = s
+    for i in range(6):  # u = Lambda y6 (= Jbar^T tau_0)
+        s = 0.0
+        for j in range(6):
+            s += Lam[i, j] * y6[j]
+        u[i] = s
+    for j in range(7):
+        s = tmp7[j]
+        for i in range(6):
+            s -= J[i, j] * u[i]
+        tau[j] += s
+    # Coriolis: J^T (Jbar^T C qd) from Omega plus its null-space part N^T C qd sum to C qd.
+    if coriolis:
+        for j in range(7):
+            tau[j] += nle[j] - grav[j]
+    # Report the paper's F = K e + D edot + Lambda a_d + Omega,
+    # Omega = Jbar^T C qd - Lambda Jdot qd.
+    if coriolis:
+        for j in range(7):
+            tmp7[j] = nle[j] - grav[j]
+        for i in range(6):
+            s = 0.0
+            for j in range(7):
+                s += X[j, i] * tmp7[j]
+            y6[i] = s
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += Lam[i, j] * y6[j]
+            F[i] = fvec[i] + s
+    else:
+        for i in range(6):
+            F[i] = fvec[i]
+    return _limit_torque(tau, grav, limits, state, out)
+
+
+# --------------------------------------------------------------------------------------------
+# Controller
+# --------------------------------------------------------------------------------------------
+
+
+class CartesianImpedanceController:
+    """Cartesian impedance controller of paper eq. 4 / eq. 9 on R^3 x S^3 (see module docstring).
+
+    Parameters
+    ----------
+    kinematics:
+        The controller's model of the robot (Pinocchio); J, M, Lambda, Omega and g come from it.
+    dt:
+        Control period [s] (1 kHz: 1e-3), used by the torque-rate limit.
+    K, D:
+        Initial stiffness (6x6 SPD, N/m and Nm/rad; default :data:`DEFAULT_STIFFNESS`) and
+        damping (6x6 symmetric PSD; default ``2 sqrtm(K)``).
+    q_null, nullspace_stiffness, nullspace_damping:
+        Posture of the null-space task (default :data:`lfd.sim.robot.Q_HOME`), its joint
+        stiffness [Nm/rad] (scalar or 7) and damping [Nm s/rad] (default ``2 sqrt(stiffness)``).
+    coriolis:
+        Include ``Omega`` (task-space Coriolis and ``-Lambda Jdot qdot``) and the null-space
+        Coriolis compensation; ``False`` drops both (``F = K e + D edot + Lambda xd_ddot``).
+    torque_limits, torque_rate_limit:
+        Saturation [Nm] (7) and rate limit [Nm/s] (Franka: 87/12 Nm, 1000 Nm/s).
+    lambda_reg:
+        Regulariser of ``Lambda^-1 = J M^-1 J^T + lambda_reg I`` (singularity robustness).
+
+    The target is held until the next :meth:`set_target`; :meth:`torque` is called once per
+    control period with the measured joint state.
+    """
+
+    def __init__(
+        self,
+        kinematics: PinocchioPanda,
+        dt: float = 1e-3,
+        *,
+        K: np.ndarray | Sequence[float] = DEFAULT_STIFFNESS,
+        D: np.ndarray | Sequence[float] | None = None,
+        q_null: Sequence[float] | np.ndarray = Q_HOME,
+        nullspace_stiffness: float | Sequence[float] = DEFAULT_NULLSPACE_STIFFNESS,
+        nullspace_damping: float | Sequence[float] | None = None,
+        coriolis: bool = True,
+        torque_limits: Sequence[float] | np.ndarray = TORQUE_LIMITS,
+        torque_rate_limit: float = TORQUE_RATE_LIMIT,
+        lambda_reg: float = 1e-6,
+    ) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be positive, got {dt}")
+        limits = _vec(torque_limits, 7, "torque_limits")
+        if np.any(limits <= 0):
+            raise ValueError("torque_limits must be positive")
+        if not (np.isfinite(torque_rate_limit) and torque_rate_limit > 0):
+            raise ValueError(f"torque_rate_limit must be positive, got {torque_rate_limit}")
+        if not (np.isfinite(lambda_reg) and lambda_reg >= 0):
+            raise ValueError(f"lambda_reg must be >= 0, got {lambda_reg}")
+        self.kin = kinematics
+        self.model = kinematics.model
+        self.data = self.model.createData()
+        self.frame = kinematics.tcp_frame
+        self.dt = float(dt)
+        self._limits = np.concatenate([limits, [torque_rate_limit * dt]])
+        self._params = np.array([1.0 if coriolis else 0.0, float(lambda_reg)])
+        self._state = np.zeros(7)
+        self._out = np.zeros(25)
+        self._work = np.zeros(200)
+        self._target = np.zeros(19)
+        self._target[3] = 1.0
+        self._K = np.zeros((6, 6))
+        self._D = np.zeros((6, 6))
+        self._K_src: np.ndarray | None = None
+        self._null = np.zeros(21)
+        self._teach = False
+        self._teach_damping = np.zeros(7)
+        self._user = np.zeros(7)
+        self._zeros7 = np.zeros(7)
+        self.set_stiffness(K, D)
+        self.set_nullspace(q_null, nullspace_stiffness, nullspace_damping)
+        self._has_target = False
+
+    # -- configuration --------------------------------------------------------------------
+
+    def set_stiffness(self, K, D=None) -> None:
+        """Set stiffness ``K`` (6x6 SPD, or 6-vector diagonal) and damping ``D``.
+
+        ``D`` (symmetric PSD) defaults to ``2 sqrtm(K)`` (:func:`critical_damping`).
+        """
+        Kin = np.asarray(K, dtype=float)
+        if (
+            D is None
+            and self._K_src is not None
+            and Kin.shape == self._K_src.shape
+            and (np.array_equal(Kin, self._K_src))
+        ):
+            return  # unchanged: skip the SPD check and the matrix square root
+        Km = _mat6(Kin, "K")
+        _check_spd(Km, "K")
+        if D is None:
+            Dm = critical_damping(Km)
+        else:
+            Dm = _mat6(D, "D")
+            _check_psd(Dm, "D")
+        self._K[:] = Km
+        self._D[:] = Dm
+        self._K_src = Kin.copy() if D is None else None
+
+    def set_target(self, pose, twist=None, accel=None, K=None, D=None) -> None:
+        """Desired TCP pose ``x_d`` (7: x, y, z, qw, qx, qy, qz), twist ``xd_dot`` and
+        acceleration ``xd_ddot`` (6, world frame, linear then angular; default 0), and optionally
+        new ``K`` / ``D`` (see :meth:`set_stiffness`; ``D`` alone keeps ``K``)."""
+        p = _check_pose(pose, "pose")
+        v = np.zeros(6) if twist is None else _vec(twist, 6, "twist")
+        a = np.zeros(6) if accel is None else _vec(accel, 6, "accel")
+        if K is not None:
+            self.set_stiffness(K, D)
+        elif D is not None:
+            Dm = _mat6(D, "D")
+            _check_psd(Dm, "D")
+            self._D[:] = Dm
+            self._K_src = None
+        self._target[:7] = p
+        self._target[7:13] = v
+        self._target[13:19] = a
+        self._has_target = True
+
+    def set_nullspace(self, q_null=None, stiffness=None, damping=None) -> None:
+        """Null-space posture ``q_0`` (7), stiffness ``K_0`` [Nm/rad] and damping ``D_0``
+        [Nm s/rad] (scalars or 7-vectors; damping defaults to ``2 sqrt(K_0)``)."""
+        if q_null is not None:
+            self._null[:7] = _vec(q_null, 7, "q_null")
+        if stiffness is not None:
+            k = np.broadcast_to(np.asarray(stiffness, dtype=float), (7,))
+            if not np.all(np.isfinite(k)) or np.any(k < 0):
+                raise ValueError(f"nullspace stiffness must be >= 0, got {stiffness}")
+            self._null[7:14] = k
+            if damping is None:
+                self._null[14:21] = 2.0 * np.sqrt(k)
+        if damping is not None:
+            d = np.broadcast_to(np.asarray(damping, dtype=float), (7,))
+            if not np.all(np.isfinite(d)) or np.any(d < 0):
+                raise ValueError(f"nullspace damping must be >= 0, got {damping}")
+            self._null[14:21] = d
+
+    def set_teaching(self, enabled: bool, damping: float | Sequence[float] = 0.0) -> None:
+        """Teaching mode on/off: ``tau = g(q) - damping * qdot`` (kinesthetic guidance).
+
+        Leaving teaching mode does not move the target: call :meth:`set_target` (e.g. with the
+        current pose, see :meth:`lfd.sim.world.World.hold`) before the next impedance step.
+        """
+        d = np.broadcast_to(np.asarray(damping, dtype=float), (7,))
+        if not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise ValueError(f"teaching damping must be >= 0, got {damping}")
+        self._teach = bool(enabled)
+        self._teach_damping[:] = d
+        if not enabled:
+            self._has_target = False
+
+    def reset(self) -> None:
+        """Forget the torque-rate limiter state and the target (call after a simulation reset)."""
+        self._state[:] = 0.0
+        self._has_target = False
+
+    # -- state --------------------------------------------------------------------------
+
+    @property
+    def teaching(self) -> bool:
+        return self._teach
+
+    @property
+    def K(self) -> np.ndarray:
+        return self._K.copy()
+
+    @property
+    def D(self) -> np.ndarray:
+        return self._D.copy()
+
+    @property
+    def target_pose(self) -> np.ndarray:
+        return self._target[:7].copy()
+
+    @property
+    def task_force(self) -> np.ndarray:
+        """The paper's ``F`` (eq. 4) of the last impedance step, world frame (6,)."""
+        return self._out[7:13].copy()
+
+    @property
+    def pose_error(self) -> np.ndarray:
+        """``Log_x(x_d)`` of the last impedance step (6,: m and rad, world frame)."""
+        return self._out[13:19].copy()
+
+    @property
+    def last_torque(self) -> np.ndarray:
+        return self._out[:7].copy()
+
+    # -- the control law ----------------------------------------------------------------
+
+    def torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Joint torques (7,) for the measured ``q``, ``qd`` (no copy: a view of an internal
+        buffer, valid until the next call). Raises ``RuntimeError`` on a non-finite result."""
+        model, data = self.model, self.data
+        if self._teach:
+            g = pin.computeGeneralizedGravity(model, data, q)
+            np.multiply(self._teach_damping, qd, out=self._user)
+            np.negative(self._user, out=self._user)
+            ok = _limit_torque(self._user, g, self._limits, self._state, self._out)
+        else:
+            if not self._has_target:
+                raise RuntimeError("no impedance target: call set_target() first")
+            pin.computeAllTerms(model, data, q, qd)
+            fid = self.frame
+            pin.updateFramePlacement(model, data, fid)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            jdqd = pin.getFrameClassicalAcceleration(
+                model, data, fid, pin.LOCAL_WORLD_ALIGNED
+            ).vector
+            ok = _impedance_kernel(
+                J,
+                data.M,
+                data.nle,
+                data.g,
+                jdqd,
+                data.oMf[fid].homogeneous,
+                q,
+                qd,
+                self._target,
+                self._K,
+                self._D,
+                self._null,
+                self._limits,
+                self._params,
+                self._state,
+                self._out,
+                self._work,
+            )
+        if not ok:
+            raise RuntimeError(
+                f"impedance controller produced a non-finite torque at q={q}, qd={qd}"
+            )
+        return self._out[:7]
