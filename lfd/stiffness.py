@@ -1,0 +1,662 @@
+"""Per-component stiffness of the attractor model (paper Sec. IV-A.2, eqs. 6-7).
+
+For component ``k`` and demonstration ``m`` the paper's accumulated residual (eq. 6) is, on
+R^3 x S^3 (Sec. IV-A.3: pose differences become logarithmic maps)::
+
+    eps_m = sum_t p_{t,k} ( Log_{x_t}(mu_{k,m}) - S_k u_t ),   u_t = K_d xd_t + xdd_t - f_t
+
+with ``S_k = K_k^-1`` the compliance to optimise (the residual is affine in it, so the problem is
+convex), ``p_{t,k}`` the responsibilities of the attractor model (a by-product of EM), and
+``mu_{k,m}`` the global mean of component ``k`` **for demonstration m's frames** (the product of
+Gaussians over frames depends on the frames, which differ between demonstrations; DESIGN.md
+section 4). ``u_t`` is :func:`lfd.attractor.control_input`; the damping stays fixed, as in the
+paper. If ``mu_{k,m}`` is an attractor pose of the virtual system of eq. 5, every term vanishes
+for the true compliance: ``Log_{x_t}(y) = K^-1 u_t``.
+
+Two objectives (``objective=``):
+
+``"paper"``
+    eq. 7 literally: ``min || sum_m eps_m ||_2``. It is one 6-vector equation for the 12 unknowns
+    of the two symmetric 3x3 blocks, so its minimisers form a whole set whenever the summed
+    residual can be made zero; the solver returns one point of it, and positive and negative
+    residuals of different time steps cancel. Clarabel (interior point) lands near the centre of
+    that set: only one direction per block is set by the data, the other two stiffness
+    eigenvalues come out near the middle of the compliance bounds, ``2 / (1/K_min + 1/K_max)``
+    (98 N/m and 9.8 Nm/rad for the default bounds), whatever the demonstrated stiffness.
+    Well-posed only when each block is 1x1 (``Euclidean(1)``) or when the bounds bind. Kept for
+    the ablation; do not use it to learn a skill.
+``"wls"`` (default)
+    weighted least squares ``min sum_m sum_t p_{t,k} || Log_{x_t}(mu_{k,m}) - S_k u_t ||^2``,
+    the sum of the squared residuals of eq. 6 term by term. Strictly convex (unique) as soon as
+    the control inputs ``u_t`` seen by component ``k`` span each block's 3 dimensions (in free
+    space or against a rigid surface they do not, and the data say little about ``K``; the
+    bounds then decide, see DESIGN.md section 6). :attr:`StiffnessResult.excitation` reports it.
+
+Constraints (both objectives): ``S_k = blkdiag(S_trans, S_rot)``, each block a full symmetric
+3x3 matrix with ``K_max^-1 I <= S_block <= K_min^-1 I``, i.e. every eigenvalue of the stiffness
+block ``K_block = S_block^-1`` lies in ``[K_min, K_max]`` (matrix inversion reverses the
+Loewner order). This implies the paper's ``K_k >= 0`` and keeps ``K_k`` invertible and
+executable. Defaults (:class:`StiffnessBounds`): translation 50..3000 N/m, rotation 5..300 Nm/rad.
+The upper values are the Franka Panda's default Cartesian impedance (libfranka's examples set
+``setCartesianImpedance({3000, 3000, 3000, 300, 300, 300})``); the lower values keep the arm from
+being so soft that model errors and friction dominate the tracking.
+
+Blocks and units. Because ``S_k`` and its bounds are block-diagonal, the translational (m) and
+rotational (rad) residuals decouple: each objective's minimisers are the product of the two
+blocks' minimisers, so mixing metres and radians in one norm does not change the result. We use
+this to scale each block separately for the solver.
+
+Sensitivity (measured in ``tests/test_stiffness.py`` on data that obey the model exactly). With
+one-hot responsibilities the stiffness comes back to solver precision. Soft responsibilities at
+component boundaries attribute samples driven by one attractor (and stiffness) to the neighbour,
+where the residual is of the order of the deflection times the ratio of the two stiffnesses: at
+1 kHz with 1.5 s components a hand-over of 1-3 samples gives errors up to 2-6 %; at the paper's
+100 Hz with 0.25 s components, 10-20 %. Finite-difference velocities and accelerations at 100 Hz
+add 3-6 %. The fixed damping ``K_d = 40`` also makes the virtual system overdamped for soft
+components (time constant ``K_d / K``: 0.5 s at 80 Nm/rad), so short contacts barely deflect it
+and excite ``K`` little.
+
+The paper computes the attractor model with the initial gains and optimises the stiffness once,
+without iterating; so does this module (a caller may iterate).
+
+Computation. The wls objective is reduced to sufficient statistics per component and block,
+``C = sum w u u^T``, ``B = sum w e u^T``, ``c = sum w e^T e`` (``w = p_{t,k}``,
+``e = Log_{x_t}(mu_{k,m})``), so that ``sum w ||e - S u||^2 = c - 2 <S, B> + tr(S C S)`` and the
+SDP's size does not depend on ``T``; the paper objective needs only ``E = sum w e`` and
+``U = sum w u``. Each problem is built once (cvxpy Parameters, DPP), cached per objective and
+block structure, and re-solved per component with ``solver=cp.CLARABEL``. A solve whose status is
+not ``optimal`` raises :class:`StiffnessError` naming the component; there is no fallback.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+
+from lfd.attractor import control_input
+from lfd.manifolds import R3S3, Euclidean, Manifold
+
+__all__ = [
+    "StiffnessBounds",
+    "StiffnessResult",
+    "StiffnessError",
+    "optimize_stiffness",
+    "control_input",
+    "sufficient_statistics",
+    "OBJECTIVES",
+]
+
+#: The objectives of :func:`optimize_stiffness`.
+OBJECTIVES = ("wls", "paper")
+
+# Relative slack on the eigenvalue bounds accepted from the solver (interior-point tolerance);
+# eigenvalues within it are clipped onto the bound, beyond it the solve is refused.
+_BOUND_SLACK = 1e-6
+# Responsibilities may exceed [0, 1] by this much (round-off of a normalisation).
+_RESP_TOL = 1e-9
+
+
+class StiffnessError(RuntimeError):
+    """The stiffness of a component could not be learned (infeasible bounds, no data, or a solve
+    that did not reach ``optimal``). ``component`` and ``status`` say which and why."""
+
+    def __init__(self, message: str, component: int | None = None, status: str | None = None):
+        super().__init__(message)
+        self.component = component
+        self.status = status
+
+
+@dataclass(frozen=True)
+class StiffnessBounds:
+    """Eigenvalue bounds of the stiffness blocks: ``K_min I <= K_block <= K_max I``.
+
+    Translation in N/m, rotation in Nm/rad. Each value is a scalar (shared by all components) or
+    an array with one entry per component. On ``Euclidean(n)`` (one n x n block) the
+    translational bounds apply. Defaults: see the module docstring (Franka Panda).
+    """
+
+    trans_min: float | Sequence[float] | np.ndarray = 50.0
+    trans_max: float | Sequence[float] | np.ndarray = 3000.0
+    rot_min: float | Sequence[float] | np.ndarray = 5.0
+    rot_max: float | Sequence[float] | np.ndarray = 300.0
+
+    def __post_init__(self):
+        for name in ("trans_min", "trans_max", "rot_min", "rot_max"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            if v.ndim > 1:
+                raise ValueError(f"StiffnessBounds.{name}: expected a scalar or a 1-D array")
+            if not (np.isfinite(v).all() and (v > 0).all()):
+                raise ValueError(
+                    f"StiffnessBounds.{name}: stiffness bounds must be finite and > 0, got {v}"
+                )
+
+    def resolve(self, n_components: int, kinds: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Per-component bounds ``(K_min, K_max)``, each of shape ``(n_components, len(kinds))``."""
+        cols_min, cols_max = [], []
+        for kind in kinds:
+            pre = "trans" if kind == "translational" else "rot"
+            for name, cols in ((f"{pre}_min", cols_min), (f"{pre}_max", cols_max)):
+                v = np.asarray(getattr(self, name), dtype=float)
+                if v.ndim == 1 and v.shape[0] != n_components:
+                    raise ValueError(
+                        f"StiffnessBounds.{name}: {v.shape[0]} values for {n_components} components"
+                    )
+                cols.append(np.broadcast_to(v, (n_components,)))
+        return np.stack(cols_min, axis=1), np.stack(cols_max, axis=1)
+
+
+@dataclass
+class StiffnessResult:
+    """The optimised stiffness model ``{K_k}`` (paper eq. 7) and diagnostics, per component.
+
+    Attributes
+    ----------
+    K, S : (n_components, d, d)
+        Stiffness and compliance ``S = K^-1``, block-diagonal, symmetric positive definite.
+    objective : str
+        ``"wls"`` or ``"paper"``.
+    objective_value : (n_components,)
+        The optimised objective at the solution, in data units (``wls_value`` or ``paper_value``).
+    wls_value : (n_components,)
+        ``sum_m sum_t p_{t,k} ||Log_{x_t}(mu_{k,m}) - S_k u_t||^2`` (m^2 + rad^2).
+    paper_value : (n_components,)
+        ``||sum_m eps_m||`` of eq. 7 (m and rad in one norm, as in the paper).
+    rms_residual : (n_components, n_blocks)
+        ``sqrt(sum p ||r_block||^2 / sum p)`` per block: metres, then radians.
+    weight : (n_components,)
+        Total responsibility ``sum_m sum_t p_{t,k}`` (the number of samples it explains).
+    excitation : (n_components, n_blocks, block_size)
+        Eigenvalues (ascending) of the responsibility-weighted second moment of ``u`` per block
+        (N^2, Nm^2). A near-zero eigenvalue means the data do not determine ``K`` in that
+        direction: the optimum there is decided by the bounds (wls) or arbitrary (paper).
+    status : list of str
+        Solver status per component (always ``"optimal"``: anything else raised).
+    solve_time, solver_time : (n_components,)
+        Wall time of each re-solve (cvxpy + Clarabel) and Clarabel's own time, seconds.
+    setup_time, build_time, total_time : float
+        Validation + statistics; building and compiling the cvxpy problem (0 when cached);
+        the whole call. Seconds.
+    """
+
+    K: np.ndarray
+    S: np.ndarray
+    objective: str
+    objective_value: np.ndarray
+    wls_value: np.ndarray
+    paper_value: np.ndarray
+    rms_residual: np.ndarray
+    weight: np.ndarray
+    excitation: np.ndarray
+    status: list[str]
+    solve_time: np.ndarray
+    solver_time: np.ndarray
+    setup_time: float
+    build_time: float
+    total_time: float
+    block_slices: list[slice] = field(default_factory=list)
+    block_kinds: list[str] = field(default_factory=list)
+    K_min: np.ndarray | None = None
+    K_max: np.ndarray | None = None
+
+    @property
+    def n_components(self) -> int:
+        return self.K.shape[0]
+
+    def block(self, kind: str) -> np.ndarray:
+        """The ``"translational"`` or ``"rotational"`` stiffness blocks, (n_components, 3, 3)."""
+        if kind not in self.block_kinds:
+            raise KeyError(f"no {kind!r} block; blocks are {self.block_kinds}")
+        sl = self.block_slices[self.block_kinds.index(kind)]
+        return self.K[:, sl, sl]
+
+    @property
+    def K_trans(self) -> np.ndarray:
+        """Translational stiffness blocks (n_components, 3, 3), N/m."""
+        return self.block("translational")
+
+    @property
+    def K_rot(self) -> np.ndarray:
+        """Rotational stiffness blocks (n_components, 3, 3), Nm/rad."""
+        return self.block("rotational")
+
+
+# ---------------------------------------------------------------------------------------------
+# Block structure
+# ---------------------------------------------------------------------------------------------
+def _blocks(manifold: Manifold) -> tuple[list[slice], list[str]]:
+    if manifold == R3S3:
+        return [slice(0, 3), slice(3, 6)], ["translational", "rotational"]
+    if isinstance(manifold, Euclidean):
+        return [slice(0, manifold.tdim)], ["translational"]
+    raise ValueError(
+        f"optimize_stiffness: supported manifolds are R^3 x S^3 and R^n, not {manifold.name}"
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Input validation and sufficient statistics
+# ---------------------------------------------------------------------------------------------
+def _as_list(a, name):
+    if isinstance(a, np.ndarray):
+        return list(a)  # an (M, ...) array: one entry per demonstration
+    if not isinstance(a, (list, tuple)):
+        raise ValueError(f"{name}: expected a list with one array per demonstration")
+    return list(a)
+
+
+def _validate(manifold, x_list, u_list, resp_list, mu_list):
+    x_list = _as_list(x_list, "x_list")
+    u_list = _as_list(u_list, "u_list")
+    resp_list = _as_list(resp_list, "resp_list")
+    mu_list = _as_list(mu_list, "mu_list")
+    M = len(x_list)
+    if M == 0:
+        raise ValueError("optimize_stiffness: no demonstrations given")
+    for lst, name in ((u_list, "u_list"), (resp_list, "resp_list"), (mu_list, "mu_list")):
+        if len(lst) != M:
+            raise ValueError(f"{name}: {len(lst)} entries for {M} demonstrations in x_list")
+    n_comp = None
+    out = []
+    for m in range(M):
+        x = np.asarray(x_list[m], dtype=float)
+        if x.ndim != 2 or x.shape[1] != manifold.dim or x.shape[0] < 1:
+            raise ValueError(
+                f"x_list[{m}]: expected shape (T, {manifold.dim}) with T >= 1, got {x.shape}"
+            )
+        x = manifold.check(x, f"x_list[{m}]")
+        T = x.shape[0]
+        u = np.asarray(u_list[m], dtype=float)
+        if u.shape != (T, manifold.tdim):
+            raise ValueError(f"u_list[{m}]: expected shape ({T}, {manifold.tdim}), got {u.shape}")
+        u = manifold.check_tangent(u, f"u_list[{m}]")
+        p = np.asarray(resp_list[m], dtype=float)
+        if p.ndim != 2 or p.shape[0] != T:
+            raise ValueError(f"resp_list[{m}]: expected shape ({T}, K), got {p.shape}")
+        if n_comp is None:
+            n_comp = p.shape[1]
+            if n_comp < 1:
+                raise ValueError("resp_list: at least one component is needed")
+        elif p.shape[1] != n_comp:
+            raise ValueError(
+                f"resp_list[{m}]: {p.shape[1]} components, but resp_list[0] has {n_comp}"
+            )
+        if not np.isfinite(p).all():
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(p))[0])
+            raise ValueError(f"resp_list[{m}]: NaN or infinite responsibility at index {idx}")
+        if (p < -_RESP_TOL).any() or (p > 1 + _RESP_TOL).any():
+            idx = tuple(int(i) for i in np.argwhere((p < -_RESP_TOL) | (p > 1 + _RESP_TOL))[0])
+            raise ValueError(
+                f"resp_list[{m}]: responsibilities must lie in [0, 1], got {p[idx]:.6g} at {idx}"
+            )
+        p = np.clip(p, 0.0, 1.0)
+        mu = np.asarray(mu_list[m], dtype=float)
+        if mu.shape != (n_comp, manifold.dim):
+            raise ValueError(
+                f"mu_list[{m}]: expected the {n_comp} global means of demonstration {m}, shape "
+                f"({n_comp}, {manifold.dim}), got {mu.shape}"
+            )
+        mu = manifold.check(mu, f"mu_list[{m}]")
+        out.append((x, u, p, mu))
+    return out, n_comp
+
+
+def sufficient_statistics(
+    x_list, u_list, resp_list, mu_list, *, manifold: Manifold = R3S3
+) -> dict[str, np.ndarray]:
+    """Responsibility-weighted statistics of eqs. 6-7 per component (inputs as in
+    :func:`optimize_stiffness`, validated).
+
+    With ``e_t = Log_{x_t}(mu_{k,m})`` and ``w = p_{t,k}``, summed over demonstrations and time:
+    ``C = sum w u u^T`` (K, d, d), ``B = sum w e u^T`` (K, d, d), ``c = sum w e^T e`` (K, d) per
+    tangent coordinate, ``E = sum w e`` (K, d), ``U = sum w u`` (K, d), ``weight = sum w`` (K,).
+    """
+    data, _ = _validate(manifold, x_list, u_list, resp_list, mu_list)
+    return _statistics(manifold, data)
+
+
+def _statistics(manifold, data):
+    stats = None
+    for x, u, p, mu in data:
+        T, K = p.shape
+        d = u.shape[1]
+        e = manifold.log(x[:, None, :], mu[None, :, :])  # (T, K, d): Log_{x_t}(mu_{k,m})
+        pe = p[:, :, None] * e  # (T, K, d)
+        uu = (u[:, :, None] * u[:, None, :]).reshape(T, d * d)
+        s = {
+            "C": (p.T @ uu).reshape(K, d, d),  # sum_t p_tk u_t u_t^T
+            "B": (pe.reshape(T, K * d).T @ u).reshape(K, d, d),  # sum_t p_tk e_tk u_t^T
+            "c": (pe * e).sum(axis=0),  # sum_t p_tk e_tk * e_tk (per coordinate)
+            "E": pe.sum(axis=0),  # sum_t p_tk e_tk
+            "U": p.T @ u,  # sum_t p_tk u_t
+            "weight": p.sum(axis=0),
+        }
+        stats = s if stats is None else {k: stats[k] + s[k] for k in stats}
+    return stats
+
+
+# ---------------------------------------------------------------------------------------------
+# The convex programs, built once (DPP) and cached
+# ---------------------------------------------------------------------------------------------
+class _Program:
+    """One cvxpy problem per (objective, block sizes), re-solved for each component.
+
+    Variables are scaled compliance blocks ``St_b = S_b / s_b`` with ``s_b = sqrt(lo_b hi_b)``
+    (geometric middle of the compliance bounds), so the feasible set is
+    ``lo_b/s_b I <= St_b <= hi_b/s_b I`` around 1, and each block's data are normalised to unit
+    size. These scalings change neither the minimisers (see the module docstring) nor the DPP
+    structure.
+    """
+
+    def __init__(self, objective: str, sizes: tuple[int, ...]):
+        t0 = time.perf_counter()
+        self.objective = objective
+        self.sizes = sizes
+        self.St = [cp.Variable((n, n), symmetric=True, name=f"S{b}") for b, n in enumerate(sizes)]
+        self.lo = [cp.Parameter(nonneg=True, name=f"lo{b}") for b in range(len(sizes))]
+        self.hi = [cp.Parameter(nonneg=True, name=f"hi{b}") for b in range(len(sizes))]
+        cons = []
+        for St, lo, hi, n in zip(self.St, self.lo, self.hi, sizes, strict=True):
+            cons += [St - lo * np.eye(n) >> 0, hi * np.eye(n) - St >> 0]
+        if objective == "wls":
+            # sum_b ( ||St_b L_b||_F^2 - 2 <St_b, B_b> ),  L_b L_b^T = C_b (normalised)
+            self.L = [cp.Parameter((n, n), name=f"L{b}") for b, n in enumerate(sizes)]
+            self.B = [cp.Parameter((n, n), name=f"B{b}") for b, n in enumerate(sizes)]
+            obj = sum(
+                cp.sum_squares(St @ L) - 2 * cp.sum(cp.multiply(St, B))
+                for St, L, B in zip(self.St, self.L, self.B, strict=True)
+            )
+        elif objective == "paper":
+            # || stack_b (E_b - St_b U_b) ||_2
+            self.E = [cp.Parameter(n, name=f"E{b}") for b, n in enumerate(sizes)]
+            self.U = [cp.Parameter(n, name=f"U{b}") for b, n in enumerate(sizes)]
+            residual = [E - St @ U for St, E, U in zip(self.St, self.E, self.U, strict=True)]
+            obj = cp.norm(cp.hstack(residual), 2)
+        else:  # pragma: no cover - checked by the caller
+            raise ValueError(objective)
+        self.problem = cp.Problem(cp.Minimize(obj), cons)
+        if not self.problem.is_dpp():  # pragma: no cover - a programming error
+            raise RuntimeError("stiffness program is not DPP")
+        self.lock = threading.Lock()
+        self.compiled = False
+        # Clarabel settings ever changed through ``solver_options``. cvxpy re-uses the cached
+        # Clarabel solver between solves of a parametrised problem and only overwrites the
+        # settings it is given, so a changed setting would leak into later calls: we pass the
+        # default value for every key changed before.
+        self.touched: set[str] = set()
+        self.build_time = time.perf_counter() - t0
+
+    def options(self, user: dict) -> dict:
+        """Clarabel options for one solve: defaults for previously changed keys, then ``user``."""
+        import clarabel
+
+        self.touched |= set(user)
+        defaults = clarabel.DefaultSettings()
+        opts = {key: getattr(defaults, key) for key in self.touched if hasattr(defaults, key)}
+        opts.update(user)
+        return opts
+
+
+_PROGRAMS: dict[tuple[str, tuple[int, ...]], _Program] = {}
+_PROGRAMS_LOCK = threading.Lock()
+
+
+def _program(objective: str, sizes: tuple[int, ...]) -> _Program:
+    key = (objective, sizes)
+    with _PROGRAMS_LOCK:
+        if key not in _PROGRAMS:
+            _PROGRAMS[key] = _Program(objective, sizes)
+        return _PROGRAMS[key]
+
+
+def _normalised_data(objective: str, stats, slices, scale) -> list[dict[str, np.ndarray]]:
+    """Each block's data for the scaled program, for all components at once.
+
+    With ``S_b = s_b St_b`` the wls terms become ``s^2 tr(St C St) - 2 s <St, B>`` and the paper
+    residual ``E - s St U``; each block is divided by its own positive factor ``nu`` (the largest
+    of its data terms), which leaves the minimisers unchanged and the data of size 1.
+    """
+    out = []
+    for b, sl in enumerate(slices):
+        s = scale[:, b]
+        if objective == "wls":
+            C = stats["C"][:, sl, sl]
+            B = stats["B"][:, sl, sl]
+            B = 0.5 * (B + np.swapaxes(B, -1, -2))  # <S, B> = <S, sym(B)> for symmetric S
+            nu = np.maximum(
+                s * s * np.trace(C, axis1=-2, axis2=-1), s * np.linalg.norm(B, axis=(-2, -1))
+            )
+            nu = np.where(nu > 0, nu, 1.0)
+            Cn = 0.5 * (C + np.swapaxes(C, -1, -2)) * (s * s / nu)[:, None, None]
+            lam, V = np.linalg.eigh(Cn)
+            L = V * np.sqrt(np.clip(lam, 0.0, None))[:, None, :]  # L L^T = Cn (also if singular)
+            out.append({"L": L, "B": B * (s / nu)[:, None, None]})
+        else:
+            E = stats["E"][:, sl]
+            U = stats["U"][:, sl]
+            nu = np.maximum(np.linalg.norm(E, axis=-1), s * np.linalg.norm(U, axis=-1))
+            nu = np.where(nu > 0, nu, 1.0)
+            out.append({"E": E / nu[:, None], "U": U * (s / nu)[:, None]})
+    return out
+
+
+def _set_parameters(prog: _Program, data, k: int, lo, hi, scale):
+    """Load component k's normalised data and bounds into the program's parameters."""
+    for b, blk in enumerate(data):
+        prog.lo[b].value = lo[b] / scale[b]
+        prog.hi[b].value = hi[b] / scale[b]
+        if prog.objective == "wls":
+            prog.L[b].value = blk["L"][k]
+            prog.B[b].value = blk["B"][k]
+        else:
+            prog.E[b].value = blk["E"][k]
+            prog.U[b].value = blk["U"][k]
+
+
+# ---------------------------------------------------------------------------------------------
+# The optimiser
+# ---------------------------------------------------------------------------------------------
+def optimize_stiffness(
+    x_list: Sequence[np.ndarray],
+    u_list: Sequence[np.ndarray],
+    resp_list: Sequence[np.ndarray],
+    mu_list: Sequence[np.ndarray],
+    *,
+    objective: str = "wls",
+    bounds: StiffnessBounds | None = None,
+    manifold: Manifold = R3S3,
+    min_weight: float = 1e-6,
+    solver_options: dict | None = None,
+) -> StiffnessResult:
+    """Optimise the stiffness of every component of the attractor model (paper eqs. 6-7).
+
+    Parameters
+    ----------
+    x_list : M arrays (T_m, 7)
+        Demonstrated poses ``x_t`` (R^3 x S^3; ``(T_m, n)`` on ``Euclidean(n)``).
+    u_list : M arrays (T_m, 6)
+        ``u_t = K_d xd_t + xdd_t - f_t`` (:func:`control_input`, the same ``K_d`` as for the
+        attractors).
+    resp_list : M arrays (T_m, K)
+        Responsibilities ``p_{t,k}`` in [0, 1] (rows need not sum to 1).
+    mu_list : M arrays (K, 7)
+        Global means of the components for each demonstration's frames, ``mu_{k,m}``.
+    objective : ``"wls"`` (default) or ``"paper"``
+        See the module docstring.
+    bounds : StiffnessBounds
+        Eigenvalue bounds of each block of ``K_k``; default :class:`StiffnessBounds()`.
+    manifold : ``R3S3`` (default) or ``Euclidean(n)`` (one n x n block, translational bounds).
+    min_weight : float
+        A component whose total responsibility ``sum_m sum_t p_{t,k}`` is below this has no
+        data: :class:`StiffnessError` (the caller decides, e.g. drop the component or give it a
+        default stiffness explicitly).
+    solver_options : dict
+        Extra keyword arguments for Clarabel (e.g. tolerances).
+
+    Returns
+    -------
+    StiffnessResult
+
+    Raises
+    ------
+    ValueError
+        Malformed input (shapes, NaN, non-unit quaternions, responsibilities outside [0, 1]).
+    StiffnessError
+        Infeasible bounds (``K_min > K_max``), a component without data, or a solve whose
+        status is not optimal; ``.component`` names the component.
+    """
+    t_start = time.perf_counter()
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    bounds = StiffnessBounds() if bounds is None else bounds
+    if not isinstance(bounds, StiffnessBounds):
+        raise ValueError(f"bounds: expected a StiffnessBounds, got {type(bounds).__name__}")
+    slices, kinds = _blocks(manifold)
+    data, n_comp = _validate(manifold, x_list, u_list, resp_list, mu_list)
+    kmin, kmax = bounds.resolve(n_comp, kinds)
+    for k in range(n_comp):
+        for b, kind in enumerate(kinds):
+            if kmin[k, b] > kmax[k, b]:
+                unit = "N/m" if kind == "translational" else "Nm/rad"
+                raise StiffnessError(
+                    f"component {k}: infeasible {kind} stiffness bounds, K_min = {kmin[k, b]:g} "
+                    f"{unit} > K_max = {kmax[k, b]:g} {unit}",
+                    component=k,
+                    status="infeasible_bounds",
+                )
+    stats = _statistics(manifold, data)
+    weight = stats["weight"]
+    for k in range(n_comp):
+        if not weight[k] >= min_weight:
+            raise StiffnessError(
+                f"component {k}: total responsibility {weight[k]:.3g} < min_weight = "
+                f"{min_weight:g}; no demonstration data to learn its stiffness from",
+                component=k,
+                status="no_data",
+            )
+    # compliance bounds: K_max^-1 I <= S_b <= K_min^-1 I
+    s_lo, s_hi = 1.0 / kmax, 1.0 / kmin
+    scale = np.sqrt(s_lo * s_hi)
+
+    pdata = _normalised_data(objective, stats, slices, scale)
+    prog = _program(objective, tuple(sl.stop - sl.start for sl in slices))
+    d = manifold.tdim
+    S = np.zeros((n_comp, d, d))
+    status: list[str] = []
+    solve_time = np.zeros(n_comp)
+    solver_time = np.zeros(n_comp)
+    build_time = 0.0
+    t_setup = time.perf_counter() - t_start
+    with prog.lock:
+        opts = prog.options(dict(solver_options or {}))
+        if not prog.compiled:
+            build_time = prog.build_time
+        for k in range(n_comp):
+            _set_parameters(prog, pdata, k, s_lo[k], s_hi[k], scale[k])
+            t0 = time.perf_counter()
+            try:
+                with warnings.catch_warnings():
+                    # cvxpy warns "Solution may be inaccurate"; we raise on any non-optimal status
+                    warnings.simplefilter("ignore", UserWarning)
+                    prog.problem.solve(solver=cp.CLARABEL, **opts)
+            except cp.error.SolverError as exc:
+                raise StiffnessError(
+                    f"component {k}: Clarabel failed ({objective} objective): {exc}",
+                    component=k,
+                    status="solver_error",
+                ) from exc
+            dt = time.perf_counter() - t0
+            if not prog.compiled:
+                build_time += dt  # the first solve compiles the DPP program
+                prog.compiled = True
+            solve_time[k] = dt
+            st = prog.problem.status
+            stats_k = prog.problem.solver_stats
+            solver_time[k] = np.nan if stats_k.solve_time is None else stats_k.solve_time
+            if st != cp.OPTIMAL:
+                raise StiffnessError(
+                    f"component {k}: stiffness optimisation ({objective} objective) ended with "
+                    f"status {st!r}, not 'optimal'",
+                    component=k,
+                    status=st,
+                )
+            for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
+                Sb = prog.St[b].value
+                if Sb is None:
+                    raise StiffnessError(
+                        f"component {k}: solver returned no value for the {kind} block",
+                        component=k,
+                        status=st,
+                    )
+                S[k, sl, sl] = _into_bounds(scale[k, b] * Sb, s_lo[k, b], s_hi[k, b], k, kind, st)
+            status.append(st)
+
+    K = np.zeros_like(S)
+    for sl in slices:
+        lam, V = np.linalg.eigh(S[:, sl, sl])
+        K[:, sl, sl] = (V / lam[:, None, :]) @ np.swapaxes(V, -1, -2)
+    K = 0.5 * (K + np.swapaxes(K, -1, -2))
+
+    wls_value, paper_value, rms = _evaluate(manifold, data, S, slices, weight)
+    excitation = np.stack(
+        [np.linalg.eigvalsh(stats["C"][:, sl, sl] / weight[:, None, None]) for sl in slices],
+        axis=1,
+    )
+    return StiffnessResult(
+        K=K,
+        S=S,
+        objective=objective,
+        objective_value=wls_value if objective == "wls" else paper_value,
+        wls_value=wls_value,
+        paper_value=paper_value,
+        rms_residual=rms,
+        weight=weight,
+        excitation=excitation,
+        status=status,
+        solve_time=solve_time,
+        solver_time=solver_time,
+        setup_time=t_setup,
+        build_time=build_time,
+        total_time=time.perf_counter() - t_start,
+        block_slices=list(slices),
+        block_kinds=list(kinds),
+        K_min=kmin,
+        K_max=kmax,
+    )
+
+
+def _into_bounds(Sb, lo, hi, k, kind, status):
+    """Symmetrise a solved block and clip its eigenvalues onto [lo, hi] if they exceed the bounds
+    by at most the solver's tolerance; refuse larger violations."""
+    Sb = 0.5 * (Sb + Sb.T)
+    lam, V = np.linalg.eigh(Sb)
+    viol = max(lo - lam.min(), lam.max() - hi, 0.0)
+    if viol > _BOUND_SLACK * hi:
+        raise StiffnessError(
+            f"component {k}: the {kind} compliance returned by the solver (status {status!r}) "
+            f"violates its bounds by {viol:.3g} (eigenvalues {lam}, bounds [{lo:.6g}, {hi:.6g}])",
+            component=k,
+            status="bound_violation",
+        )
+    Sb = (V * np.clip(lam, lo, hi)) @ V.T
+    return 0.5 * (Sb + Sb.T)
+
+
+def _evaluate(manifold, data, S, slices, weight):
+    """Exact objective values at the solution (no cancellation from the statistics)."""
+    n_comp = S.shape[0]
+    wls_blocks = np.zeros((n_comp, len(slices)))
+    eps_sum = np.zeros((n_comp, manifold.tdim))
+    for x, u, p, mu in data:
+        e = manifold.log(x[:, None, :], mu[None, :, :])
+        r = e - np.transpose(S @ u.T, (2, 0, 1))  # residual of eq. 6 per time step, (T, K, d)
+        eps_sum += np.einsum("tk,tki->ki", p, r)
+        for b, sl in enumerate(slices):
+            wls_blocks[:, b] += np.einsum("tk,tki->k", p, r[:, :, sl] ** 2)
+    rms = np.sqrt(wls_blocks / weight[:, None])
+    return wls_blocks.sum(axis=1), np.linalg.norm(eps_sum, axis=1), rms

@@ -1,0 +1,417 @@
+"""Tests of the stiffness optimisation, paper eqs. 6-7 (``lfd.stiffness``).
+
+The key test generates data from the attractor model's own assumption (DESIGN.md section 6): a
+virtual unit-mass / unit-inertia mass-spring-damper ``xdd = K_k Log_x(y_k) - K_d xd + f`` pulled
+towards per-component attractor poses ``y_k`` with known, anisotropic, non-diagonal stiffness
+``K_k``, pushed by contact-like wrenches, integrated on R^3 x S^3 with the Exp map, in several
+demonstrations whose frames differ. The optimiser has to give the stiffness back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import expit
+
+from lfd.attractor import control_input, simulate_virtual_system
+from lfd.frames import Frame, to_world
+from lfd.manifolds import R3S3, Euclidean, quat_exp, rotvec_to_matrix
+from lfd.stiffness import (
+    StiffnessBounds,
+    StiffnessError,
+    StiffnessResult,
+    optimize_stiffness,
+    sufficient_statistics,
+)
+
+DT = 1e-3  # s: data at 1 kHz
+SEG = 1500  # samples per component (1.5 s)
+REST = 150  # samples without contact at both ends of a segment
+N_PUSH = 4  # pushes per segment, each along a different direction
+K_TRANS = (200.0, 2500.0)  # N/m, range of the true translational eigenvalues
+K_ROT = (80.0, 290.0)  # Nm/rad, range of the true rotational eigenvalues
+AMP = (25.0, 8.0)  # N, Nm: push magnitudes
+STEP = (0.003, 0.01)  # m, rad: offsets between consecutive attractors
+
+
+# --- data from the model's own assumption ------------------------------------------------------
+def true_block(rng, lo, hi):
+    """Anisotropic, non-diagonal SPD 3x3 block with eigenvalues spread over [lo, hi]."""
+    ev = np.array([1.05 * lo, 0.95 * hi, np.exp(rng.uniform(np.log(lo), np.log(hi)))])
+    R = rotvec_to_matrix(rng.normal(size=3))
+    return R @ np.diag(rng.permutation(ev)) @ R.T
+
+
+def contact_wrench(rng, n_comp):
+    """Contact-like wrench: in each segment N_PUSH smooth pushes (sin^2 pulses), force and torque
+    each along +- the axes of a random basis, no contact at the segment ends."""
+    T = n_comp * SEG
+    f = np.zeros((T, 6))
+    L = (SEG - 2 * REST) // N_PUSH
+    pulse = np.sin(np.pi * np.arange(L) / L) ** 2
+    for start in range(0, T, SEG):
+        for part, amp in ((slice(0, 3), AMP[0]), (slice(3, 6), AMP[1])):
+            R = rotvec_to_matrix(rng.normal(size=3))
+            dirs = np.concatenate([R.T, -R.T])[rng.permutation(6)]
+            for j in range(N_PUSH):
+                i0 = start + REST + j * L
+                f[i0 : i0 + L, part] += pulse[:, None] * rng.uniform(0.5, 1.0) * amp * dirs[j]
+    return f
+
+
+def make_dataset(seed, n_comp=4, n_demos=3):
+    rng = np.random.default_rng(seed)
+    K_true = np.zeros((n_comp, 6, 6))
+    for k in range(n_comp):
+        K_true[k, :3, :3] = true_block(rng, *K_TRANS)
+        K_true[k, 3:, 3:] = true_block(rng, *K_ROT)
+    # attractors in the task frame, then in each demonstration's world (frames differ)
+    y_local = np.zeros((n_comp, 7))
+    y_local[:, :3] = np.cumsum(rng.normal(scale=STEP[0], size=(n_comp, 3)), axis=0)
+    y_local[:, 3:] = quat_exp(np.cumsum(rng.normal(scale=STEP[1], size=(n_comp, 3)), axis=0))
+    mu = []
+    for _ in range(n_demos):
+        pose = np.concatenate([rng.normal(scale=0.3, size=3), quat_exp(rng.normal(size=3))])
+        mu.append(to_world(R3S3, Frame.from_pose(pose), y_local))
+    mu = np.array(mu)  # (M, K, 7): mu_{k,m}
+    seg_of = np.repeat(np.arange(n_comp), SEG)
+    f = np.stack([contact_wrench(rng, n_comp) for _ in range(n_demos)])
+    x, xd, xdd = simulate_virtual_system(
+        mu[:, 0], mu[:, seg_of], f, K_true[seg_of], 40.0 * np.eye(6), dt=DT
+    )
+    return dict(K_true=K_true, x=x, xd=xd, xdd=xdd, f=f, mu=mu, seg_of=seg_of, n_comp=n_comp)
+
+
+def one_hot(seg_of, n_comp):
+    p = np.zeros((len(seg_of), n_comp))
+    p[np.arange(len(seg_of)), seg_of] = 1.0
+    return p
+
+
+def soft(seg_of, n_comp, width):
+    """Logistic hand-over of ``width`` samples at every boundary; rows sum to 1."""
+    t = np.arange(len(seg_of)) + 0.5
+    past = np.stack([expit((t - k * SEG) / width) for k in range(1, n_comp)], axis=1)
+    hi = np.concatenate([np.ones((len(t), 1)), past], axis=1)
+    lo = np.concatenate([past, np.zeros((len(t), 1))], axis=1)
+    return hi - lo
+
+
+def inputs(data, resp):
+    n = len(data["x"])
+    u = [control_input(data["xd"][m], data["xdd"][m], data["f"][m]) for m in range(n)]
+    return list(data["x"]), u, [resp] * n, list(data["mu"])
+
+
+def block_errors(K, K_true):
+    """Relative Frobenius error of each component's translational and rotational block."""
+    out = np.zeros((len(K), 2))
+    for k in range(len(K)):
+        for b, sl in enumerate((slice(0, 3), slice(3, 6))):
+            out[k, b] = np.linalg.norm(K[k, sl, sl] - K_true[k, sl, sl]) / np.linalg.norm(
+                K_true[k, sl, sl]
+            )
+    return out
+
+
+@pytest.fixture(scope="module")
+def data():
+    return make_dataset(seed=7)
+
+
+@pytest.fixture(scope="module")
+def small():
+    """A short data set for validation tests."""
+    rng = np.random.default_rng(3)
+    T, K = 60, 3
+    x = R3S3.exp(np.tile(R3S3.identity(), (T, 1)), rng.normal(size=(T, 6)) * 0.1)
+    u = rng.normal(size=(T, 6)) * 10
+    p = rng.dirichlet(np.ones(K), size=T)
+    mu = R3S3.exp(np.tile(R3S3.identity(), (K, 1)), rng.normal(size=(K, 6)) * 0.1)
+    return [x, x.copy()], [u, u.copy()], [p, p.copy()], [mu, mu.copy()]
+
+
+# --- the key test: recovery of known stiffness -------------------------------------------------
+def test_generated_truth_is_anisotropic_non_diagonal_and_inside_the_bounds(data):
+    b = StiffnessBounds()
+    for K in data["K_true"]:
+        for sl, lo, hi in (
+            (slice(0, 3), b.trans_min, b.trans_max),
+            (slice(3, 6), b.rot_min, b.rot_max),
+        ):
+            blk = K[sl, sl]
+            ev = np.linalg.eigvalsh(blk)
+            assert lo < ev.min() and ev.max() < hi
+            assert ev.max() / ev.min() > 3.0  # anisotropic
+            assert np.abs(blk - np.diag(np.diag(blk))).max() > 0.05 * ev.max()  # non-diagonal
+    # the demonstrations' frames differ: the per-demonstration means do
+    assert np.linalg.norm(data["mu"][0, :, :3] - data["mu"][1, :, :3]) > 0.1
+
+
+def test_wls_recovers_known_stiffness_one_hot(data):
+    res = optimize_stiffness(*inputs(data, one_hot(data["seg_of"], data["n_comp"])))
+    err = block_errors(res.K, data["K_true"])
+    # the data obey the model exactly, so recovery is exact up to solver tolerance
+    assert err.max() < 1e-4, err
+    assert res.status == ["optimal"] * data["n_comp"]
+    assert np.all(res.wls_value < 1e-10)
+
+
+@pytest.mark.parametrize("width", [1.0, 2.0])
+def test_wls_recovers_known_stiffness_soft_responsibilities(data, width):
+    """Soft hand-over at the boundaries: samples driven by one attractor are partly attributed to
+    the neighbour. They bias the estimate (the residual there is of the order of the deflection
+    times the stiffness ratio of the two components); with hand-overs of 1-2 samples (p between
+    0.05 and 0.95 over +-3..6 samples, at 1 kHz) the error stays below 5%: at most 1.9 % (1
+    sample) and 3.9 % (2 samples, also with finite-difference derivatives) over seeds 0-9; 5.9 %
+    at 3 samples.
+    """
+    resp = soft(data["seg_of"], data["n_comp"], width)
+    assert 0.0 < resp[SEG - 3 : SEG + 3, 0].min() < resp[SEG - 3 : SEG + 3, 0].max() < 1.0
+    res = optimize_stiffness(*inputs(data, resp))
+    err = block_errors(res.K, data["K_true"])
+    assert err.max() < 0.05, err
+
+
+def test_wls_recovers_known_stiffness_from_finite_differences(data):
+    """Velocities and accelerations from the logged poses (central differences on the manifold),
+    as a pipeline without a state estimator would compute them."""
+    resp = soft(data["seg_of"], data["n_comp"], 2.0)[2:-2]
+    xs, us, ps = [], [], []
+    for m in range(len(data["x"])):
+        x = data["x"][m]
+        xd = R3S3.log(x[:-2], x[2:]) / (2 * DT)  # at samples 1..T-2
+        xdd = (xd[2:] - xd[:-2]) / (2 * DT)  # at samples 2..T-3
+        xs.append(x[2:-2])
+        us.append(control_input(xd[1:-1], xdd, data["f"][m][2:-2]))
+        ps.append(resp)
+    res = optimize_stiffness(xs, us, ps, list(data["mu"]))
+    err = block_errors(res.K, data["K_true"])
+    assert err.max() < 0.05, err
+
+
+def test_per_demonstration_means_are_needed(data):
+    """Using one demonstration's global means for all (frames differ) ruins the estimate."""
+    x, u, p, mu = inputs(data, one_hot(data["seg_of"], data["n_comp"]))
+    res = optimize_stiffness(x, u, p, [mu[0]] * len(mu))
+    assert block_errors(res.K, data["K_true"]).max() > 0.2
+
+
+# --- the paper's objective (eq. 7 literally) ---------------------------------------------------
+def test_paper_objective_reaches_zero_but_does_not_identify_the_stiffness(data):
+    """|| sum_m eps_m || is 6 equations for the 12 unknowns of the two symmetric blocks: the
+    truth makes it zero, but so does a whole set of other compliances, and the solver returns
+    one of them (in unexcited directions the centre of the compliance bounds)."""
+    x, u, p, mu = inputs(data, one_hot(data["seg_of"], data["n_comp"]))
+    res = optimize_stiffness(x, u, p, mu, objective="paper")
+    truth = optimize_stiffness(x, u, p, mu, objective="wls")
+    assert res.objective == "paper"
+    assert np.allclose(res.objective_value, res.paper_value)
+    # a minimiser: at least as good as the truth (which is ~0)
+    assert np.all(res.paper_value <= truth.paper_value + 1e-6)
+    # the stacked residual equations hold block by block: S U = E
+    stats = sufficient_statistics(x, u, p, mu)
+    for k in range(data["n_comp"]):
+        r = stats["E"][k] - res.S[k] @ stats["U"][k]
+        assert np.linalg.norm(r) <= 1e-6 * np.linalg.norm(stats["E"][k]) + 1e-9
+    _assert_within_bounds(res, StiffnessBounds())
+    # only one direction per block is set by the data; the middle eigenvalue sits near the centre
+    # of the compliance bounds, 2 / (1/K_min + 1/K_max), whatever the demonstrated stiffness
+    centre = (2 / (1 / 50 + 1 / 3000), 2 / (1 / 5 + 1 / 300))
+    for blocks, c in ((res.K_trans, centre[0]), (res.K_rot, centre[1])):
+        assert np.allclose(np.linalg.eigvalsh(blocks)[:, 1], c, rtol=0.15)
+    # ... so not the demonstrated stiffness, unlike the wls objective
+    assert block_errors(res.K, data["K_true"]).max() > 0.2
+    assert block_errors(truth.K, data["K_true"]).max() < 1e-4
+
+
+def test_paper_objective_is_well_posed_in_one_dimension():
+    """With one unknown per component (R^1), eq. 7 determines the stiffness: both objectives
+    give it back."""
+    rng = np.random.default_rng(0)
+    n_comp, seg, M = 3, 800, 2
+    k_true = np.array([150.0, 900.0, 2400.0])
+    seg_of = np.repeat(np.arange(n_comp), seg)
+    T = n_comp * seg
+    man = Euclidean(1)
+    xs, us, ps, mus = [], [], [], []
+    for m in range(M):
+        mu = np.array([[0.0], [0.01], [0.03]]) + rng.normal(scale=0.1)  # frame shift per demo
+        t = np.arange(T) * DT
+        f = (20 * np.sin(2 * np.pi * 1.3 * t + m) + 10 * np.sin(2 * np.pi * 0.4 * t))[:, None]
+        x, xd, xdd = simulate_virtual_system(
+            mu[0],
+            mu[seg_of],
+            f,
+            k_true[seg_of][:, None, None],
+            40.0 * np.eye(1),
+            dt=DT,
+            manifold=man,
+        )
+        xs.append(x)
+        us.append(control_input(xd, xdd, f, 40.0 * np.eye(1)))
+        ps.append(one_hot(seg_of, n_comp))
+        mus.append(mu)
+    for objective in ("paper", "wls"):
+        res = optimize_stiffness(xs, us, ps, mus, objective=objective, manifold=man)
+        assert np.allclose(res.K[:, 0, 0], k_true, rtol=1e-5), (objective, res.K[:, 0, 0])
+        assert res.block_kinds == ["translational"]
+
+
+# --- bounds, PSD --------------------------------------------------------------------------------
+def _assert_within_bounds(res: StiffnessResult, bounds: StiffnessBounds, rtol=1e-9):
+    kmin, kmax = bounds.resolve(res.n_components, res.block_kinds)
+    for k in range(res.n_components):
+        K = res.K[k]
+        assert np.array_equal(K, K.T)  # symmetric
+        assert np.array_equal(res.S[k], res.S[k].T)
+        assert np.allclose(res.S[k] @ K, np.eye(len(K)), atol=1e-9)
+        for b, sl in enumerate(res.block_slices):
+            ev = np.linalg.eigvalsh(K[sl, sl])
+            assert ev.min() >= kmin[k, b] * (1 - rtol), (k, b, ev)
+            assert ev.max() <= kmax[k, b] * (1 + rtol), (k, b, ev)
+            assert np.linalg.eigvalsh(res.S[k][sl, sl]).min() > 0
+        # block-diagonal
+        if len(res.block_slices) == 2:
+            assert np.all(K[:3, 3:] == 0) and np.all(K[3:, :3] == 0)
+
+
+@pytest.mark.parametrize("objective", ["wls", "paper"])
+def test_binding_bounds_are_respected(data, objective):
+    bounds = StiffnessBounds(trans_min=400.0, trans_max=1200.0, rot_min=100.0, rot_max=200.0)
+    res = optimize_stiffness(
+        *inputs(data, one_hot(data["seg_of"], data["n_comp"])), objective=objective, bounds=bounds
+    )
+    _assert_within_bounds(res, bounds)
+    # the truth lies partly outside: some eigenvalues sit on the bounds
+    ev = np.concatenate([np.linalg.eigvalsh(res.K_trans), np.linalg.eigvalsh(res.K_rot)], axis=1)
+    on_bound = (
+        np.isclose(ev, 400) | np.isclose(ev, 1200) | np.isclose(ev, 100) | np.isclose(ev, 200)
+    )
+    assert on_bound.any()
+
+
+def test_per_component_bounds(data):
+    n = data["n_comp"]
+    bounds = StiffnessBounds(
+        trans_min=np.full(n, 50.0), trans_max=np.linspace(500, 3000, n), rot_min=5.0, rot_max=300.0
+    )
+    res = optimize_stiffness(*inputs(data, one_hot(data["seg_of"], n)), bounds=bounds)
+    _assert_within_bounds(res, bounds)
+    with pytest.raises(ValueError, match="trans_max: 2 values for 4 components"):
+        optimize_stiffness(
+            *inputs(data, one_hot(data["seg_of"], n)), bounds=StiffnessBounds(trans_max=[1, 2])
+        )
+
+
+def test_equal_bounds_fix_the_stiffness(small):
+    res = optimize_stiffness(*small, bounds=StiffnessBounds(500.0, 500.0, 50.0, 50.0))
+    assert np.allclose(res.K, np.diag([500.0] * 3 + [50.0] * 3), rtol=1e-9)
+
+
+def test_infeasible_bounds_name_the_component(small):
+    bounds = StiffnessBounds(trans_min=[50, 50, 800], trans_max=[3000, 3000, 600])
+    with pytest.raises(StiffnessError, match="component 2: infeasible translational") as exc:
+        optimize_stiffness(*small, bounds=bounds)
+    assert exc.value.component == 2
+    with pytest.raises(StiffnessError, match="component 0: infeasible rotational"):
+        optimize_stiffness(*small, bounds=StiffnessBounds(rot_min=400.0, rot_max=300.0))
+    with pytest.raises(ValueError, match="finite and > 0"):
+        StiffnessBounds(trans_min=0.0)
+    with pytest.raises(ValueError, match="finite and > 0"):
+        StiffnessBounds(rot_max=np.inf)
+
+
+def test_unexcited_block_stays_within_bounds(small):
+    """No rotational input at all: the data say nothing about the rotational stiffness; the
+    result is still a valid stiffness inside the bounds, and the excitation reports it."""
+    x, u, p, mu = small
+    u = [ui * np.r_[np.ones(3), np.zeros(3)] for ui in u]
+    res = optimize_stiffness(x, u, p, mu)
+    _assert_within_bounds(res, StiffnessBounds())
+    assert np.allclose(res.excitation[:, 1], 0.0)
+    assert np.all(res.excitation[:, 0] > 0)
+
+
+# --- failures are errors -------------------------------------------------------------------------
+def test_failed_solve_raises_naming_the_component_and_does_not_leak_settings(small):
+    with pytest.raises(StiffnessError, match="component 0: .*status") as exc:
+        optimize_stiffness(*small, solver_options={"max_iter": 1})
+    assert exc.value.component == 0 and exc.value.status != "optimal"
+    # the cached problem must not keep max_iter = 1 for the next call
+    res = optimize_stiffness(*small)
+    assert res.status == ["optimal"] * 3
+
+
+def test_component_without_data(small):
+    x, u, p, mu = small
+    p = [pi.copy() for pi in p]
+    for pi in p:
+        pi[:, 1] = 0.0
+    with pytest.raises(StiffnessError, match="component 1: total responsibility") as exc:
+        optimize_stiffness(x, u, p, mu)
+    assert exc.value.status == "no_data"
+
+
+def test_rejects_nan(small):
+    x, u, p, mu = small
+    for which, idx in (("x", (4, 1)), ("u", (5, 2)), ("p", (3, 0)), ("mu", (1, 0))):
+        args = {"x": list(x), "u": list(u), "p": list(p), "mu": list(mu)}
+        bad = args[which][1].copy()
+        bad[idx] = np.nan
+        args[which][1] = bad
+        with pytest.raises(ValueError, match=r"\[1\].*(NaN|non-finite)"):
+            optimize_stiffness(args["x"], args["u"], args["p"], args["mu"])
+
+
+def test_rejects_bad_input(small):
+    x, u, p, mu = small
+    with pytest.raises(ValueError, match=r"u_list\[0\]: expected shape"):
+        optimize_stiffness(x, [u[0][:-1], u[1]], p, mu)
+    with pytest.raises(ValueError, match=r"resp_list\[1\]: 2 components"):
+        optimize_stiffness(x, u, [p[0], p[1][:, :2]], mu)
+    with pytest.raises(ValueError, match=r"mu_list\[0\]: expected the 3 global means"):
+        optimize_stiffness(x, u, p, [mu[0][:2], mu[1]])
+    with pytest.raises(ValueError, match="mu_list: 1 entries for 2"):
+        optimize_stiffness(x, u, p, mu[:1])
+    with pytest.raises(ValueError, match=r"responsibilities must lie in \[0, 1\]"):
+        optimize_stiffness(x, u, [p[0] * 1.5, p[1]], mu)
+    with pytest.raises(ValueError, match=r"responsibilities must lie in \[0, 1\]"):
+        optimize_stiffness(x, u, [p[0], -p[1]], mu)
+    bad_mu = mu[1].copy()
+    bad_mu[0, 3:] *= 1.1
+    with pytest.raises(ValueError, match="unit quaternion"):
+        optimize_stiffness(x, u, p, [mu[0], bad_mu])
+    with pytest.raises(ValueError, match="objective must be one of"):
+        optimize_stiffness(x, u, p, mu, objective="l1")
+    with pytest.raises(ValueError, match="no demonstrations"):
+        optimize_stiffness([], [], [], [])
+
+
+# --- statistics and diagnostics -----------------------------------------------------------------
+def test_sufficient_statistics_reproduce_the_wls_objective(small):
+    res = optimize_stiffness(*small)
+    st = sufficient_statistics(*small)
+    for k in range(res.n_components):
+        S = res.S[k]
+        val = st["c"][k].sum() - 2 * np.sum(S * st["B"][k]) + np.trace(S @ st["C"][k] @ S)
+        assert val == pytest.approx(res.wls_value[k], rel=1e-8)
+    # the wls optimum beats any other feasible compliance, e.g. the truth-agnostic middle
+    mid = np.diag([2 / (1 / 50 + 1 / 3000)] * 3 + [2 / (1 / 5 + 1 / 300)] * 3)
+    Sm = np.linalg.inv(mid)
+    for k in range(res.n_components):
+        val = st["c"][k].sum() - 2 * np.sum(Sm * st["B"][k]) + np.trace(Sm @ st["C"][k] @ Sm)
+        assert res.wls_value[k] <= val + 1e-12
+
+
+def test_result_diagnostics(data):
+    n = data["n_comp"]
+    res = optimize_stiffness(*inputs(data, one_hot(data["seg_of"], n)))
+    assert res.K.shape == res.S.shape == (n, 6, 6)
+    assert np.allclose(res.weight, 3 * SEG)
+    assert res.excitation.shape == (n, 2, 3) and np.all(res.excitation > 0)
+    assert res.rms_residual.shape == (n, 2)
+    assert np.all(res.solve_time > 0) and np.all(res.solver_time > 0)
+    assert res.total_time >= res.solve_time.sum()
+    assert np.array_equal(res.K_trans, res.K[:, :3, :3])
+    assert np.array_equal(res.K_rot, res.K[:, 3:, 3:])
