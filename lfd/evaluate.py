@@ -1,0 +1,196 @@
+"""Seeded evaluation trials of skills x methods in the simulated workcell (paper Table II).
+
+A *method* is a callable ``method(task, seed) -> dict | None`` registered in :data:`METHODS`
+under a name: it drives ``task.world`` through the skill (for ``task.T`` seconds); the
+evaluator then holds the last command for ``task.settle`` seconds and calls ``task.check()``:
+success and failure come from the physics of the scene only. Registered here: ``oracle``
+(:mod:`lfd.sim.oracle`, true part poses) and ``pose-oracle`` (replay of the poses the oracle's
+own run of the *same trial* went through, at the default stiffness K = 400 N/m, 40 Nm/rad, as a
+pose-only recording of that run would give). The skill engineer registers ``ours``, ``pose``,
+``replay``, ``manual`` with :func:`register`.
+
+Seeds: trial ``i`` of a run with seed ``S`` uses ``trial_seed(S, i)``, the first 63 bits of
+``np.random.SeedSequence([S, i]).generate_state(2, uint64)[0]``: independent streams per trial,
+the same for every skill and method (so methods are compared on identical scenes) and
+independent of the number of trials or jobs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+__all__ = ["METHODS", "register", "run_trials", "run_trial", "trial_seed", "evaluate_main"]
+
+MethodFn = Callable[[object, int], "dict | None"]
+#: Registry of evaluation methods: name -> callable(task, seed) -> dict | None.
+METHODS: dict[str, MethodFn] = {}
+
+
+def register(name: str, fn: MethodFn | None = None):
+    """Register ``fn`` as method ``name`` (usable as a decorator)."""
+    def deco(f):
+        METHODS[name] = f
+        return f
+    return deco(fn) if fn is not None else deco
+
+
+def trial_seed(seed: int, i: int) -> int:
+    """Seed of trial ``i`` of a run with seed ``seed`` (see the module docstring)."""
+    s = np.random.SeedSequence([int(seed), int(i)]).generate_state(2, np.uint64)[0]
+    return int(s >> np.uint64(1))
+
+
+#: Recordings of the oracle's runs by (skill, seed), kept per process (bounded) so that
+#: ``pose-oracle`` replays the very run that ``oracle`` made of the same trial.
+_RECORDINGS: dict[tuple[str, int], object] = {}
+
+
+def _oracle_recording(skill: str, seed: int):
+    """The oracle's run of trial ``(skill, seed)``: cached, or run on a fresh scene."""
+    from lfd.sim import oracle
+    from lfd.sim.tasks import make
+
+    key = (skill, int(seed))
+    if key not in _RECORDINGS:
+        _remember(key, oracle.run_oracle(make(skill, seed)))
+    return _RECORDINGS[key]
+
+
+def _remember(key, rec) -> None:
+    if len(_RECORDINGS) >= 16:
+        _RECORDINGS.pop(next(iter(_RECORDINGS)))
+    _RECORDINGS[key] = rec
+
+
+@register("oracle")
+def _method_oracle(task, seed: int):
+    from lfd.sim import oracle
+
+    rec = oracle.run_oracle(task)
+    _remember((task.name, int(seed)), rec)
+    return {"samples": len(rec.t)}
+
+
+@register("pose-oracle")
+def _method_pose_oracle(task, seed: int):
+    from lfd.sim import oracle
+
+    rec = _oracle_recording(task.name, seed)
+    oracle.replay_poses(task, rec, oracle.DEFAULT_K)
+    return {"samples": len(rec.t)}
+
+
+def run_trial(skill: str, method: str, seed: int, disturbance=None) -> dict:
+    """One trial: build the scene from ``seed``, run ``method``, settle, check.
+
+    ``disturbance``: optional callable ``(task, rng) -> hook`` whose hook is installed as a
+    pre-step hook of the world (see :mod:`lfd.sim.disturbances`). Returns a record with
+    ``success``, ``reason``, metrics, the randomisation ``info`` and wall times.
+    """
+    from lfd.sim.tasks import make
+
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; registered: {', '.join(sorted(METHODS))}")
+    t0 = time.perf_counter()
+    task = make(skill, seed)
+    if disturbance is not None:
+        task.world.pre_hooks.append(disturbance(task, np.random.default_rng(seed + 1)))
+    t1 = time.perf_counter()
+    out = METHODS[method](task, seed) or {}
+    task.run()
+    ok, reason, metrics = task.check()
+    t2 = time.perf_counter()
+    return {"skill": skill, "method": method, "seed": seed, "success": bool(ok),
+            "reason": reason, "metrics": metrics, "info": dict(task.info), "method_out": out,
+            "build_s": t1 - t0, "run_s": t2 - t1}
+
+
+def _job(skill: str, methods: Sequence[str], seed: int) -> list[dict]:
+    return [run_trial(skill, m, seed) for m in methods]
+
+
+def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed: int = 0,
+               out_csv: str | None = None, n_jobs: int = 1, progress: bool = True):
+    """Run ``trials`` seeded trials of every skill x method; one CSV row per (skill, method).
+
+    Columns: ``skill, method, trials, successes, rate, failures`` ("reason:count;..."),
+    ``seed``, ``wall_s_per_trial``. Jobs (one per skill and trial, all methods on the same
+    scene) run in parallel with joblib when ``n_jobs > 1``. Returns ``(summary DataFrame,
+    list of per-trial records)``.
+    """
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    from lfd.sim.tasks import SKILLS
+
+    skills = list(SKILLS) if list(skills) in (["all"], []) else list(skills)
+    for s in skills:
+        if s not in SKILLS:
+            raise ValueError(f"unknown skill {s!r}; known: {', '.join(SKILLS)}")
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
+    jobs = [(s, list(methods), trial_seed(seed, i)) for s in skills for i in range(int(trials))]
+    bar = tqdm(total=len(jobs), desc="trials", disable=not progress)
+    records: list[dict] = []
+    if n_jobs == 1:
+        for j in jobs:
+            records += _job(*j)
+            bar.update()
+    else:
+        from joblib import Parallel, delayed
+
+        import lfd.evaluate as _self  # picklable by reference even when run as __main__
+
+        par = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
+        for recs in par(delayed(_self._job)(*j) for j in jobs):
+            records += recs
+            bar.update()
+    bar.close()
+    rows = []
+    for s in skills:
+        for m in methods:
+            rs = [r for r in records if r["skill"] == s and r["method"] == m]
+            fails = Counter(r["reason"] for r in rs if not r["success"])
+            rows.append({
+                "skill": s, "method": m, "trials": len(rs),
+                "successes": sum(r["success"] for r in rs),
+                "rate": sum(r["success"] for r in rs) / max(1, len(rs)),
+                "failures": ";".join(f"{k}:{v}" for k, v in sorted(fails.items())),
+                "seed": int(seed),
+                "wall_s_per_trial": round(float(np.mean([r["build_s"] + r["run_s"]
+                                                         for r in rs])), 3),
+            })
+    df = pd.DataFrame(rows)
+    if out_csv:
+        df.to_csv(out_csv, index=False)
+    return df, records
+
+
+def evaluate_main(argv: Sequence[str] | None = None) -> int:
+    """CLI: ``lfd evaluate --skills LIST|all --methods LIST --trials N --seed S --out FILE.csv
+    [--jobs J]``. Prints the summary table; returns the exit status."""
+    ap = argparse.ArgumentParser(prog="lfd evaluate", description=__doc__.splitlines()[0])
+    ap.add_argument("--skills", default="all", help="comma-separated skills, or 'all'")
+    ap.add_argument("--methods", default="oracle,pose-oracle", help="comma-separated methods")
+    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=None, help="CSV file of the summary")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    a = ap.parse_args(argv)
+    skills = [s for s in a.skills.split(",") if s]
+    methods = [m for m in a.methods.split(",") if m]
+    df, _ = run_trials(skills, methods, a.trials, a.seed, a.out, a.jobs, progress=not a.quiet)
+    with __import__("pandas").option_context("display.width", 200, "display.max_columns", 20):
+        print(df.to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(evaluate_main())

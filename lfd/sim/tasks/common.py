@@ -1,0 +1,629 @@
+"""Shared machinery of the task scenes: geometry builders, the per-trial randomisation, the
+:class:`Task` base class and :class:`TaskWorld` (a :class:`lfd.sim.world.World` that runs the
+task's monitors and disturbance hooks at every physics step).
+
+Conventions: poses are ``[x, y, z, qw, qx, qy, qz]`` (world frame); a *fixture frame* has its
+origin on the table top under the motor axis, z up. Parts held in the hand are child bodies of
+``panda_hand_tcp`` (downstream of the wrist F/T sensor, so the sensor feels their contacts);
+such a body has ``gravcomp = 1``: the robot's load model knows the part's weight, as a Franka
+configured with ``setLoad`` (the World's F/T calibration removes the weight of the whole hand
+subtree, part included). Parts to be picked are free bodies grasped by friction only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from lfd.manifolds import matrix_to_quat, quat_conj, quat_mul, quat_to_matrix
+from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
+from lfd.sim.tasks import params as P
+from lfd.sim.world import World, workcell_spec
+
+__all__ = [
+    "BOX",
+    "CAPSULE",
+    "CYLINDER",
+    "TaskWorld",
+    "Task",
+    "TrialRandom",
+    "pose_mul",
+    "pose_inv",
+    "pose_from",
+    "quat_yaw",
+    "yaw_of",
+    "add_box",
+    "add_ring",
+    "add_chamfer_ring",
+    "add_slider",
+    "R_DOWN",
+]
+
+BOX = mujoco.mjtGeom.mjGEOM_BOX
+CAPSULE = mujoco.mjtGeom.mjGEOM_CAPSULE
+CYLINDER = mujoco.mjtGeom.mjGEOM_CYLINDER
+SPHERE = mujoco.mjtGeom.mjGEOM_SPHERE
+
+#: TCP orientation "pointing down" (hand z along world -z, hand x along world x).
+R_DOWN = np.diag([1.0, -1.0, -1.0])
+
+# colours
+STEEL = (0.62, 0.64, 0.68, 1.0)
+ALU = (0.75, 0.76, 0.78, 1.0)
+DARK = (0.22, 0.23, 0.25, 1.0)
+GEAR_RGBA = (0.85, 0.55, 0.15, 1.0)
+PCB_RGBA = (0.05, 0.45, 0.2, 1.0)
+BRASS = (0.8, 0.65, 0.25, 1.0)
+RED = (0.8, 0.15, 0.1, 1.0)
+BLUE = (0.2, 0.35, 0.75, 1.0)
+
+
+# ------------------------------------------------------------------------------------------
+# Pose helpers (w, x, y, z quaternions)
+# ------------------------------------------------------------------------------------------
+def quat_yaw(yaw: float) -> np.ndarray:
+    """Quaternion of a rotation by ``yaw`` about world z."""
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+def pose_from(pos: Sequence[float], R: np.ndarray | None = None, quat=None) -> np.ndarray:
+    """7-pose from a position and a rotation matrix or quaternion (default identity)."""
+    if quat is None:
+        quat = np.array([1.0, 0, 0, 0]) if R is None else matrix_to_quat(np.asarray(R))
+    q = np.asarray(quat, dtype=float)
+    return np.concatenate([np.asarray(pos, dtype=float), q / np.linalg.norm(q)])
+
+
+def pose_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Composition ``a * b`` of two poses (b expressed in a's frame)."""
+    Ra = quat_to_matrix(a[3:])
+    return np.concatenate([a[:3] + Ra @ b[:3], quat_mul(a[3:], b[3:])])
+
+
+def pose_inv(a: np.ndarray) -> np.ndarray:
+    """Inverse of a pose."""
+    Ra = quat_to_matrix(a[3:])
+    return np.concatenate([-Ra.T @ a[:3], quat_conj(a[3:])])
+
+
+def yaw_of(quat: np.ndarray) -> float:
+    """Rotation angle about world z of the x axis of ``quat`` (for near-vertical frames)."""
+    R = quat_to_matrix(np.asarray(quat, dtype=float))
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def tcp_down(pos: Sequence[float], yaw: float = 0.0) -> np.ndarray:
+    """TCP pose at ``pos`` pointing down, rotated by ``yaw`` about world z."""
+    Rz = quat_to_matrix(quat_yaw(yaw))
+    return pose_from(pos, Rz @ R_DOWN)
+
+
+# ------------------------------------------------------------------------------------------
+# Geometry builders (MjSpec)
+# ------------------------------------------------------------------------------------------
+def add_box(body, name: str, half: Sequence[float], pos: Sequence[float], *, quat=None,
+            rgba=ALU, friction: float = P.FRICTION_FIXTURE, geomtype=BOX, mass=None,
+            collide: bool = True, condim: int = 3):
+    """Add a (stiff-contact) geom to ``body``; ``collide=False`` makes it visual only."""
+    g = body.add_geom()
+    g.name = name
+    g.type = geomtype
+    g.size = list(half) + [0.0] * (3 - len(half))
+    g.pos = list(pos)
+    if quat is not None:
+        g.quat = list(quat)
+    g.rgba = list(rgba)
+    if collide:
+        g.friction = [friction, P.TORSIONAL_FRICTION, 1e-4]
+        g.solref = list(P.PART_SOLREF)
+        g.solimp = list(P.PART_SOLIMP)
+        g.solmix = P.PART_SOLMIX
+        g.condim = condim
+    else:
+        g.contype = 0
+        g.conaffinity = 0
+        g.group = 1
+        g.mass = 0.0
+        g.density = 0.0
+    if mass is not None:
+        g.mass = float(mass)
+    return g
+
+
+def add_ring(body, name: str, r_in: float, r_out: float, z0: float, z1: float, n: int, *,
+             phase: float = 0.0, skip: Sequence[int] = (), center=(0.0, 0.0), **kw) -> list:
+    """An n-gon ring of boxes around the z axis (a round hole of inscribed radius ``r_in``).
+
+    Box ``i`` sits at angle ``phase + 2 pi i / n``, spans radii ``[r_in, r_out]`` and heights
+    ``[z0, z1]``; its tangential half width makes neighbouring boxes meet at ``r_out``.
+    """
+    geoms = []
+    half_t = r_out * math.tan(math.pi / n) * 1.02
+    for i in range(n):
+        if i in skip:
+            continue
+        a = phase + 2 * math.pi * i / n
+        rc = 0.5 * (r_in + r_out)
+        pos = (center[0] + rc * math.cos(a), center[1] + rc * math.sin(a), 0.5 * (z0 + z1))
+        geoms.append(add_box(body, f"{name}{i}", (0.5 * (r_out - r_in), half_t, 0.5 * (z1 - z0)),
+                             pos, quat=quat_yaw(a), **kw))
+    return geoms
+
+
+def add_chamfer_ring(body, name: str, r_in: float, width: float, z_top: float, n: int, *,
+                     center=(0.0, 0.0), thickness: float = 0.004, **kw) -> list:
+    """45 deg chamfer of a hole: n boxes whose inner faces form a funnel from radius ``r_in`` at
+    ``z_top - width`` to ``r_in + width`` at ``z_top``; nothing sticks out above ``z_top``."""
+    geoms = []
+    L = width * math.sqrt(2.0)
+    half_t = (r_in + width + thickness) * math.tan(math.pi / n) * 1.05
+    nrm = np.array([1.0, -1.0]) / math.sqrt(2.0)  # (radial, z): into the material
+    for i in range(n):
+        a = 2 * math.pi * i / n
+        mid = np.array([r_in + 0.5 * width, z_top - 0.5 * width])
+        c = mid + 0.5 * thickness * nrm
+        # box axes: local x along the face normal (tilted 45 deg), y tangential, z along face
+        q = quat_mul(quat_yaw(a), np.array([math.cos(-math.pi / 8), 0.0,
+                                            math.sin(-math.pi / 8), 0.0]))
+        pos = (center[0] + c[0] * math.cos(a), center[1] + c[0] * math.sin(a), c[1])
+        geoms.append(add_box(body, f"{name}{i}", (0.5 * thickness, half_t, 0.5 * L), pos,
+                             quat=q, **kw))
+    return geoms
+
+
+def add_slider(parent, name: str, pos: Sequence[float], *, travel: float, frictionloss: float,
+               mass: float, axis=(0.0, 0.0, -1.0)):
+    """A light sliding body (press-fit / click / latch) with a Coulomb breakaway.
+
+    The slide joint along ``axis`` (default down) has range ``[0, travel]``, ``frictionloss``
+    [N] (the breakaway force), stiff limits (:data:`params.LIMIT_SOLREF`), armature and damping
+    for stability. Returns (body, joint); add geoms to the body. Its contacts with the parent
+    (the fixture it slides in) are excluded by :class:`Task` after ``build`` (MuJoCo's parent
+    filter does not apply to bodies welded to the world).
+    """
+    b = parent.add_body()
+    b.name = name
+    b.pos = list(pos)
+    j = b.add_joint()
+    j.name = f"{name}_slide"
+    j.type = mujoco.mjtJoint.mjJNT_SLIDE
+    j.axis = list(axis)
+    j.range = [0.0, travel]
+    j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    j.frictionloss = float(frictionloss)
+    j.armature = P.LATCH_ARMATURE
+    j.damping = [P.LATCH_DAMPING, 0.0, 0.0]
+    j.solref_limit = list(P.LIMIT_SOLREF)
+    j.solimp_limit = list(P.LIMIT_SOLIMP)
+    j.solref_friction = list(P.LIMIT_SOLREF)
+    b.mass = float(mass)
+    b.explicitinertial = True
+    b.inertia = [mass * 1e-4] * 3
+    _SLIDERS.append((parent.name, name))
+    return b, j
+
+
+#: (fixture, slider) body names created by :func:`add_slider` during the current ``build``.
+_SLIDERS: list[tuple[str, str]] = []
+
+
+# ------------------------------------------------------------------------------------------
+# Randomisation
+# ------------------------------------------------------------------------------------------
+class TrialRandom:
+    """The per-trial random draws (``np.random.default_rng(seed)``), each recorded in ``info``."""
+
+    def __init__(self, seed: int):
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.info: dict[str, float] = {"seed": self.seed}
+
+    def uniform(self, name: str, lo: float, hi: float) -> float:
+        v = float(self.rng.uniform(lo, hi))
+        self.info[name] = v
+        return v
+
+    def sym(self, name: str, half: float) -> float:
+        return self.uniform(name, -half, half)
+
+    def pose_jitter(self, prefix: str, xy: float, yaw: float) -> tuple[float, float, float]:
+        return (self.sym(f"{prefix}_dx", xy), self.sym(f"{prefix}_dy", xy),
+                self.sym(f"{prefix}_dyaw", yaw))
+
+
+# ------------------------------------------------------------------------------------------
+# World with per-step hooks
+# ------------------------------------------------------------------------------------------
+class TaskWorld(World):
+    """A :class:`World` that calls hooks around every physics step.
+
+    ``pre_hooks``: ``fn(world)`` before each step (e.g. disturbances through
+    :meth:`apply_tcp_wrench`); ``post_hooks``: ``fn(world)`` after each step (the task's
+    monitors: peak press force, lift height, NaN/instability guard).
+    """
+
+    def __init__(self, *args, **kwargs):
+        self.pre_hooks: list[Callable[[World], None]] = []
+        self.post_hooks: list[Callable[[World], None]] = []
+        super().__init__(*args, **kwargs)
+
+    def step(self, n: int = 1) -> None:
+        if not self.pre_hooks and not self.post_hooks:
+            super().step(n)
+            return
+        for _ in range(int(n)):
+            for h in self.pre_hooks:
+                h(self)
+            super().step(1)
+            for h in self.post_hooks:
+                h(self)
+
+
+# ------------------------------------------------------------------------------------------
+# The task base class
+# ------------------------------------------------------------------------------------------
+@dataclass
+class PartState:
+    """Bookkeeping of monitored quantities of a trial (updated by the post-step monitors)."""
+
+    values: dict = field(default_factory=dict)
+
+
+class Task:
+    """A skill's scene, randomised from ``seed``, with its physical success check.
+
+    Subclasses define :attr:`name`, build their fixtures and parts in :meth:`build`, give the
+    nominal initial TCP pose (:meth:`start_pose`), the gripper width at the start, the task frames
+    and :meth:`check`. Attributes after construction:
+
+    - ``world``: :class:`TaskWorld` (robot at the randomised initial configuration, holding);
+    - ``T``: nominal skill duration [s] (DESIGN Table), ``settle``: extra time before checking;
+    - ``info``: every random draw of the trial (and derived values), for the trial's record;
+    - ``build_time``: wall time of scene construction [s].
+    """
+
+    name: str = ""
+    #: Names of the frames (paper Table I) given by :meth:`frames`.
+    frame_names: tuple[str, ...] = ("robot", "object")
+    #: Width of the gripper at the start [m].
+    start_width: float = GRIPPER_MAX_WIDTH
+
+    def __init__(self, seed: int = 0, *, ft_noise: bool = True):
+        t0 = time.perf_counter()
+        self.seed = int(seed)
+        self.rand = TrialRandom(self.seed)
+        self.info = self.rand.info
+        self.T = float(P.DURATION[self.name])
+        self.settle = float(P.SETTLE)
+        self.mu = self.rand.uniform("friction", *P.FRICTION_RANGE)
+        spec = workcell_spec(robot=False)
+        spec.compiler.fusestatic = False
+        spec.option.noslip_iterations = P.NOSLIP_ITERATIONS
+        spec.option.iterations = P.SOLVER_ITERATIONS
+        self.spec = spec
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+            attach_panda(spec)
+        _SLIDERS.clear()
+        self.build(spec)
+        for parent, child in _SLIDERS:
+            ex = spec.add_exclude()
+            ex.bodyname1, ex.bodyname2 = parent, child
+        _SLIDERS.clear()
+        self._add_cameras(spec)
+        fstd = self.rand.uniform("ft_noise_force", *P.FT_NOISE_FORCE) if ft_noise else 0.0
+        tstd = self.rand.uniform("ft_noise_torque", *P.FT_NOISE_TORQUE) if ft_noise else 0.0
+        self.world = TaskWorld.from_spec(spec, ft_noise=(fstd, tstd), seed=self.rand.rng)
+        self.model = self.world.model
+        self.data = self.world.data
+        self._resolve()
+        # initial configuration: jittered TCP pose and null-space posture
+        dx, dy, dyaw = self.rand.pose_jitter("start", P.JITTER_START_XY, P.JITTER_START_YAW)
+        dz = self.rand.sym("start_dz", P.JITTER_START_XY)
+        nominal = self.start_pose()
+        start = pose_mul(pose_from(nominal[:3] + [dx, dy, dz], quat=quat_yaw(dyaw)),
+                         pose_from([0, 0, 0], quat=nominal[3:]))
+        posture = Q_HOME + self.rand.rng.uniform(-P.JITTER_POSTURE, P.JITTER_POSTURE, 7)
+        self.info["posture_jitter"] = [float(v) for v in posture - Q_HOME]
+        q0 = self._ik(start, posture)
+        self.world.set_nullspace(q_null=q0)
+        self.world.reset(q0=q0, gripper_width=self.start_width)
+        self.q0 = q0
+        self.monitor_state: dict = {}
+        self.world.post_hooks.append(self._guard)
+        self.init_monitors()
+        self.world.post_hooks.append(self.monitor)
+        self.start_tcp = self.world.observe().tcp_pose
+        self.build_time = time.perf_counter() - t0
+
+    # -- to be defined by the skills -------------------------------------------------------
+    def build(self, spec: mujoco.MjSpec) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def start_pose(self) -> np.ndarray:  # pragma: no cover - abstract
+        """Nominal TCP pose at the start of the skill (before the start jitter)."""
+        raise NotImplementedError
+
+    def part_poses(self) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
+        """Current true poses (7) of the parts and fixtures, by name."""
+        raise NotImplementedError
+
+    def frames(self) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
+        """Task frames (paper Table I) as poses: ``robot`` (the TCP at the start) and
+        ``object`` and/or ``global``."""
+        raise NotImplementedError
+
+    def check(self) -> tuple[bool, str, dict]:  # pragma: no cover - abstract
+        """``(success, reason, metrics)``: reason ``"success"`` or a named failure."""
+        raise NotImplementedError
+
+    def _resolve(self) -> None:
+        """Look up ids of the compiled model (after ``build``)."""
+
+    def init_monitors(self) -> None:
+        """Initialise per-step monitors (after the reset)."""
+
+    def monitor(self, world: World) -> None:
+        """Per-step monitor (post-step hook)."""
+
+    # -- shared helpers ---------------------------------------------------------------------
+    def _guard(self, world: World) -> None:
+        d = world.data
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            raise RuntimeError(f"{self.name}: simulation state is not finite at t={d.time:.4f}")
+
+    def _add_cameras(self, spec: mujoco.MjSpec) -> None:
+        """Close-up camera ``closeup`` at :meth:`closeup_target` (set by the skills)."""
+        from lfd.sim.world import _look_at_quat
+
+        target, eye = self.closeup()
+        cam = spec.worldbody.add_camera()
+        cam.name = "closeup"
+        cam.pos = list(eye)
+        cam.quat = _look_at_quat(eye, target)
+        cam.fovy = 40.0
+        wc = spec.worldbody.add_camera()
+        wc.name = "workcell"
+        wc.pos = [1.55, 0.9, 0.85]
+        wc.quat = _look_at_quat(wc.pos, [0.4, 0.05, 0.1])
+        wc.fovy = 45.0
+
+    def closeup(self) -> tuple[np.ndarray, np.ndarray]:
+        """(target, eye) of the close-up camera; default: the assembly area from the front."""
+        t = np.array([*self.fixture_pose[:2], P.CASING_TOP + 0.03])
+        return t, t + np.array([0.32, -0.22, 0.16])
+
+    def _ik(self, pose: np.ndarray, q_init: np.ndarray) -> np.ndarray:
+        """Joint configuration with the TCP at ``pose`` (damped least squares on the
+        controller's Pinocchio model, starting from ``q_init``)."""
+        kin = self.world.kinematics
+        q = np.array(q_init, dtype=float)
+        from lfd.manifolds import quat_log
+
+        for _ in range(500):
+            cur = kin.frame_pose(q)
+            e = np.concatenate([pose[:3] - cur[:3], quat_log(quat_mul(pose[3:],
+                                                                        quat_conj(cur[3:])))])
+            if np.linalg.norm(e[:3]) < 1e-7 and np.linalg.norm(e[3:]) < 1e-6:
+                break
+            ne = np.linalg.norm(e)
+            if ne > 0.05:
+                e *= 0.05 / ne
+            J = kin.jacobian(q)
+            JJt = J @ J.T + 1e-4 * np.eye(6)
+            dq = J.T @ np.linalg.solve(JJt, e)
+            q = np.clip(q + dq, kin.q_lower + 1e-3, kin.q_upper - 1e-3)
+        else:
+            raise RuntimeError(f"{self.name}: IK did not converge for the start pose {pose}")
+        return q
+
+    def run(self, duration: float | None = None) -> None:
+        """Hold the last command for ``duration`` (default :attr:`settle`) seconds."""
+        n = int(round((self.settle if duration is None else duration) / self.world.dt))
+        self.world.step(n)
+
+    # helpers to query bodies and joints of the compiled model
+    def body_pose(self, name: str) -> np.ndarray:
+        bid = self.model.body(name).id
+        return np.concatenate([self.data.xpos[bid], self.data.xquat[bid]])
+
+    def joint_q(self, name: str) -> float:
+        return float(self.data.qpos[self.model.jnt_qposadr[self.model.joint(name).id]])
+
+    def contact_force_between(self, geoms_a: np.ndarray, bodies_b: np.ndarray | None = None):
+        """Contact force on the geoms of mask ``geoms_a`` from the bodies of mask ``bodies_b``
+        (any body if None): ``(force (3, world, on geoms_a), points (k, 3), normal_sum)``."""
+        m, d = self.model, self.data
+        total = np.zeros(3)
+        if d.ncon == 0:
+            return total, np.zeros((0, 3)), 0.0
+        g = d.contact.geom
+        f6 = np.zeros(6)
+        pts = []
+        fn = 0.0
+        for i in range(d.ncon):
+            g1, g2 = g[i]
+            in1, in2 = geoms_a[g1], geoms_a[g2]
+            if not (in1 or in2):
+                continue
+            other = g2 if in1 else g1
+            if bodies_b is not None and not bodies_b[m.geom_bodyid[other]]:
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            frame = d.contact.frame[i].reshape(3, 3)
+            fw = frame.T @ f6[:3]  # force on geom2 from geom1, world
+            if in1:
+                fw = -fw
+            total += fw
+            if f6[0] > 0:
+                pts.append(d.contact.pos[i].copy())
+                fn += f6[0]
+        return total, np.array(pts).reshape(-1, 3), fn
+
+    def geom_mask(self, body_names: Sequence[str]) -> np.ndarray:
+        """Boolean mask over geoms belonging to the given bodies."""
+        ids = {self.model.body(b).id for b in body_names}
+        return np.isin(self.model.geom_bodyid, list(ids))
+
+    def body_mask(self, body_names: Sequence[str]) -> np.ndarray:
+        mask = np.zeros(self.model.nbody, dtype=bool)
+        for b in body_names:
+            mask[self.model.body(b).id] = True
+        return mask
+
+    def robot_body_mask(self) -> np.ndarray:
+        """Mask of the robot's bodies (the subtree of ``panda_link0``, incl. held parts)."""
+        m = self.model
+        root = m.body("panda_link0").id
+        mask = np.zeros(m.nbody, dtype=bool)
+        for b in range(m.nbody):
+            k = b
+            while k > 0:
+                if k == root:
+                    mask[b] = True
+                    break
+                k = m.body_parentid[k]
+        return mask
+
+    def hand_attach(self, spec: mujoco.MjSpec, name: str, pose_in_tcp: np.ndarray):
+        """A part body rigidly held in the hand (child of the TCP body, gravity compensated)."""
+        tcp = spec.body(TCP_BODY)
+        b = tcp.add_body()
+        b.name = name
+        b.pos = list(pose_in_tcp[:3])
+        b.quat = list(pose_in_tcp[3:])
+        b.gravcomp = 1.0
+        return b
+
+    def result_record(self, success: bool, reason: str, metrics: dict) -> dict:
+        return {"skill": self.name, "seed": self.seed, "success": bool(success),
+                "reason": reason, **{f"m_{k}": v for k, v in metrics.items()}}
+
+
+# ------------------------------------------------------------------------------------------
+# Builders of the motor's parts and fixtures (shared by the scenes)
+# ------------------------------------------------------------------------------------------
+def fixture_body(spec: mujoco.MjSpec, name: str, pose: np.ndarray):
+    """A static body (no joint, welded to the world) at ``pose``: parent of the fixture's geoms
+    and of its sliding elements (whose contacts with it MuJoCo then filters)."""
+    b = spec.worldbody.add_body()
+    b.name = name
+    b.pos = list(pose[:3])
+    b.quat = list(pose[3:])
+    return b
+
+
+def build_casing_block(fx, mu: float, *, column: float = 0.022, column_top: float | None = None,
+                       rgba=DARK) -> None:
+    """The motor casing (footprint ``MOTOR_BASE_SIZE``, top at ``CASING_TOP``) as four boxes
+    around a free central square column of half width ``column`` (filled by the caller up to
+    ``column_top``, default: nothing)."""
+    hx, hy = 0.5 * P.MOTOR_BASE_SIZE[0], 0.5 * P.MOTOR_BASE_SIZE[1]
+    zc = P.CASING_TOP
+    sx, sy = (0.5 * (hx - column), hy, 0.5 * zc), (column, 0.5 * (hy - column), 0.5 * zc)
+    add_box(fx, "casing_px", sx, (0.5 * (hx + column), 0, 0.5 * zc), rgba=rgba, friction=mu)
+    add_box(fx, "casing_nx", sx, (-0.5 * (hx + column), 0, 0.5 * zc), rgba=rgba, friction=mu)
+    add_box(fx, "casing_py", sy, (0, 0.5 * (hy + column), 0.5 * zc), rgba=rgba, friction=mu)
+    add_box(fx, "casing_ny", (column, 0.5 * (hy - column), 0.5 * zc),
+            (0, -0.5 * (hy + column), 0.5 * zc), rgba=rgba, friction=mu)
+    if column_top is not None:
+        add_box(fx, "casing_column", (column, column, 0.5 * column_top), (0, 0, 0.5 * column_top),
+                rgba=rgba, friction=mu)
+
+
+def build_hole(fx, mu: float, click_force: float):
+    """The shaft's hole in the casing (1 mm diametral clearance, 12-gon of boxes, 45 deg chamfer)
+    with the click plunger at its bottom. Returns the plunger's joint name."""
+    zc = P.CASING_TOP
+    bottom = zc - P.HOLE_DEPTH
+    plunger_h = 0.006
+    floor = bottom - plunger_h - P.SHAFT_CLICK_TRAVEL - 0.001
+    build_casing_block(fx, mu, column_top=floor)
+    add_ring(fx, "hole_wall", P.HOLE_RADIUS, 0.031, floor, zc - P.HOLE_CHAMFER, P.HOLE_SIDES,
+             rgba=STEEL, friction=mu)
+    add_chamfer_ring(fx, "hole_chamfer", P.HOLE_RADIUS, P.HOLE_CHAMFER, zc, P.HOLE_SIDES,
+                     rgba=STEEL, friction=mu)
+    add_ring(fx, "hole_collar", P.HOLE_RADIUS + P.HOLE_CHAMFER, 0.031, zc - P.HOLE_CHAMFER, zc,
+             P.HOLE_SIDES, rgba=STEEL, friction=mu)
+    b, _ = add_slider(fx, "plunger", (0, 0, bottom - 0.5 * plunger_h),
+                      travel=P.SHAFT_CLICK_TRAVEL, frictionloss=click_force, mass=P.PLUNGER_MASS)
+    add_box(b, "plunger_geom", (0.006, 0.006, 0.5 * plunger_h), (0, 0, 0), rgba=RED, friction=mu)
+    return "plunger_slide"
+
+
+def build_static_gear(fx, mu: float, z0: float) -> None:
+    """The mounted gear as a fixture (bore of radius ``GEAR_BORE_RADIUS`` from boxes; disc, hub
+    and teeth for the eye) with its bottom at ``z0`` (fixture frame)."""
+    zt = z0 + P.GEAR_HEIGHT
+    add_ring(fx, "gear_bore", P.GEAR_BORE_RADIUS, P.GEAR_HUB_RADIUS + 0.004, z0, zt, 12,
+             rgba=GEAR_RGBA, friction=mu)
+    _gear_looks(fx, z0, bore=True)
+
+
+def _gear_looks(body, z0: float, bore: bool) -> None:
+    """Visual-only gear disc, hub and 30 teeth (origin: axis at the disc bottom ``z0``)."""
+    dh = P.GEAR_DISC_HEIGHT
+    r_in = P.GEAR_HUB_RADIUS + 0.003 if bore else 0.0
+    if bore:
+        add_ring(body, "gear_disc_v", r_in, P.GEAR_RADIUS - 0.004, z0, z0 + dh, 24,
+                 rgba=GEAR_RGBA, collide=False)
+    n = 30
+    for i in range(n):
+        a = 2 * math.pi * i / n
+        r = P.GEAR_RADIUS - 0.0025
+        add_box(body, f"gear_tooth{i}", (0.0025, 0.0028, 0.5 * dh),
+                (r * math.cos(a), r * math.sin(a), z0 + 0.5 * dh), quat=quat_yaw(a),
+                rgba=GEAR_RGBA, collide=False)
+
+
+def build_gear_geoms(body, mu: float, mass: float = P.GEAR_MASS) -> None:
+    """Geoms of the movable gear (origin on the axis at the disc bottom, z up): disc, hub and
+    the metal key underneath at ``x = GEAR_KEY_X``."""
+    dh, hh = P.GEAR_DISC_HEIGHT, P.GEAR_HEIGHT - P.GEAR_DISC_HEIGHT
+    add_box(body, "gear_disc", (P.GEAR_RADIUS - 0.004, 0.5 * dh), (0, 0, 0.5 * dh),
+            geomtype=CYLINDER, rgba=GEAR_RGBA, friction=mu, mass=0.75 * mass)
+    add_box(body, "gear_hub", (P.GEAR_HUB_RADIUS, 0.5 * hh), (0, 0, dh + 0.5 * hh),
+            geomtype=CYLINDER, rgba=GEAR_RGBA, friction=mu, mass=0.15 * mass)
+    kx, ky, kz = P.GEAR_KEY_SIZE
+    add_box(body, "gear_key", (0.5 * kx, 0.5 * ky, 0.5 * kz), (P.GEAR_KEY_X, 0, -0.5 * kz),
+            rgba=STEEL, friction=mu, mass=0.1 * mass)
+    add_box(body, "gear_bore_v", (P.GEAR_BORE_RADIUS, 0.0005), (0, 0, P.GEAR_HEIGHT + 0.0003),
+            geomtype=CYLINDER, rgba=DARK, collide=False)
+    _gear_looks(body, 0.0, bore=False)
+
+
+def build_shaft_geoms(body, mu: float, mass: float = P.SHAFT_MASS) -> None:
+    """The drive shaft (origin at its bottom tip, z along the shaft): a capsule."""
+    r = P.SHAFT_RADIUS
+    add_box(body, "shaft_geom", (r, 0.5 * P.SHAFT_LENGTH - r), (0, 0, 0.5 * P.SHAFT_LENGTH),
+            geomtype=CAPSULE, rgba=STEEL, friction=mu, mass=mass)
+
+
+def build_peg_geoms(body, mu: float, mass: float = P.PEG_MASS) -> None:
+    """The peg (sleeve; origin on its axis at the bottom, z up): a 16-gon wall of boxes and
+    ``PEG_N_KEYS`` inward keys along the lower ``PEG_KEY_HEIGHT`` at angles ``k 90 deg``."""
+    n = P.PEG_N_WALL
+    m_wall = 0.8 * mass / n
+    add_ring(body, "peg_wall", P.PEG_WALL_INNER, P.PEG_OUTER_RADIUS, 0.0, P.PEG_LENGTH, n,
+             rgba=BLUE, friction=mu, mass=m_wall)
+    for k in range(P.PEG_N_KEYS):
+        a = 2 * math.pi * k / P.PEG_N_KEYS
+        r0, r1 = P.PEG_KEY_INNER, P.PEG_WALL_INNER + 0.0005
+        rc = 0.5 * (r0 + r1)
+        add_box(body, f"peg_key{k}",
+                (0.5 * (r1 - r0), P.PEG_KEY_HALF_WIDTH, 0.5 * P.PEG_KEY_HEIGHT),
+                (rc * math.cos(a), rc * math.sin(a), 0.5 * P.PEG_KEY_HEIGHT), quat=quat_yaw(a),
+                rgba=BLUE, friction=mu, mass=0.2 * mass / P.PEG_N_KEYS)
+
+
+def hand_pose_in_tcp(depth: float, yaw: float = 0.0, dx: float = 0.0, dy: float = 0.0):
+    """Pose in the TCP frame of a part held upright (part z up = TCP -z) whose origin is
+    ``depth`` below the TCP along the hand axis, rotated by ``yaw`` about its own axis."""
+    R = np.diag([1.0, -1.0, -1.0]) @ quat_to_matrix(quat_yaw(yaw))
+    return pose_from([dx, dy, depth], R)

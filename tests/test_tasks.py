@@ -1,0 +1,181 @@
+"""Task scenes, their physics and the oracle (fast: a few seconds of simulation per test)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lfd.sim import oracle
+from lfd.sim.disturbances import ContactForce, Push
+from lfd.sim.tasks import SKILLS, make
+from lfd.sim.tasks import params as P
+
+pytestmark = pytest.mark.sim
+
+
+def _min_contact_dist(task) -> list[float]:
+    out = [0.0]
+
+    def hook(world):
+        d = world.data
+        if d.ncon:
+            out[0] = min(out[0], float(d.contact.dist[: d.ncon].min()))
+
+    task.world.post_hooks.append(hook)
+    return out
+
+
+def test_skill_list():
+    assert SKILLS == ["grasp_gear", "mount_gear", "pick_shaft", "insert_shaft", "pick_peg",
+                      "slide_peg", "press_pcb"]
+    with pytest.raises(ValueError, match="unknown skill"):
+        make("fly", 0)
+
+
+@pytest.mark.parametrize("skill", SKILLS)
+def test_scene_builds_and_rests(skill):
+    task = make(skill, 3)
+    poses0 = task.part_poses()
+    pen = _min_contact_dist(task)
+    task.run(0.3)
+    d = task.data
+    assert np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+    for name, p in task.part_poses().items():
+        assert np.linalg.norm(p[:3] - poses0[name][:3]) < 1e-3, name  # nothing falls or drifts
+    assert pen[0] > -1e-3  # no interpenetration
+    ok, reason, metrics = task.check()
+    assert not ok and reason != "success"
+    assert set(task.frames()) >= set(task.frame_names)
+    assert task.T == P.DURATION[skill]
+    assert task.info["seed"] == 3 and "friction" in task.info
+
+
+def test_randomisation_is_seeded():
+    a, b, c = make("insert_shaft", 5), make("insert_shaft", 5), make("insert_shaft", 6)
+    assert a.info == b.info
+    assert a.info != c.info
+    np.testing.assert_array_equal(a.q0, b.q0)
+
+
+def _insert_to_plunger(task):
+    segs = oracle.plan(task)
+    oracle.execute(task, segs[:3])  # approach, through the gear, wiggle into the hole
+
+
+@pytest.mark.parametrize("force, clicked", [(15.0, False), (55.0, True)])
+def test_shaft_click_needs_a_large_force(force, clicked):
+    task = make("insert_shaft", 1)
+    _insert_to_plunger(task)
+    K = np.array([1500, 1500, 3000, 100, 100, 100.0])
+    tip = task.plunger_top_rest() - [0, 0, P.SHAFT_CLICK_TRAVEL + force / K[2]]
+    oracle.execute(task, [oracle.Segment(1.0, task.tcp_for_tip(tip), K),
+                          oracle.Segment(0.5, task.tcp_for_tip(tip), K)])
+    ok, reason, m = task.check()
+    assert ok == clicked, (reason, m)
+    if not clicked:
+        assert reason == "no_click" and m["plunger_travel_mm"] < 0.5
+
+
+def test_pcb_force_window():
+    weak = make("press_pcb", 2)
+    oracle.run_oracle(weak, force=8.0)
+    weak.run()
+    assert weak.check()[1] == "pins_not_seated"
+    hard = make("press_pcb", 2)
+    oracle.run_oracle(hard, force=120.0)
+    hard.run()
+    ok, reason, m = hard.check()
+    assert reason == "board_damaged" and m["peak_force"] > P.PCB_DAMAGE_FORCE
+
+
+def test_pcb_missed_site():
+    task = make("press_pcb", 4)
+    segs = oracle.plan(task)
+    off = np.array([0.0, 0.004, 0.0])  # every pose 4 mm off the press sites
+    for s in segs:
+        s.pose = s.pose.copy()
+        s.pose[:3] += off
+    oracle.execute(task, segs)
+    task.run()
+    ok, reason, m = task.check()
+    assert reason == "missed_pin", m
+
+
+def test_peg_teeth_must_be_aligned():
+    task = make("slide_peg", 0)
+    _, ang = task.peg_local()
+    assert abs(ang) > P.PEG_TEETH_TOL  # the trial starts misaligned
+    oracle.run_oracle(task, twist=False)
+    task.run()
+    assert task.check()[1] == "teeth_not_aligned"
+
+
+def test_gear_needs_a_push():
+    task = make("mount_gear", 0)
+    oracle.run_oracle(task, force=0.5)
+    task.run()
+    assert task.check()[1] == "not_seated"
+
+
+@pytest.mark.parametrize("skill", SKILLS)
+def test_oracle_succeeds(skill):
+    task = make(skill, 11)
+    pen = _min_contact_dist(task)
+    oracle.run_oracle(task)
+    task.run()
+    ok, reason, metrics = task.check()
+    assert ok, (reason, metrics)
+    assert pen[0] > -2e-3
+
+
+@pytest.mark.parametrize("skill, reason", [("insert_shaft", "no_click"),
+                                           ("press_pcb", "pins_not_seated")])
+def test_pose_oracle_fails_for_the_physical_reason(skill, reason):
+    from lfd.evaluate import run_trial
+
+    r = run_trial(skill, "pose-oracle", 11)
+    assert not r["success"] and r["reason"] == reason, r["metrics"]
+
+
+def test_disturbance_limits_and_profile():
+    p = Push(force=20.0, t0=0.5, duration=0.4, axis="x")
+    assert p.force_at(0.4) == 0.0 and abs(p.force_at(0.7) - 20.0) < 1e-9
+    with pytest.raises(ValueError):
+        Push(force=P.PUSH_MAX_FORCE + 1, t0=0, duration=0.1)
+    with pytest.raises(ValueError):
+        ContactForce(force=-(P.CONTACT_DISTURBANCE_MAX + 1))
+
+
+def test_push_moves_the_robot_and_is_sensed():
+    task = make("insert_shaft", 0)
+    x0 = task.world.observe().tcp_pose[0]
+    task.world.pre_hooks.append(Push(force=20.0, t0=0.0, duration=0.4, axis="x"))
+    task.run(0.2)
+    o = task.world.observe()
+    assert o.tcp_pose[0] - x0 > 0.005  # pushed along +x against K = 400 N/m
+    assert o.wrench[0] > 10.0  # the wrist sensor measures the push
+
+
+def test_evaluate_csv(tmp_path):
+    import pandas as pd
+
+    from lfd.evaluate import run_trials, trial_seed
+
+    assert trial_seed(0, 1) == trial_seed(0, 1) != trial_seed(0, 2)
+    out = tmp_path / "e.csv"
+    df, recs = run_trials(["pick_shaft"], ["oracle"], 1, seed=7, out_csv=str(out),
+                          progress=False)
+    back = pd.read_csv(out)
+    assert list(back.columns[:5]) == ["skill", "method", "trials", "successes", "rate"]
+    assert back.loc[0, "successes"] == 1 and back.loc[0, "seed"] == 7
+    assert recs[0]["info"]["seed"] == trial_seed(7, 0)
+
+
+def test_render_still():
+    render = pytest.importorskip("lfd.sim.render")
+    task = make("press_pcb", 0)
+    try:
+        img = render.still(task.world, "closeup", 160, 120)
+    except Exception as e:  # pragma: no cover - no EGL on this machine
+        pytest.skip(f"offscreen rendering unavailable: {e}")
+    assert img.shape == (120, 160, 3) and img.std() > 1.0
