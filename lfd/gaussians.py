@@ -16,9 +16,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
-from lfd.manifolds import Euclidean, Manifold
+from lfd.manifolds import R3S3, Euclidean, Manifold
 
 __all__ = [
     "Gaussian",
@@ -53,7 +54,8 @@ def check_covariance(cov: np.ndarray, tdim: int | None = None, name: str = "cova
             np.linalg.cholesky(c)
         except np.linalg.LinAlgError:
             ev = np.linalg.eigvalsh(0.5 * (c + c.T)).min()
-            where = f" (matrix {np.unravel_index(i, cov.shape[:-2])})" if cov.ndim > 2 else ""
+            idx = tuple(int(j) for j in np.unravel_index(i, cov.shape[:-2]))  # not np.int64(..)
+            where = f" (matrix {idx})" if cov.ndim > 2 else ""
             raise ValueError(
                 f"{name}{where}: not positive definite (smallest eigenvalue {ev:.3g})"
             ) from None
@@ -154,6 +156,9 @@ def product_of_gaussians(
         cov = np.linalg.inv(Lam)
         mu = np.einsum("...ij,...j->...i", cov, np.einsum("...pij,...pj->...i", lam, means))
         return mu, 0.5 * (cov + np.swapaxes(cov, -1, -2))
+    if manifold == R3S3 and means.ndim == 3:
+        mu, cov = _pog_r3s3(means, np.ascontiguousarray(lam), max_iter, tol)
+        return mu, 0.5 * (cov + np.swapaxes(cov, -1, -2))
     # start from the most certain factor (largest precision trace)
     tr = np.trace(lam, axis1=-2, axis2=-1)  # (..., P)
     best = np.argmax(tr, axis=-1)
@@ -172,6 +177,131 @@ def product_of_gaussians(
     Lam = (G @ lam @ np.swapaxes(G, -1, -2)).sum(-3)
     cov = np.linalg.inv(Lam)
     return x, 0.5 * (cov + np.swapaxes(cov, -1, -2))
+
+
+# ---------------------------------------------------------------------------------------------
+# Compiled product of Gaussians on R^3 x S^3 (same algorithm as the generic path, which the tests
+# compare it with); it sits in the re-planning loop of Alg. 1, where frames may change every step.
+# ---------------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _qmul(a, b):  # pragma: no cover - compiled
+    return np.array([
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ])  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _qlog(q):  # pragma: no cover - compiled
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = np.sqrt(x * x + y * y + z * z)
+    if s < 1e-6:
+        k = 2.0 / w * (1.0 - s * s / (3.0 * w * w))
+    else:
+        k = 2.0 * np.arctan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
+
+
+@numba.njit(cache=True)
+def _qexp(v):  # pragma: no cover - compiled
+    th = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    k = 0.5 - th * th / 48.0 if th < 1e-4 else np.sin(0.5 * th) / th
+    return np.array([np.cos(0.5 * th), k * v[0], k * v[1], k * v[2]])
+
+
+@numba.njit(cache=True)
+def _rotm(v):  # pragma: no cover - compiled
+    q = _qexp(v)
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R = np.empty((3, 3))
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - w * z)
+    R[0, 2] = 2 * (x * z + w * y)
+    R[1, 0] = 2 * (x * y + w * z)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - w * x)
+    R[2, 0] = 2 * (x * z - w * y)
+    R[2, 1] = 2 * (y * z + w * x)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@numba.njit(cache=True)
+def _transport_add(Lam, rhs, lp, R, e):  # pragma: no cover - compiled
+    """Lam += G lp G^T and rhs += G lp G^T e, with G = blkdiag(I, R) (no allocation)."""
+    lt = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            v = 0.0
+            if i < 3 and j < 3:
+                v = lp[i, j]
+            elif i < 3:
+                for b in range(3):
+                    v += lp[i, 3 + b] * R[j - 3, b]
+            elif j < 3:
+                for a in range(3):
+                    v += R[i - 3, a] * lp[3 + a, j]
+            else:
+                for a in range(3):
+                    ra = R[i - 3, a]
+                    for b in range(3):
+                        v += ra * lp[3 + a, 3 + b] * R[j - 3, b]
+            lt[i, j] = v
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            Lam[i, j] += lt[i, j]
+            acc += lt[i, j] * e[j]
+        rhs[i] += acc
+
+
+@numba.njit(cache=True)
+def _pog_r3s3(means, lam, max_iter, tol):  # pragma: no cover - compiled
+    K, P = means.shape[0], means.shape[1]
+    mu = np.empty((K, 7))
+    cov = np.empty((K, 6, 6))
+    Lam = np.zeros((6, 6))
+    rhs = np.zeros(6)
+    e = np.zeros(6)
+    for k in range(K):
+        best, bt = 0, -1.0
+        for p in range(P):
+            t = 0.0
+            for i in range(6):
+                t += lam[k, p, i, i]
+            if t > bt:
+                bt, best = t, p
+        x = means[k, best].copy()
+        for it in range(max_iter + 1):
+            Lam[:] = 0.0
+            rhs[:] = 0.0
+            xinv = np.array([x[3], -x[4], -x[5], -x[6]])
+            for p in range(P):
+                for i in range(3):
+                    e[i] = means[k, p, i] - x[i]
+                e[3:] = _qlog(_qmul(means[k, p, 3:], xinv))
+                R = _rotm(-0.5 * e[3:])  # parallel transport T_mu_p -> T_x
+                _transport_add(Lam, rhs, lam[k, p], R, e)
+            if it == max_iter:
+                break
+            delta = np.linalg.solve(Lam, rhs)
+            for i in range(3):
+                x[i] += delta[i]
+            x[3:] = _qmul(_qexp(delta[3:]), x[3:])
+            if np.abs(delta).max() < tol:
+                Lam[:] = 0.0
+                xinv = np.array([x[3], -x[4], -x[5], -x[6]])
+                for p in range(P):
+                    e[3:] = _qlog(_qmul(means[k, p, 3:], xinv))
+                    _transport_add(Lam, rhs, lam[k, p], _rotm(-0.5 * e[3:]), e)
+                break
+        mu[k] = x
+        cov[k] = np.linalg.inv(Lam)
+    return mu, cov
 
 
 @dataclass

@@ -62,17 +62,14 @@ def quat_mul(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Hamilton product ``q1 * q2`` (rotate by ``q2`` first, then by ``q1``)."""
     q1 = np.asarray(q1, dtype=float)
     q2 = np.asarray(q2, dtype=float)
-    w1, x1, y1, z1 = np.moveaxis(q1, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(q2, -1, 0)
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        axis=-1,
-    )
+    w1, x1, y1, z1 = q1[..., 0], q1[..., 1], q1[..., 2], q1[..., 3]
+    w2, x2, y2, z2 = q2[..., 0], q2[..., 1], q2[..., 2], q2[..., 3]
+    out = np.empty(np.broadcast_shapes(q1.shape, q2.shape))
+    out[..., 0] = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    out[..., 1] = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    out[..., 2] = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    out[..., 3] = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    return out
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -110,7 +107,8 @@ def quat_log(q: np.ndarray) -> np.ndarray:
     s = np.linalg.norm(v, axis=-1, keepdims=True)
     small = s < 1e-6
     safe_s = np.where(small, 1.0, s)
-    safe_w = np.where(small, np.maximum(w, 1e-300), w)
+    # (the series branch is only taken where w ~ 1; 1.0 elsewhere avoids 2/0 at 180 degrees)
+    safe_w = np.where(small, np.maximum(w, 1e-300), 1.0)
     # angle = 2 atan2(s, w); factor = angle / s, series 2/w (1 - s^2 / (3 w^2)) near s = 0
     k = np.where(
         small, 2.0 / safe_w * (1.0 - s**2 / (3.0 * safe_w**2)), 2.0 * np.arctan2(s, w) / safe_s
@@ -121,7 +119,7 @@ def quat_log(q: np.ndarray) -> np.ndarray:
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix ``(..., 3, 3)`` of unit quaternions ``(..., 4)``."""
     q = np.asarray(q, dtype=float)
-    w, x, y, z = np.moveaxis(q, -1, 0)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
@@ -347,7 +345,8 @@ class Euclidean(Manifold):
     def to_local(self, b, A, x):
         x = np.asarray(x, dtype=float)
         A = np.asarray(A, dtype=float)
-        return np.linalg.solve(A, (x - np.asarray(b, dtype=float)).T).T
+        # batched over any leading dimensions of x (a transpose is wrong beyond 2-D)
+        return np.linalg.solve(A, (x - np.asarray(b, dtype=float))[..., None])[..., 0]
 
     def frame_tangent(self, A):
         return np.asarray(A, dtype=float)
@@ -390,6 +389,9 @@ class Sphere3(Manifold):
         half = quat_exp(0.5 * u)
         v = np.asarray(v, dtype=float)
         return _rotate(half, v)
+
+    def transport_matrix(self, x, y):
+        return rotvec_to_matrix(0.5 * self.log(x, y))
 
     def identity(self):
         return np.array([1.0, 0.0, 0.0, 0.0])
@@ -453,6 +455,16 @@ class Product(Manifold):
         return np.concatenate(
             [m.transport(a, b, c) for m, a, b, c in zip(self.parts, xs, ys, vs)], axis=-1
         )
+
+    def transport_matrix(self, x, y):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        shape = np.broadcast_shapes(x.shape[:-1], y.shape[:-1])
+        M = np.zeros(shape + (self.tdim, self.tdim))
+        for i, (m, a, b) in enumerate(zip(self.parts, self._split(x), self._split(y))):
+            s0, s1 = self._ts[i], self._ts[i + 1]
+            M[..., s0:s1, s0:s1] = m.transport_matrix(a, b)
+        return M
 
     def identity(self):
         return np.concatenate([m.identity() for m in self.parts])
