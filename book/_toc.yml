@@ -4,3 +4,6 @@ parts:
   - caption: Foundations
     chapters:
       - file: tphsmm_primer
+  - caption: The paper, figure by figure
+    chapters:
+      - file: fig2_method

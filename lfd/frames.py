@@ -52,9 +52,11 @@ class Frame:
 
     @classmethod
     def identity(cls, manifold: Manifold = R3S3) -> Frame:
-        return cls.from_pose(R3S3.identity(), manifold) if manifold.dim in (3, 7) else cls(
-            np.zeros(manifold.dim), np.eye(manifold.dim)
-        )
+        """The world frame itself, in the form ``manifold`` expects."""
+        try:
+            return cls.from_pose(R3S3.identity(), manifold)
+        except ValueError:  # manifolds without a pose frame (R^n teaching examples)
+            return cls(np.zeros(manifold.dim), np.eye(manifold.dim))
 
 
 def to_local(manifold: Manifold, frame: Frame, x: np.ndarray) -> np.ndarray:

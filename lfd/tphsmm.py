@@ -1,0 +1,883 @@
+"""Task-parameterized hidden semi-Markov model, TP-HSMM (paper Sec. III-A, eq. 1).
+
+The model (paper eq. 1)::
+
+    Theta = { {a_hk}_h, (mu_k^D, sigma_k^D), gamma_k }_{k=1..K},
+    gamma_k = (pi_k, {(mu_k^(p), Sigma_k^(p))}_{p=1..P})
+
+has K components; component k has a mixing weight ``pi_k`` shared by all frames, one Gaussian per
+frame p (mean ``mu_k^(p)`` on the manifold, covariance ``Sigma_k^(p)`` in the tangent space at the
+mean, Zeestraten 2017), transition probabilities ``a_hk`` (h != k) and a Gaussian duration
+``N(d | mu_k^D, sigma_k^D)`` in steps.
+
+Learning (:meth:`TPHSMM.fit`)
+-----------------------------
+1. Every demonstration ``xi_t`` (world frame) is seen from each frame p (``b^(p), A^(p)``, constant
+   within a demonstration): ``xi_t^(p) = A^(p)^-1 (xi_t - b^(p))`` (paper Sec. III-A).
+2. EM in log space, from a time-based initialisation (every demonstration cut into K segments of
+   equal duration). The observation density of component k is the product over frames (eq. 1's
+   TP-GMM): ``log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))``. The E-step gives
+   the responsibilities ``p_{t,k}`` that paper eq. 6 needs, in one of two ways (``topology``):
+
+   * ``"mixture"`` (pbdlib's TP-GMM EM): ``log p_tk = log pi_k + log b_k(xi_t)``, normalised by
+     log-sum-exp over k; the components are unordered.
+   * ``"left-to-right"`` (default; the paper's "EM tailored to jointly train the HSMM and the
+     TP-GMM"): forward-backward over the chain 1 -> 2 -> .. -> K that every demonstration
+     traverses from its first to its last step, ``p_tk = P(s_t = k | xi_1..T)``; every visit
+     lasts at least ``min_stay * T_m / K`` steps, then one more step with probability ``a_kk``
+     (re-estimated). Why the default: the product over frames rewards a component that fits
+     *one* demonstration tightly in *every* frame (the frames of one demonstration are fixed), so
+     with few demonstrations the mixture EM drifts, iteration after iteration, to components
+     that each serve one demonstration (measured: at convergence on 4 synthetic pose
+     demonstrations nearly every component took > 95 % of its weight from one demonstration, and
+     a third of them were empty). Such a model does not generalise to new frames. The chain
+     makes every demonstration pass through every component, and the minimum stay keeps it
+     from passing through in a step or two.
+
+   M-step per frame: the weighted Karcher mean, ``mu <- Exp_mu(sum_t w_tk Log_mu(xi_t^(p)))``
+   (:attr:`TPHSMM.karcher_iter` steps per EM iteration, warm-started at the previous mean: EM's
+   own iterations complete the Karcher iteration), and the weighted scatter of
+   ``Log_mu(xi_t^(p))`` in the tangent space at the new mean, regularised (below). EM stops
+   when the relative change of the objective is below ``tol``.
+3. The HSMM part from the most likely state sequences ``s_t = argmax_k p_{t,k}`` of the
+   demonstrations (pbdlib's approach): transitions ``a_hk`` count the changes h -> k (h != k),
+   the initial distribution counts the first states, durations are the mean and standard
+   deviation of the lengths of the runs of each component.
+
+Conventions shared with :mod:`lfd.viterbi` (paper eq. 2): ``log_pi`` (K,) is the log initial
+state distribution (the ``pi_k`` of eq. 2; :attr:`TPHSMM.priors` are eq. 1's mixing weights),
+``log_trans`` (K, K) holds ``log a_hk`` with ``-inf`` on the diagonal (self-transitions are the
+durations' business), ``dur_mean``/``dur_std`` (K,) are in steps (samples of the demonstration).
+
+Design choices (documented once, here)
+--------------------------------------
+* ``reg`` is the one covariance regulariser, in tangent units squared (m^2 for positions, rad^2
+  for rotations on R^3 x S^3), a scalar or one value per tangent dimension. It is the scale of
+  an (improper inverse-Wishart) prior ``p(Sigma) ~ exp(-N/(2K) tr(diag(reg) Sigma^-1))`` on every
+  covariance, so the M-step is the MAP estimate::
+
+      Sigma_k^(p) = S_k^(p) + N / (K N_k) diag(reg),   N_k = sum_t p_tk
+
+  A component of average occupancy ``N_k = N/K`` gets exactly ``+ reg``; a rarely used one gets
+  more. (A plain ``S + reg`` is not the maximiser of any fixed objective, and we measured the
+  log-likelihood *decrease* under it.) EM therefore never decreases the penalised
+  log-likelihood ``log p(xi | Theta) - N/(2K) sum_{k,p} tr(diag(reg) Sigma_k^(p)^-1)``, which
+  is what :attr:`TPHSMM.log_likelihood_history` records. The default ``1e-6`` is a 1 mm / 1 mrad
+  standard deviation: below what the (tremor and sensor-noise laden) attractor demonstrations
+  resolve, and enough to keep a component that sits still in one frame invertible.
+* ``trans_prior`` is a pseudo-count (a symmetric Dirichlet prior) added to every h != k
+  transition and to every initial state. The default 0 keeps pbdlib's behaviour: a transition
+  (or a first state) that no demonstration shows is impossible (``-inf``). We keep it so because
+  forceful skills are sequences of stages that must not be skipped or reordered (pushing before
+  the shaft is aligned breaks parts); with 0 the Viterbi of eq. 2 can only follow demonstrated
+  orders. A component no demonstration leaves (the last one) then has a row of ``-inf``: a
+  terminal component. Set ``trans_prior > 0`` to make unseen orders unlikely but possible.
+* ``min_duration_std`` (steps) floors ``sigma_k^D``: a component seen in only one run, or always
+  for the same number of steps (two demonstrations are common in the paper), would otherwise get
+  a near-zero duration spread and make the Viterbi's timing rigid. Default 1 step (10 ms at the
+  paper's 100 Hz).
+* A component that is never the most likely state of any demonstration raises a
+  :class:`TPHSMMWarning`: with ``trans_prior = 0`` it is unreachable (``log_pi`` and its column of
+  ``log_trans`` are ``-inf``), and its duration is a placeholder (the mean and spread of all runs).
+  Use fewer components.
+
+Performance: all K components and P frames are handled at once with batched tangent-space
+arrays of shape (P, K, tdim, n) (samples last and contiguous); Log on R^n, S^3 and their
+products is a vectorised kernel (the quaternion products of all pairs as one matrix product).
+With the chain, component k is only evaluated on the steps it can occupy (a band of about half
+of every demonstration when ``min_stay = 0.5``). The chain's forward-backward is compiled with
+numba (``cache=True``: the first call in a fresh environment compiles, a few seconds; later
+processes load the cache). No Python loop runs over samples.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numba
+import numpy as np
+
+from lfd.frames import Frame
+from lfd.frames import global_gmm as _global_gmm
+from lfd.gaussians import LOG2PI
+from lfd.io import FormatError, load_archive, save_archive
+from lfd.manifolds import R3S3, Euclidean, Manifold, Product, Sphere3, quat_conj
+
+__all__ = ["TPHSMM", "TPHSMMWarning", "TPHSMM_KIND", "TPHSMM_VERSION", "DEFAULT_REG"]
+
+TPHSMM_KIND = "lfd.tphsmm"
+TPHSMM_VERSION = 1
+#: Default covariance regulariser (tangent units squared: 1 mm / 1 mrad standard deviation).
+DEFAULT_REG = 1e-6
+
+#: E-step structures: a left-to-right chain (HMM forward-backward) or an unordered mixture.
+TOPOLOGIES = ("left-to-right", "mixture")
+
+_STARVED = 1e-10  # a component with a total responsibility below this (in samples) is frozen
+_INIT_KARCHER_ITER = 50  # Karcher iterations of the time-based initialisation (to convergence)
+_INIT_KARCHER_TOL = 1e-12
+_ROT_TOL = 1e-6  # tolerance of the rotation check of frame matrices
+
+
+class TPHSMMWarning(UserWarning):
+    """Something in the fitted TP-HSMM deserves attention (unvisited component, no convergence)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Batched kernels: all frames p, components k, samples n at once
+# ---------------------------------------------------------------------------------------------
+def _quat_right_matrix(q: np.ndarray) -> np.ndarray:
+    """Matrices ``R(q)`` (..., 4, 4) with ``a * q = R(q) a`` for (w, x, y, z) quaternions."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([w, -x, -y, -z], axis=-1),
+            np.stack([x, w, z, -y], axis=-1),
+            np.stack([y, -z, w, x], axis=-1),
+            np.stack([z, y, -x, w], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def _batch_log(
+    manifold: Manifold, mu: np.ndarray, X: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """``Log_{mu[p, k]}(X[p, k, :, n])`` for all p, k, n -> (P, K, tdim, N).
+
+    ``mu`` (P, K, dim); ``X`` (P, K, dim, N), or (P, 1, dim, N) for the same samples for every
+    component. Equal to ``manifold.log`` (tested); samples are the last, contiguous axis so that
+    the arithmetic streams and the sums over samples are matrix products.
+    """
+    P, K = mu.shape[:2]
+    if out is None:
+        out = np.empty((P, K, manifold.tdim, X.shape[-1]))
+    if isinstance(manifold, Euclidean):
+        np.subtract(X, mu[:, :, :, None], out=out)
+    elif isinstance(manifold, Sphere3):
+        # Log_q(x) = rotvec(x * q^-1) = 2 atan2(|v|, |w|) / |v| * sign(w) v  with (w, v) = x * q^-1:
+        # the shorter of +-(x * q^-1); the products for all pairs as one matrix product
+        r = _quat_right_matrix(quat_conj(mu)) @ X  # (P, K, 4, N)
+        w, v = r[:, :, 0], r[:, :, 1:]
+        s = np.sqrt(np.einsum("pkin,pkin->pkn", v, v))
+        f = np.arctan2(s, np.abs(w))
+        f *= 2.0
+        f /= np.maximum(s, 1e-300)  # exact for small s too: atan2(s, w) = s / w to rounding
+        np.copysign(f, w, out=f)
+        np.multiply(v, f[:, :, None, :], out=out)
+    elif isinstance(manifold, Product):
+        p0 = t0 = 0
+        for part in manifold.parts:
+            p1, t1 = p0 + part.dim, t0 + part.tdim
+            _batch_log(part, mu[..., p0:p1], X[:, :, p0:p1], out=out[:, :, t0:t1])
+            p0, t0 = p1, t1
+    else:  # any other manifold: its own (broadcasting) Log
+        E = manifold.log(mu[:, :, None, :], np.swapaxes(X, -1, -2))  # (P, K, N, tdim)
+        out[...] = np.swapaxes(E, -1, -2)
+    return out
+
+
+def _log_gauss(E: np.ndarray, covs: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``log N(e | 0, Sigma)`` for tangent vectors E (P, K, d, N), covs (P, K, d, d) -> (P, K, N).
+
+    Also returns ``tr(diag(reg) Sigma^-1)`` (P, K), the regulariser's penalty term.
+    """
+    try:
+        L = np.linalg.cholesky(covs)
+    except np.linalg.LinAlgError:
+        bad = [
+            (p, k)
+            for p in range(covs.shape[0])
+            for k in range(covs.shape[1])
+            if np.linalg.eigvalsh(covs[p, k]).min() <= 0
+        ]
+        raise ValueError(
+            f"TP-HSMM: covariance of (frame, component) {bad[:5]} is not positive definite; "
+            "increase `reg`"
+        ) from None
+    Linv = np.linalg.inv(L)
+    Z = Linv @ E
+    np.square(Z, out=Z)
+    maha = Z.sum(axis=2)
+    logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)  # (P, K)
+    trace = ((Linv * Linv).sum(axis=-2) * reg).sum(axis=-1)  # diag(Sigma^-1) = col norms of L^-1
+    return -0.5 * ((E.shape[2] * LOG2PI) + logdet[:, :, None] + maha), trace
+
+
+def _logsumexp0(a: np.ndarray) -> np.ndarray:
+    """log-sum-exp over axis 0 of (K, N) (finite maxima assumed)."""
+    m = a.max(axis=0)
+    return m + np.log(np.exp(a - m).sum(axis=0))
+
+
+@numba.njit(cache=True)
+def _lae(a: float, b: float) -> float:  # pragma: no cover - numba
+    """log(exp(a) + exp(b)), exact for -inf arguments."""
+    # a difference beyond 40 changes the result by less than exp(-40): below its rounding.
+    # "not (d > -40)" is also true for d = -inf and for NaN (-inf - -inf): both are -inf cases.
+    if a >= b:
+        d = b - a
+        if not d > -40.0:
+            return a
+        return a + np.log1p(np.exp(d))
+    d = a - b
+    if not d > -40.0:
+        return b
+    return b + np.log1p(np.exp(d))
+
+
+@numba.njit(cache=True)
+def _chain_recursions(logb, log_stay, log_adv, D):  # pragma: no cover - numba
+    """The forward and backward recursions of :func:`_chain_forward_backward` (log space)."""
+    T, K = logb.shape
+    ninf = -np.inf
+    S = T - D + 1  # possible entry steps 0..T-D
+    # component k can be entered at s in [k D, T - (K - k) D] only (the others need D steps each)
+    s_lo = np.empty(K, dtype=np.int64)
+    s_hi = np.empty(K, dtype=np.int64)
+    for k in range(K):
+        s_lo[k] = k * D
+        s_hi[k] = T - (K - k) * D
+    W = np.zeros((S, K))  # block sums W[s, k] = sum_{j<D} logb[s + j, k]
+    for s in range(S):
+        for j in range(D):
+            for k in range(K):
+                W[s, k] += logb[s + j, k]
+    R = np.full((T, K), ninf)
+    enter = np.full((S, K), ninf)
+    enter[0, 0] = 0.0
+    for k in range(K):
+        # k is "ready" from its earliest block end to the last step from which the remaining
+        # K - 1 - k components still fit (later cells cannot reach the end: left at -inf)
+        for t in range(s_lo[k] + D - 1, s_hi[k] + D):
+            s = t - D + 1  # entry step of a block completed at t
+            if k > 0:
+                enter[s, k] = R[s - 1, k - 1] + log_adv[k - 1]
+            v = enter[s, k] + W[s, k]
+            if t > s_lo[k] + D - 1:
+                v = _lae(v, R[t - 1, k] + log_stay[k] + logb[t, k])
+            R[t, k] = v
+    G = np.full((T, K), ninf)
+    H = np.full((S, K), ninf)  # H[s, k] = log p(xi_s..T-1 | enter k at s)
+    G[T - 1, K - 1] = 0.0
+    for k in range(K - 1, -1, -1):
+        for t in range(s_hi[k] + D - 1, s_lo[k] + D - 2, -1):
+            if t < T - 1:
+                v = log_stay[k] + logb[t + 1, k] + G[t + 1, k]
+                if k < K - 1 and t + 1 <= s_hi[k + 1]:
+                    v = _lae(v, log_adv[k] + H[t + 1, k + 1])
+                G[t, k] = v
+            H[t - D + 1, k] = W[t - D + 1, k] + G[t, k]
+    return R, G, enter + H
+
+
+@numba.njit(cache=True)
+def _chain_posteriors(logb, log_stay, R, G, log_entry, D):  # pragma: no cover - numba
+    """Posteriors and expected extra steps from the recursions (inside the reachable windows)."""
+    T, K = logb.shape
+    logz = R[T - 1, K - 1]
+    gamma = np.zeros((T, K))
+    stays = np.zeros(K)
+    for k in range(K):
+        t0, t1 = k * D, T - (K - 1 - k) * D  # steps at which k can be occupied
+        for t in range(t0 + D - 1, t1):  # "first D steps done": exp(R + G - log Z)
+            gamma[t, k] = np.exp(R[t, k] + G[t, k] - logz)
+            if t < t1 - 1:
+                stays[k] += np.exp(R[t, k] + log_stay[k] + logb[t + 1, k] + G[t + 1, k] - logz)
+        if D > 1:  # the first D - 1 steps of a visit entered at s: add V_s(k) for t = s..s+D-2
+            acc = 0.0
+            for t in range(t0, t1 - 1):
+                if t <= t1 - D:
+                    acc += np.exp(log_entry[t, k] - logz)
+                if t - D + 1 >= t0:
+                    acc -= np.exp(log_entry[t - D + 1, k] - logz)
+                gamma[t, k] += max(acc, 0.0)
+    return gamma, logz, stays
+
+
+def _chain_forward_backward(
+    logb: np.ndarray, log_stay: np.ndarray, log_adv: np.ndarray, d_min: int
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Forward-backward of the left-to-right chain 0 -> 1 -> .. -> K-1, in log space.
+
+    ``logb`` (T, K): log emissions ``log b_k(xi_t)`` of one demonstration. Every visit of
+    component k lasts at least ``d_min`` steps, then continues one more step with probability
+    ``a_kk = exp(log_stay[k])`` or moves on to k + 1 with ``exp(log_adv[k])``. The chain starts
+    in component 0 at the first step and ends in K-1 at the last (needs ``T >= K d_min``).
+
+    Forward ``R_t(k)``: joint log-probability of ``xi_0..t`` and "in k at t, its first d_min
+    steps done"; backward ``G_t(k)``: of ``xi_t+1..T-1`` given that. With the entry
+    posteriors ``V_s(k) = P(enter k at s | xi)``, the posterior of being in k at t is
+    ``exp(R_t + G_t - log Z) + sum_{s=t-d_min+2..t} V_s(k)``. Cost O(T K d_min) additions and
+    O(T K) log-add-exps. Returns the posteriors (T, K), ``log Z = log p(xi_0..T-1)`` and the
+    expected numbers of extra steps (beyond ``d_min``) of each component: the M-step of
+    ``a_kk`` divides them by themselves plus the one advance per demonstration.
+    """
+    R, G, log_entry = _chain_recursions(logb, log_stay, log_adv, int(d_min))
+    gamma, logz, stays = _chain_posteriors(logb, log_stay, R, G, log_entry, int(d_min))
+    return gamma, float(logz), stays
+
+
+# ---------------------------------------------------------------------------------------------
+# Input checks
+# ---------------------------------------------------------------------------------------------
+def _frame_spec(manifold: Manifold) -> tuple[int | None, int | None, bool]:
+    """(length of b or None if unused, size of A or None if unknown, A must be a rotation)."""
+    if isinstance(manifold, Euclidean):
+        return manifold.dim, manifold.dim, False
+    if isinstance(manifold, Sphere3):
+        return None, 3, True
+    if isinstance(manifold, Product):
+        specs = [_frame_spec(m) for m in manifold.parts]
+        sizes = {s[1] for s in specs}
+        bs = {s[0] for s in specs if s[0] is not None}
+        if len(sizes) != 1 or len(bs) > 1:
+            raise ValueError(f"frames are not defined on {manifold} (factors need different A)")
+        return (bs.pop() if bs else None), sizes.pop(), any(s[2] for s in specs)
+    return None, None, False
+
+
+def _check_frames(manifold: Manifold, frames: Any, where: str, n_frames: int | None) -> list:
+    if isinstance(frames, Frame) or not isinstance(frames, Sequence):
+        raise ValueError(f"{where}: expected a list of Frame (one per task frame), got {frames!r}")
+    frames = list(frames)
+    if n_frames is not None and len(frames) != n_frames:
+        raise ValueError(f"{where}: {len(frames)} frames given, expected {n_frames}")
+    if not frames:
+        raise ValueError(f"{where}: no frames given (a TP-HSMM needs at least one frame)")
+    nb, na, rot = _frame_spec(manifold)
+    for p, fr in enumerate(frames):
+        if not isinstance(fr, Frame):
+            raise ValueError(f"{where}, frame {p}: expected an lfd.frames.Frame, got {type(fr)}")
+        if na is not None and fr.A.shape != (na, na):
+            raise ValueError(
+                f"{where}, frame {p}: A has shape {fr.A.shape}, expected ({na}, {na}) on {manifold}"
+            )
+        if nb is not None and fr.b.shape != (nb,):
+            raise ValueError(
+                f"{where}, frame {p}: b has shape {fr.b.shape}, expected ({nb},) on {manifold}"
+            )
+        if rot:
+            err = np.abs(fr.A.T @ fr.A - np.eye(na)).max()
+            if err > _ROT_TOL or np.linalg.det(fr.A) < 0:
+                raise ValueError(
+                    f"{where}, frame {p}: A is not a rotation matrix (|A^T A - I| = {err:.2g}, "
+                    f"det = {np.linalg.det(fr.A):.6g}); on {manifold} frames are rigid"
+                )
+    return frames
+
+
+def _as_float_vector(value: Any, n: int, name: str, manifold: Manifold) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    if v.ndim == 0:
+        v = np.full(n, float(v))
+    if v.shape != (n,):
+        raise ValueError(
+            f"{name}: expected a scalar or {n} values (one per tangent dimension of {manifold}), "
+            f"got shape {v.shape}"
+        )
+    return v
+
+
+def _manifold_from_name(name: str) -> Manifold:
+    """Rebuild a manifold from its ``name`` (``R^n``, ``S^3`` and products of them)."""
+    parts = []
+    for token in name.split(" x "):
+        token = token.strip()
+        if token == "S^3":
+            parts.append(Sphere3())
+        elif token.startswith("R^") and token[2:].isdigit():
+            parts.append(Euclidean(int(token[2:])))
+        else:
+            raise FormatError(f"unknown manifold {name!r} in a TP-HSMM archive")
+    if name == R3S3.name:
+        return R3S3
+    return parts[0] if len(parts) == 1 else Product(parts)
+
+
+# ---------------------------------------------------------------------------------------------
+class TPHSMM:
+    """Task-parameterized HSMM (paper eq. 1) on a manifold, learned by EM in log space.
+
+    Parameters
+    ----------
+    n_components : K, the number of components (paper Table I: 7 to 24).
+    manifold : points of the demonstrations; :data:`lfd.manifolds.R3S3` (poses
+        ``[x, y, z, qw, qx, qy, qz]``) by default, ``Euclidean(n)`` for teaching and ablations.
+    reg : the covariance regulariser, tangent units squared (m^2, rad^2), scalar or (tdim,):
+        a component of average occupancy gets ``Sigma = S + reg`` (MAP; module docstring).
+    max_iter, tol : EM stops after ``max_iter`` iterations or when the relative change of the
+        (penalised) log-likelihood drops below ``tol``.
+    min_duration_std : floor of the duration standard deviations ``sigma_k^D`` (steps).
+    trans_prior : pseudo-count added to every h != k transition and every initial state
+        (0: undemonstrated transitions are impossible, as in pbdlib).
+    karcher_iter : Karcher (Log/Exp) steps for the means per EM iteration, warm-started at the
+        previous mean (exact in one step on R^n; EM's iterations complete it on manifolds).
+    topology : ``"left-to-right"`` (E-step by forward-backward on the chain of components) or
+        ``"mixture"`` (pbdlib's TP-GMM E-step); see the module docstring.
+    min_stay : left-to-right only: every demonstration m spends at least
+        ``max(1, floor(min_stay * T_m / K))`` steps in every component (0 < min_stay <= 1 of
+        the time-based segment length; 0 allows single-step visits).
+
+    Fitted attributes (paper symbols)
+    ---------------------------------
+    priors : (K,) mixing weights ``pi_k`` of eq. 1 (shared by all frames), ``N_k / N``.
+    local_means : (P, K, dim) ``mu_k^(p)``; local_covs : (P, K, d, d) ``Sigma_k^(p)``.
+    log_pi : (K,) log initial distribution of the HSMM (eq. 2).
+    log_trans : (K, K) ``log a_hk``, ``-inf`` on the diagonal and for impossible transitions.
+    dur_mean, dur_std : (K,) ``mu_k^D``, ``sigma_k^D`` in steps.
+    responsibilities : list of (T_m, K) arrays ``p_{t,k}`` (eq. 6), rows sum to 1.
+    log_likelihood_history : the penalised log-likelihood EM increases, one entry per E-step
+        (the first: the time-based initialisation; the last: the returned model).
+    n_iter, converged : EM iterations run, and whether ``tol`` was reached.
+    visited : (K,) bool, whether component k is the most likely state somewhere.
+    """
+
+    def __init__(
+        self,
+        n_components: int,
+        manifold: Manifold = R3S3,
+        *,
+        reg: float | Sequence[float] | np.ndarray = DEFAULT_REG,
+        max_iter: int = 100,
+        tol: float = 1e-5,
+        min_duration_std: float = 1.0,
+        trans_prior: float = 0.0,
+        karcher_iter: int = 1,
+        topology: str = "left-to-right",
+        min_stay: float = 0.5,
+    ):
+        if isinstance(n_components, bool) or int(n_components) != n_components or n_components < 1:
+            raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
+        if not isinstance(manifold, Manifold):
+            raise ValueError(f"manifold must be an lfd.manifolds.Manifold, got {manifold!r}")
+        self.n_components = int(n_components)
+        self.manifold = manifold
+        self.reg = _as_float_vector(reg, manifold.tdim, "reg", manifold)
+        if not (np.isfinite(self.reg).all() and (self.reg > 0).all()):
+            raise ValueError(
+                f"reg must be positive and finite (it keeps covariances invertible), got {self.reg}"
+            )
+        if int(max_iter) != max_iter or max_iter < 1:
+            raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+        if not (np.isfinite(tol) and tol >= 0):
+            raise ValueError(f"tol must be >= 0, got {tol!r}")
+        if not (np.isfinite(min_duration_std) and min_duration_std > 0):
+            raise ValueError(f"min_duration_std must be > 0 (steps), got {min_duration_std!r}")
+        if not (np.isfinite(trans_prior) and trans_prior >= 0):
+            raise ValueError(f"trans_prior must be >= 0, got {trans_prior!r}")
+        if int(karcher_iter) != karcher_iter or karcher_iter < 1:
+            raise ValueError(f"karcher_iter must be a positive integer, got {karcher_iter!r}")
+        self.max_iter = int(max_iter)
+        self.tol = float(tol)
+        self.min_duration_std = float(min_duration_std)
+        self.trans_prior = float(trans_prior)
+        self.karcher_iter = int(karcher_iter)
+        if topology not in TOPOLOGIES:
+            raise ValueError(f"topology must be one of {TOPOLOGIES}, got {topology!r}")
+        self.topology = topology
+        if not (np.isfinite(min_stay) and 0 <= min_stay <= 1):
+            raise ValueError(
+                f"min_stay must be in [0, 1] (a fraction of T_m / K), got {min_stay!r}"
+            )
+        self.min_stay = float(min_stay)
+        self._fitted = False
+
+    # ----------------------------------------------------------------------------------------
+    @property
+    def is_fitted(self) -> bool:
+        return self._fitted
+
+    @property
+    def n_frames(self) -> int:
+        self._require_fitted()
+        return self.local_means.shape[0]
+
+    @property
+    def state_sequences(self) -> list[np.ndarray]:
+        """Most likely component per step of each demonstration, ``argmax_k p_{t,k}``."""
+        self._require_fitted()
+        return [r.argmax(axis=1) for r in self.responsibilities]
+
+    def _require_fitted(self) -> None:
+        if not self._fitted:
+            raise RuntimeError("this TPHSMM is not fitted yet: call fit(data, frames) first")
+
+    def __repr__(self) -> str:
+        state = f"P={self.local_means.shape[0]}, fitted" if self._fitted else "not fitted"
+        return f"TPHSMM(K={self.n_components}, manifold={self.manifold}, {state})"
+
+    # ----------------------------------------------------------------------------------------
+    def _check_data(self, data: Any, frames: Any) -> tuple[list[np.ndarray], list[list[Frame]]]:
+        man, K = self.manifold, self.n_components
+        if isinstance(data, np.ndarray) and data.ndim == 2:
+            raise ValueError(
+                "data: expected a list of demonstrations, each (T_m, dim); got one "
+                f"2-D array {data.shape} (wrap a single demonstration in a list)"
+            )
+        data = list(data)
+        if not data:
+            raise ValueError("data: no demonstrations given")
+        if isinstance(frames, np.ndarray) or not isinstance(frames, Sequence):
+            raise ValueError("frames: expected a list (one per demonstration) of lists of Frame")
+        if len(frames) != len(data):
+            raise ValueError(
+                f"frames: {len(frames)} frame lists given for {len(data)} demonstrations "
+                "(one list of P frames per demonstration)"
+            )
+        demos = []
+        dims = []
+        for m, x in enumerate(data):
+            try:
+                x = np.asarray(x, dtype=float)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"demo {m}: not a numeric array ({e})") from None
+            if x.ndim != 2:
+                raise ValueError(
+                    f"demo {m}: expected an array of shape (T, {man.dim}) on {man}, "
+                    f"got shape {x.shape}"
+                )
+            dims.append(x.shape[1])
+            if x.shape[1] != man.dim:
+                others = (
+                    f" (demo 0 has dimension {dims[0]})" if m > 0 and dims[0] != x.shape[1] else ""
+                )
+                raise ValueError(
+                    f"demo {m}: points of dimension {x.shape[1]}{others}, expected "
+                    f"{man.dim} for {man}"
+                )
+            demos.append(man.check(x, f"demo {m}"))
+        n = sum(len(x) for x in demos)
+        if n < K:
+            raise ValueError(f"{n} samples for {K} components: need at least one per component")
+        for m, x in enumerate(demos):
+            if len(x) < K:
+                raise ValueError(
+                    f"demo {m}: {len(x)} samples for {K} components (the time-based "
+                    "initialisation cuts every demonstration into K segments)"
+                )
+        n_frames = None
+        frame_lists = []
+        for m, fr in enumerate(frames):
+            fr = _check_frames(man, fr, f"frames of demo {m}", n_frames)
+            n_frames = len(fr)
+            frame_lists.append(fr)
+        return demos, frame_lists
+
+    # ----------------------------------------------------------------------------------------
+    def fit(self, data: Sequence[np.ndarray], frames: Sequence[Sequence[Frame]]) -> TPHSMM:
+        """Learn the TP-HSMM from M demonstrations seen from P frames (paper Sec. III-A).
+
+        ``data``: M arrays (T_m, dim) of world-frame points; ``frames``: M lists of P
+        :class:`~lfd.frames.Frame` (the task parameters of each demonstration, constant within
+        it). Returns ``self``.
+        """
+        demos, frame_lists = self._check_data(data, frames)
+        man, K = self.manifold, self.n_components
+        P = len(frame_lists[0])
+        lengths = [len(x) for x in demos]
+        bounds = np.concatenate([[0], np.cumsum(lengths)])
+        N = int(bounds[-1])
+        M = len(lengths)
+        chain = self.topology == "left-to-right"
+        euclid = isinstance(man, Euclidean)
+        c_reg = N / K  # prior weight: a component of average occupancy gets exactly `reg`
+
+        # local observations xi_t^(p) = A^(p)^-1 (xi_t - b^(p)), stacked: X (P, dim, N)
+        X = np.empty((P, man.dim, N))
+        for m, (x, frs) in enumerate(zip(demos, frame_lists, strict=True)):
+            for p, fr in enumerate(frs):
+                X[p, :, bounds[m] : bounds[m + 1]] = man.to_local(fr.b, fr.A, x).T
+
+        # the samples each component can explain: all of them for the mixture; for the chain the
+        # steps k d_m .. T_m - (K - 1 - k) d_m - 1 of demo m (the others need d_m steps each):
+        # idx (K, n), the same n for every k, and Xk (P, K | 1, dim, n)
+        d_min = [max(1, int(self.min_stay * T / K)) if chain else 1 for T in lengths]
+        if chain:
+            idx = np.stack(
+                [
+                    np.concatenate(
+                        [bounds[m] + k * d + np.arange(T - (K - 1) * d)
+                         for m, (T, d) in enumerate(zip(lengths, d_min, strict=True))]
+                    )
+                    for k in range(K)
+                ]
+            )  # fmt: skip
+            Xk = np.ascontiguousarray(np.moveaxis(X[:, :, idx], 2, 1))
+            rows = np.arange(K)[:, None]
+        else:
+            idx = None
+            Xk = X[:, None]
+        n = Xk.shape[-1]
+
+        def windowed(g: np.ndarray) -> np.ndarray:  # (K, N) -> (K, n)
+            return g if idx is None else g[rows, idx]
+
+        # time-based initialisation: K segments of equal duration per demonstration
+        labels = np.concatenate([(np.arange(T) * K) // T for T in lengths])
+        gamma = np.zeros((K, N))
+        gamma[labels, np.arange(N)] = 1.0
+        Nk = gamma.sum(axis=1)
+        W = windowed(gamma) / Nk[:, None]
+        mid = np.array([np.flatnonzero(labels == k)[int(Nk[k]) // 2] for k in range(K)])
+        mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
+        E = np.empty((P, K, man.tdim, n))
+        for _ in range(1 if euclid else _INIT_KARCHER_ITER):
+            _batch_log(man, mu, Xk, out=E)
+            delta = (E @ W[None, :, :, None])[..., 0]
+            mu = man.exp(mu, delta)
+            if np.abs(delta).max() < _INIT_KARCHER_TOL:
+                break
+        _batch_log(man, mu, Xk, out=E)
+        covs = self._covariances(E, W, c_reg / Nk)
+        priors = Nk / N
+        # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
+        extra = np.maximum(Nk - sum(d_min), 0.0)
+        stay = extra / (extra + M)
+        stay[-1] = 1.0
+        log_b = np.full((K, N), -np.inf)  # chain: emissions outside the windows are never used
+
+        history: list[float] = []
+        converged = False
+        n_iter = 0
+        while True:
+            # E-step: log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))  (eq. 1)
+            log_n, trace = _log_gauss(E, covs, self.reg)
+            if chain:
+                log_b[rows, idx] = log_n.sum(axis=0)
+                with np.errstate(divide="ignore"):
+                    log_stay, log_adv = np.log(stay), np.log1p(-stay)
+                ll = 0.0
+                stays = np.zeros(K)
+                for m in range(M):
+                    sl = slice(bounds[m], bounds[m + 1])
+                    g, lz, st = _chain_forward_backward(
+                        np.ascontiguousarray(log_b[:, sl].T), log_stay, log_adv, d_min[m]
+                    )
+                    gamma[:, sl] = g.T
+                    ll += lz
+                    stays += st
+            else:  # mixture: log pi_k + log b_k, normalised with log-sum-exp over k
+                log_joint = np.log(np.maximum(priors, np.finfo(float).tiny))[:, None]
+                log_joint = log_joint + log_n.sum(axis=0)
+                lse = _logsumexp0(log_joint)
+                ll = float(lse.sum())
+                gamma = np.exp(log_joint - lse[None, :])
+            # the objective EM increases: log-likelihood + log prior of the covariances
+            history.append(float(ll) - 0.5 * c_reg * float(trace.sum()))
+            if len(history) > 1:
+                change = abs(history[-1] - history[-2])
+                if change <= self.tol * max(abs(history[-2]), np.finfo(float).tiny):
+                    converged = True
+                    break
+            if n_iter >= self.max_iter:
+                break
+            n_iter += 1
+            # M-step: priors, per-frame weighted Karcher means (warm start), tangent covariances
+            gw = windowed(gamma)  # all of the chain's posterior mass lies in the windows
+            Nk = gw.sum(axis=1)
+            starved = Nk < _STARVED
+            Nk_safe = np.maximum(Nk, _STARVED)
+            W = gw / Nk_safe[:, None]
+            for _ in range(1 if euclid else self.karcher_iter):
+                delta = (E @ W[None, :, :, None])[..., 0]
+                delta[:, starved] = 0.0
+                mu = man.exp(mu, delta)
+                _batch_log(man, mu, Xk, out=E)
+            new_covs = self._covariances(E, W, c_reg / Nk_safe)
+            new_covs[:, starved] = covs[:, starved]
+            covs = new_covs
+            priors = Nk / N
+            if chain:  # a_kk = expected extra steps / (extra steps + one advance per demo)
+                stay = np.ones(K)
+                stay[:-1] = stays[:-1] / (stays[:-1] + M)
+        if not converged:
+            warnings.warn(
+                f"TPHSMM.fit: EM did not converge in {self.max_iter} iterations (relative change "
+                f"{abs(history[-1] - history[-2]) / abs(history[-2]):.2g} > tol {self.tol:g})",
+                TPHSMMWarning,
+                stacklevel=2,
+            )
+
+        self.priors = priors
+        self.local_means = mu
+        self.local_covs = covs
+        self.log_likelihood_history = np.array(history)
+        self.n_iter = n_iter
+        self.converged = converged
+        self.responsibilities = [
+            np.ascontiguousarray(gamma[:, bounds[m] : bounds[m + 1]].T) for m in range(len(lengths))
+        ]
+        self._fit_hsmm()
+        self._fitted = True
+        return self
+
+    def _covariances(self, E: np.ndarray, W: np.ndarray, reg_scale: np.ndarray) -> np.ndarray:
+        """M-step covariances (P, K, d, d): ``sum_t w_tk e e^T + (N / (K N_k)) diag(reg)``.
+
+        ``e = Log_mu(xi_t)`` at the new means, ``w_tk = p_tk / N_k``; ``reg_scale`` (K,) is
+        ``N / (K N_k)``.
+        """
+        C = (E * W[None, :, None, :]) @ np.swapaxes(E, -1, -2)
+        C = 0.5 * (C + np.swapaxes(C, -1, -2))
+        idx = np.arange(C.shape[-1])
+        C[..., idx, idx] += reg_scale[None, :, None] * self.reg
+        return C
+
+    def _fit_hsmm(self) -> None:
+        """Transitions, initial distribution and durations from the state sequences (pbdlib)."""
+        K = self.n_components
+        counts = np.zeros((K, K))
+        init = np.zeros(K)
+        runs: list[list[int]] = [[] for _ in range(K)]
+        for s in (r.argmax(axis=1) for r in self.responsibilities):
+            change = np.flatnonzero(np.diff(s)) + 1
+            starts = np.concatenate([[0], change])
+            run_len = np.diff(np.concatenate([starts, [len(s)]]))
+            run_state = s[starts]
+            init[run_state[0]] += 1.0
+            np.add.at(counts, (run_state[:-1], run_state[1:]), 1.0)
+            for k, d in zip(run_state, run_len, strict=True):
+                runs[k].append(int(d))
+
+        off = 1.0 - np.eye(K)
+        counts = counts * off + self.trans_prior * off
+        rows = counts.sum(axis=1, keepdims=True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.log_trans = np.where(rows > 0, np.log(counts) - np.log(rows), -np.inf)
+            init = init + self.trans_prior
+            self.log_pi = np.log(init) - np.log(init.sum())
+
+        self.visited = np.array([len(r) > 0 for r in runs])
+        all_runs = np.concatenate([np.asarray(r, dtype=float) for r in runs])
+        self.dur_mean = np.array([np.mean(r) if r else all_runs.mean() for r in runs])
+        std = np.array([np.std(r) if r else all_runs.std() for r in runs])
+        self.dur_std = np.maximum(std, self.min_duration_std)
+        if not self.visited.all():
+            missing = np.flatnonzero(~self.visited).tolist()
+            reach = "unreachable" if self.trans_prior == 0 else "reachable only by trans_prior"
+            warnings.warn(
+                f"TPHSMM: component(s) {missing} of {K} are never the most likely state of any "
+                f"demonstration (too many components for the data?); they are {reach}, and "
+                "their durations are placeholders (mean and spread of all runs)",
+                TPHSMMWarning,
+                stacklevel=3,
+            )
+
+    # ----------------------------------------------------------------------------------------
+    def global_gmm(self, frames: Sequence[Frame]) -> tuple[np.ndarray, np.ndarray]:
+        """Global Gaussians ``(mu_hat_k, Sigma_hat_k)`` for the P frames of a new scene.
+
+        Each component's local Gaussians are mapped to the world through their frame and
+        multiplied (product of Gaussians, iterated with parallel transport on manifolds; paper
+        Sec. IV-B). Returns means (K, dim) and covariances (K, d, d).
+        """
+        self._require_fitted()
+        frames = _check_frames(self.manifold, frames, "global_gmm", self.n_frames)
+        return _global_gmm(self.manifold, frames, self.local_means, self.local_covs)
+
+    def log_obs(self, x: np.ndarray, means: np.ndarray, covs: np.ndarray) -> np.ndarray:
+        """Log observation densities ``log b_k(x_t) = log N(x_t | mu_k, Sigma_k)`` -> (N, K).
+
+        ``x`` (N, dim) points, ``means`` (K, dim), ``covs`` (K, d, d), e.g. from
+        :meth:`global_gmm` (the ``b_k`` of paper eq. 2). Same values as
+        :func:`lfd.gaussians.logpdf`, computed with the batched kernel.
+        """
+        man = self.manifold
+        x = man.check(np.atleast_2d(x), "x")
+        means = man.check(np.asarray(means, dtype=float), "means")
+        covs = np.asarray(covs, dtype=float)
+        if means.ndim != 2 or covs.shape != (len(means), man.tdim, man.tdim):
+            raise ValueError(
+                f"log_obs: expected means (K, {man.dim}) and covs (K, {man.tdim}, "
+                f"{man.tdim}), got {means.shape} and {covs.shape}"
+            )
+        E = _batch_log(man, means[None], x.T[None, None])
+        return _log_gauss(E, covs[None], self.reg)[0][0].T
+
+    # ----------------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the fitted model as an ``lfd.tphsmm`` version 1 archive (see :mod:`lfd.io`)."""
+        self._require_fitted()
+        arrays = {
+            "priors": self.priors,
+            "local_means": self.local_means,
+            "local_covs": self.local_covs,
+            "log_pi": self.log_pi,
+            "log_trans": self.log_trans,
+            "dur_mean": self.dur_mean,
+            "dur_std": self.dur_std,
+            "reg": self.reg,
+            "log_likelihood_history": self.log_likelihood_history,
+            "responsibilities": np.concatenate(self.responsibilities, axis=0),
+            "lengths": np.array([len(r) for r in self.responsibilities], dtype=np.int64),
+            "visited": self.visited,
+        }
+        meta = {
+            "manifold": self.manifold.name,
+            "n_components": self.n_components,
+            "max_iter": self.max_iter,
+            "tol": self.tol,
+            "min_duration_std": self.min_duration_std,
+            "trans_prior": self.trans_prior,
+            "karcher_iter": self.karcher_iter,
+            "topology": self.topology,
+            "min_stay": self.min_stay,
+            "n_iter": self.n_iter,
+            "converged": self.converged,
+        }
+        save_archive(path, TPHSMM_KIND, TPHSMM_VERSION, arrays, meta)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> TPHSMM:
+        """Read a model written by :meth:`save`; refuses other kinds and versions."""
+        arrays, meta = load_archive(path, TPHSMM_KIND, (TPHSMM_VERSION,))
+        try:
+            manifold = _manifold_from_name(meta["manifold"])
+            model = cls(
+                meta["n_components"],
+                manifold,
+                reg=arrays["reg"],
+                max_iter=meta["max_iter"],
+                tol=meta["tol"],
+                min_duration_std=meta["min_duration_std"],
+                trans_prior=meta["trans_prior"],
+                karcher_iter=meta["karcher_iter"],
+                topology=meta["topology"],
+                min_stay=meta["min_stay"],
+            )
+            K, d, t = model.n_components, manifold.dim, manifold.tdim
+            P = arrays["local_means"].shape[0]
+            expected = {
+                "priors": (K,),
+                "local_means": (P, K, d),
+                "local_covs": (P, K, t, t),
+                "log_pi": (K,),
+                "log_trans": (K, K),
+                "dur_mean": (K,),
+                "dur_std": (K,),
+                "visited": (K,),
+            }
+            for name, shape in expected.items():
+                if arrays[name].shape != shape:
+                    raise FormatError(
+                        f"array {name!r} has shape {arrays[name].shape}, expected {shape}"
+                    )
+            lengths = arrays["lengths"]
+            resp = arrays["responsibilities"]
+            if resp.shape != (int(lengths.sum()), K):
+                raise FormatError(f"responsibilities of shape {resp.shape} do not match lengths")
+        except (KeyError, ValueError) as e:
+            raise FormatError(f"{path}: inconsistent TP-HSMM archive: {e}") from None
+        for name in expected:
+            setattr(model, name, arrays[name])
+        model.reg = arrays["reg"]
+        model.log_likelihood_history = arrays["log_likelihood_history"]
+        model.responsibilities = list(np.split(resp, np.cumsum(lengths)[:-1], axis=0))
+        model.n_iter = int(meta["n_iter"])
+        model.converged = bool(meta["converged"])
+        model._fitted = True
+        return model
