@@ -19,13 +19,13 @@ parse:
     - deflist
 
 sphinx:
+  extra_extensions:
+    - sphinx-mathjax-offline   # MathJax bundled: pages render math offline
   config:
     nb_execution_show_tb: true
     nb_merge_streams: true
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
-    bibtex_reference_style: author_year
-    mathjax_path: ""
     html_theme_options:
       use_download_button: true
       use_repository_button: false
