@@ -13,3 +13,10 @@ Layers (dependencies point downwards only):
 """
 
 __version__ = "0.1.0"
+
+
+def load_demos(path):
+    """Load demonstrations from a directory or file (see :func:`lfd.demo.load_demos`)."""
+    from lfd.demo import load_demos as _load
+
+    return _load(path)

@@ -7,7 +7,11 @@ success and failure come from the physics of the scene only. Registered here: ``
 (:mod:`lfd.sim.oracle`, true part poses) and ``pose-oracle`` (replay of the poses the oracle's
 own run of the *same trial* went through, at the default stiffness K = 400 N/m, 40 Nm/rad, as a
 pose-only recording of that run would give). The skill engineer registers ``ours``, ``pose``,
-``replay``, ``manual`` with :func:`register`.
+``replay``, ``manual`` with :func:`register`; the modules of :data:`PLUGINS` are imported on
+first use and their ``EVALUATION_METHODS`` registered (``replay`` and ``manual`` from
+:mod:`lfd.baselines`). A method with an ``applies_to`` attribute (a set of skills) is not run
+on other skills: its trials are recorded as not applicable and the summary reports ``N/A``
+(the paper's Table II: manual programs exist for insert_shaft and slide_peg only).
 
 Seeds: trial ``i`` of a run with seed ``S`` uses ``trial_seed(S, i)``, the first 63 bits of
 ``np.random.SeedSequence([S, i]).generate_state(2, uint64)[0]``: independent streams per trial,
@@ -37,6 +41,26 @@ def register(name: str, fn: MethodFn | None = None):
         METHODS[name] = f
         return f
     return deco(fn) if fn is not None else deco
+
+
+#: Modules that define further methods in a dict ``EVALUATION_METHODS`` (name -> callable),
+#: imported on first use by :func:`load_plugins`.
+PLUGINS: list[str] = ["lfd.baselines"]
+
+
+def load_plugins() -> None:
+    """Import the modules of :data:`PLUGINS` and register their ``EVALUATION_METHODS`` in this
+    module's :data:`METHODS` (also when it runs as ``__main__``); existing names are kept."""
+    import importlib
+
+    for name in PLUGINS:
+        for m, fn in getattr(importlib.import_module(name), "EVALUATION_METHODS", {}).items():
+            METHODS.setdefault(m, fn)
+
+
+def _applicable(method: str, skill: str) -> bool:
+    applies = getattr(METHODS[method], "applies_to", None)
+    return applies is None or skill in applies
 
 
 def trial_seed(seed: int, i: int) -> int:
@@ -94,8 +118,13 @@ def run_trial(skill: str, method: str, seed: int, disturbance=None) -> dict:
     """
     from lfd.sim.tasks import make
 
+    load_plugins()
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; registered: {', '.join(sorted(METHODS))}")
+    if not _applicable(method, skill):
+        return {"skill": skill, "method": method, "seed": seed, "success": False,
+                "applicable": False, "reason": "n/a", "metrics": {}, "info": {},
+                "method_out": {}, "build_s": 0.0, "run_s": 0.0}
     t0 = time.perf_counter()
     task = make(skill, seed)
     if disturbance is not None:
@@ -106,8 +135,8 @@ def run_trial(skill: str, method: str, seed: int, disturbance=None) -> dict:
     ok, reason, metrics = task.check()
     t2 = time.perf_counter()
     return {"skill": skill, "method": method, "seed": seed, "success": bool(ok),
-            "reason": reason, "metrics": metrics, "info": dict(task.info), "method_out": out,
-            "build_s": t1 - t0, "run_s": t2 - t1}
+            "applicable": True, "reason": reason, "metrics": metrics, "info": dict(task.info),
+            "method_out": out, "build_s": t1 - t0, "run_s": t2 - t1}
 
 
 def _job(skill: str, methods: Sequence[str], seed: int) -> list[dict]:
@@ -128,6 +157,7 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
 
     from lfd.sim.tasks import SKILLS
 
+    load_plugins()
     skills = list(SKILLS) if list(skills) in (["all"], []) else list(skills)
     for s in skills:
         if s not in SKILLS:
@@ -156,6 +186,11 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
     for s in skills:
         for m in methods:
             rs = [r for r in records if r["skill"] == s and r["method"] == m]
+            if rs and not any(r.get("applicable", True) for r in rs):
+                rows.append({"skill": s, "method": m, "trials": len(rs), "successes": None,
+                             "rate": float("nan"), "failures": "N/A", "seed": int(seed),
+                             "wall_s_per_trial": 0.0})
+                continue
             fails = Counter(r["reason"] for r in rs if not r["success"])
             rows.append({
                 "skill": s, "method": m, "trials": len(rs),
@@ -167,6 +202,7 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
                                                          for r in rs])), 3),
             })
     df = pd.DataFrame(rows)
+    df["successes"] = df["successes"].astype("Int64")  # <NA> for not-applicable methods
     if out_csv:
         df.to_csv(out_csv, index=False)
     return df, records

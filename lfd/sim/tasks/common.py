@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -275,7 +276,7 @@ class PartState:
     values: dict = field(default_factory=dict)
 
 
-class Task:
+class Task(ABC):
     """A skill's scene, randomised from ``seed``, with its physical success check.
 
     Subclasses define :attr:`name`, build their fixtures and parts in :meth:`build`, give the
@@ -343,25 +344,30 @@ class Task:
         self.build_time = time.perf_counter() - t0
 
     # -- to be defined by the skills -------------------------------------------------------
-    def build(self, spec: mujoco.MjSpec) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def build(self, spec: mujoco.MjSpec) -> None:
+        ...
 
-    def start_pose(self) -> np.ndarray:  # pragma: no cover - abstract
+    @abstractmethod
+    def start_pose(self) -> np.ndarray:
         """Nominal TCP pose at the start of the skill (before the start jitter)."""
-        raise NotImplementedError
+        ...
 
-    def part_poses(self) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
+    @abstractmethod
+    def part_poses(self) -> dict[str, np.ndarray]:
         """Current true poses (7) of the parts and fixtures, by name."""
-        raise NotImplementedError
+        ...
 
-    def frames(self) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
+    @abstractmethod
+    def frames(self) -> dict[str, np.ndarray]:
         """Task frames (paper Table I) as poses: ``robot`` (the TCP at the start) and
         ``object`` and/or ``global``."""
-        raise NotImplementedError
+        ...
 
-    def check(self) -> tuple[bool, str, dict]:  # pragma: no cover - abstract
+    @abstractmethod
+    def check(self) -> tuple[bool, str, dict]:
         """``(success, reason, metrics)``: reason ``"success"`` or a named failure."""
-        raise NotImplementedError
+        ...
 
     def _resolve(self) -> None:
         """Look up ids of the compiled model (after ``build``)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from abc import abstractmethod
+
 import mujoco
 import numpy as np
 
@@ -28,7 +30,9 @@ class PickTask(Task):
     def build(self, spec: mujoco.MjSpec) -> None:
         r = self.rand
         dx, dy, dyaw = r.pose_jitter("part", P.JITTER_PART_XY, P.JITTER_PART_YAW)
-        self.holder_pose = pose_from([P.LOADING_XY[0], P.LOADING_XY[1], 0.0])
+        # the holder's registered (true) pose: the "global" frame of pick_peg (Table I) must see
+        # where the holder, and so the part, is
+        self.holder_pose = pose_from([P.LOADING_XY[0] + dx, P.LOADING_XY[1] + dy, 0.0])
         self.fixture_pose = self.holder_pose
         self.part_yaw = dyaw
         self.part_rest = pose_from([P.LOADING_XY[0] + dx, P.LOADING_XY[1] + dy,
@@ -43,14 +47,17 @@ class PickTask(Task):
         self.build_part(b)
         self.start_width = min(self.part_width + 0.024, 0.08)
 
-    def rest_height(self) -> float:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def rest_height(self) -> float:
+        ...
 
-    def build_holder(self, spec, offset) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def build_holder(self, spec, offset) -> None:
+        ...
 
-    def build_part(self, body) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def build_part(self, body) -> None:
+        ...
 
     def grasp_pose(self) -> np.ndarray:
         """TCP pose grasping the part at rest (hand axis down, fingers closing across the
