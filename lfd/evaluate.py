@@ -143,17 +143,26 @@ def _job(skill: str, methods: Sequence[str], seed: int) -> list[dict]:
     return [run_trial(skill, m, seed) for m in methods]
 
 
+def _job_spec(spec: dict) -> list[dict]:
+    """One job of :func:`run_trials` from its spec (``skill``, ``methods``, ``trial``, ``seed``)."""
+    return _job(spec["skill"], spec["methods"], spec["seed"])
+
+
 def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed: int = 0,
-               out_csv: str | None = None, n_jobs: int = 1, progress: bool = True):
+               out_csv: str | None = None, n_jobs: int = 1, progress: bool = True,
+               scheduler=None):
     """Run ``trials`` seeded trials of every skill x method; one CSV row per (skill, method).
 
     Columns: ``skill, method, trials, successes, rate, failures`` ("reason:count;..."),
     ``seed``, ``wall_s_per_trial``. Jobs (one per skill and trial, all methods on the same
-    scene) run in parallel with joblib when ``n_jobs > 1``. Returns ``(summary DataFrame,
-    list of per-trial records)``.
+    scene) run through :func:`lfd.parallel.map_trials`: in this process in order when
+    ``n_jobs == 1`` (default), on the local cores with joblib otherwise (``-1`` = all), or on
+    the Dask cluster ``scheduler`` (address, ``Client`` or cluster) when given; the records
+    come back in job order, identical on every backend. A failing job does not stop the
+    others: :class:`lfd.parallel.TrialsFailed` is raised at the end, naming each failed job's
+    skill, methods and seed. Returns ``(summary DataFrame, list of per-trial records)``.
     """
     import pandas as pd
-    from tqdm.auto import tqdm
 
     from lfd.sim.tasks import SKILLS
 
@@ -165,23 +174,14 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
     for m in methods:
         if m not in METHODS:
             raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
-    jobs = [(s, list(methods), trial_seed(seed, i)) for s in skills for i in range(int(trials))]
-    bar = tqdm(total=len(jobs), desc="trials", disable=not progress)
-    records: list[dict] = []
-    if n_jobs == 1:
-        for j in jobs:
-            records += _job(*j)
-            bar.update()
-    else:
-        from joblib import Parallel, delayed
+    import lfd.evaluate as _self  # picklable by reference even when run as __main__
+    from lfd.parallel import map_trials
 
-        import lfd.evaluate as _self  # picklable by reference even when run as __main__
-
-        par = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
-        for recs in par(delayed(_self._job)(*j) for j in jobs):
-            records += recs
-            bar.update()
-    bar.close()
+    jobs = [{"skill": s, "methods": list(methods), "trial": i, "seed": trial_seed(seed, i)}
+            for s in skills for i in range(int(trials))]
+    records: list[dict] = [r for recs in map_trials(_self._job_spec, jobs, n_jobs=n_jobs,
+                                                    scheduler=scheduler, progress=progress)
+                           for r in recs]
     rows = []
     for s in skills:
         for m in methods:
@@ -210,19 +210,23 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
 
 def evaluate_main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``lfd evaluate --skills LIST|all --methods LIST --trials N --seed S --out FILE.csv
-    [--jobs J]``. Prints the summary table; returns the exit status."""
+    [--jobs J] [--scheduler ADDRESS]``. Prints the summary table; returns the exit status."""
     ap = argparse.ArgumentParser(prog="lfd evaluate", description=__doc__.splitlines()[0])
     ap.add_argument("--skills", default="all", help="comma-separated skills, or 'all'")
     ap.add_argument("--methods", default="oracle,pose-oracle", help="comma-separated methods")
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="CSV file of the summary")
-    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=-1,
+                    help="local worker processes (default -1: all cores; 1: in this process)")
+    ap.add_argument("--scheduler", default=None,
+                    help="Dask scheduler address (e.g. tcp://host:8786); overrides --jobs")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
     skills = [s for s in a.skills.split(",") if s]
     methods = [m for m in a.methods.split(",") if m]
-    df, _ = run_trials(skills, methods, a.trials, a.seed, a.out, a.jobs, progress=not a.quiet)
+    df, _ = run_trials(skills, methods, a.trials, a.seed, a.out, a.jobs, progress=not a.quiet,
+                       scheduler=a.scheduler)
     with __import__("pandas").option_context("display.width", 200, "display.max_columns", 20):
         print(df.to_string(index=False))
     return 0

@@ -34,7 +34,9 @@ __all__ = [
 LOG2PI = float(np.log(2.0 * np.pi))
 
 
-def check_covariance(cov: np.ndarray, tdim: int | None = None, name: str = "covariance") -> np.ndarray:
+def check_covariance(
+    cov: np.ndarray, tdim: int | None = None, name: str = "covariance"
+) -> np.ndarray:
     """Validate (batched) covariances: square, finite, symmetric and positive definite."""
     cov = np.asarray(cov, dtype=float)
     if cov.ndim < 2 or cov.shape[-1] != cov.shape[-2]:
@@ -63,7 +65,8 @@ def check_covariance(cov: np.ndarray, tdim: int | None = None, name: str = "cova
 
 
 def logpdf(manifold: Manifold, x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """Log-densities of points ``x`` (N, dim) under K Gaussians ``mean`` (K, dim), ``cov`` (K, d, d).
+    """Log-densities of points ``x`` (N, dim) under K Gaussians ``mean`` (K, dim), ``cov``
+    (K, d, d).
 
     Returns an array (N, K). A single Gaussian (``mean`` of shape (dim,)) gives shape (N,).
     """

@@ -197,7 +197,8 @@ def check_unit_quaternion(q: np.ndarray, name: str = "quaternion", tol: float = 
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(
-            f"{name}: not a unit quaternion at index {idx} (|q| = {n[idx]:.9g}, tolerance {tol:g}); "
+            f"{name}: not a unit quaternion at index {idx} (|q| = {n[idx]:.9g}, "
+            f"tolerance {tol:g}); "
             "normalise it first (quaternions are (w, x, y, z))"
         )
 
@@ -285,7 +286,7 @@ class Manifold(ABC):
     # --- frames (task parameters) -----------------------------------------------------------
     @abstractmethod
     def to_world(self, b: np.ndarray, A: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Map local points ``x`` of frame ``(b, A)`` to the world: ``A x + b`` (on the manifold)."""
+        """Map local points ``x`` of frame ``(b, A)`` to the world: ``A x + b`` on the manifold."""
 
     @abstractmethod
     def to_local(self, b: np.ndarray, A: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -1,0 +1,189 @@
+"""lfd.parallel (in-process, joblib, Dask give the same results; failures keep their spec) and
+lfd.results (Wilson intervals, summaries, sweeps that write their files)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lfd.parallel import TrialError, TrialsFailed, describe_spec, map_trials
+from lfd.results import load_sweep, run_sweep, summarize, wilson_interval
+
+cloudpickle = pytest.importorskip("cloudpickle")
+# the cheap trial functions below travel to worker processes by value, so the workers need
+# not import this test module
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+BAD_SEED = 1234
+
+
+def _specs(n: int = 12) -> list[dict]:
+    return [{"skill": "pick_shaft", "method": m, "trial": i, "seed": 1000 + i}
+            for i in range(n // 2) for m in ("oracle", "pose")]
+
+
+def _cheap(spec: dict) -> dict:
+    """A seeded stand-in for a trial; the first of every three is slow so that workers finish
+    out of order."""
+    if spec["trial"] % 3 == 0:
+        time.sleep(0.05)
+    rng = np.random.default_rng(spec["seed"])
+    return {**spec, "x": rng.normal(size=3).tolist(), "success": bool(rng.random() < 0.7)}
+
+
+def _flaky(spec: dict) -> dict:
+    """Like :func:`_cheap`, but raises for the seed :data:`BAD_SEED`."""
+    if spec["seed"] == BAD_SEED:
+        raise RuntimeError("gripper exploded")
+    return _cheap(spec)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as c:
+        yield c
+
+
+def _without_timing(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in ("build_s", "run_s")} for r in records]
+
+
+def test_joblib_matches_in_process_and_keeps_order():
+    specs = _specs()
+    serial = map_trials(_cheap, specs, n_jobs=1, progress=False)
+    assert [(r["method"], r["trial"]) for r in serial] == [(s["method"], s["trial"]) for s in specs]
+    assert map_trials(_cheap, specs, n_jobs=2, progress=False) == serial
+    assert map_trials(_cheap, specs, n_jobs=-1, progress=False) == serial
+
+
+def test_dask_matches_in_process(cluster):
+    specs = _specs()
+    serial = map_trials(_cheap, specs, n_jobs=1, progress=False)
+    assert map_trials(_cheap, specs, scheduler=cluster.scheduler_address, progress=False) == serial
+    assert map_trials(_cheap, specs, scheduler=cluster, progress=False) == serial
+
+
+def test_run_trials_on_dask_matches_in_process(cluster):
+    from lfd.evaluate import run_trials
+
+    df1, rec1 = run_trials(["pick_shaft"], ["oracle"], 1, seed=5, n_jobs=1, progress=False)
+    df2, rec2 = run_trials(["pick_shaft"], ["oracle"], 1, seed=5, progress=False,
+                           scheduler=cluster.scheduler_address)
+    assert _without_timing(rec2) == _without_timing(rec1)
+    cols = ["skill", "method", "trials", "successes", "rate", "failures", "seed"]
+    pd.testing.assert_frame_equal(df2[cols], df1[cols])
+    assert rec1[0]["success"], rec1[0]["reason"]
+
+
+@pytest.mark.parametrize("backend", ["in-process", "joblib", "dask"])
+def test_failing_trial_reported_with_spec_others_kept(backend, request):
+    specs = _specs()
+    specs[5]["seed"] = BAD_SEED
+    kw = {"in-process": {"n_jobs": 1}, "joblib": {"n_jobs": 2}}.get(backend)
+    if kw is None:
+        kw = {"scheduler": request.getfixturevalue("cluster").scheduler_address}
+    with pytest.raises(TrialsFailed) as info:
+        map_trials(_flaky, specs, progress=False, **kw)
+    e = info.value
+    assert len(e.failures) == 1 and e.failures[0].index == 5 and e.failures[0].spec == specs[5]
+    assert e.failures[0].exc_type == "RuntimeError" and "gripper exploded" in str(e)
+    assert f"skill='pick_shaft', method='pose', trial=2, seed={BAD_SEED}" in str(e)
+    assert "Traceback" in e.failures[0].traceback
+    good = [_cheap(s) for i, s in enumerate(specs) if i != 5]
+    assert [r for i, r in enumerate(e.results) if i != 5] == good
+    flagged = map_trials(_flaky, specs, progress=False, on_error="return", **kw)
+    assert isinstance(flagged[5], TrialError)
+    assert [r for i, r in enumerate(flagged) if i != 5] == good
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError):
+        map_trials(_cheap, _specs(), n_jobs=0)
+    with pytest.raises(ValueError):
+        map_trials(_cheap, _specs(), on_error="ignore")
+    assert describe_spec((1, 2)) == "(1, 2)"
+    assert map_trials(_cheap, [], n_jobs=2, progress=False) == []
+
+
+@pytest.mark.parametrize("k, n, lo, hi", [
+    (9, 10, 0.5958, 0.9821),
+    (5, 10, 0.2366, 0.7634),
+    (0, 10, 0.0, 0.2775),
+    (10, 10, 0.7225, 1.0),
+    (1, 1, 0.2065, 1.0),
+    (80, 100, 0.7112, 0.8666),
+])
+def test_wilson_interval_known_values(k, n, lo, hi):
+    got = wilson_interval(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-5)
+    assert 0.0 <= got[0] <= k / n <= got[1] <= 1.0
+
+
+def test_wilson_interval_edges():
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+    lo90, hi90 = wilson_interval(9, 10, confidence=0.90)
+    lo95, hi95 = wilson_interval(9, 10)
+    assert lo95 < lo90 < 0.9 < hi90 < hi95
+
+
+def test_summarize_counts_intervals_na_and_errors():
+    df = pd.DataFrame(
+        [{"skill": "a", "method": "m", "success": i < 9, "reason": "success" if i < 9 else "slip",
+          "applicable": True, "error": ""} for i in range(10)]
+        + [{"skill": "a", "method": "manual", "success": False, "reason": "n/a",
+            "applicable": False, "error": ""}] * 2
+        + [{"skill": "b", "method": "m", "success": True, "reason": "success",
+            "applicable": True, "error": ""},
+           {"skill": "b", "method": "m", "success": False, "reason": "error",
+            "applicable": True, "error": "RuntimeError: boom"}])
+    s = summarize(df).set_index(["skill", "method"])
+    assert list(s.index) == [("a", "m"), ("a", "manual"), ("b", "m")]
+    a = s.loc[("a", "m")]
+    assert (a.trials, a.successes, a.failures, a.errors) == (10, 9, "slip:1", 0)
+    assert (a.ci_low, a.ci_high) == pytest.approx((0.5958, 0.9821), abs=5e-5)
+    na = s.loc[("a", "manual")]
+    assert na.failures == "N/A" and pd.isna(na.successes) and math.isnan(na.rate)
+    b = s.loc[("b", "m")]
+    assert (b.trials, b.successes, b.errors, b.rate) == (1, 1, 1, 1.0)
+
+
+def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
+    from lfd import evaluate
+
+    def boom(task, seed):
+        raise RuntimeError("no such controller")
+
+    evaluate.load_plugins()
+    monkeypatch.setitem(evaluate.METHODS, "boom", boom)
+    summary, df = run_sweep("unit", ["pick_shaft"], ["oracle", "boom"], 1, seed=11, n_jobs=1,
+                            progress=False, results_dir=tmp_path, on_error="keep")
+    seed0 = evaluate.trial_seed(11, 0)
+    assert list(df[["method", "trial", "seed"]].itertuples(index=False, name=None)) == [
+        ("oracle", 0, seed0), ("boom", 0, seed0)]
+    ok, bad = df.iloc[0], df.iloc[1]
+    assert ok.success and ok.reason == "success" and ok.error == ""
+    assert "lift_mm" in json.loads(ok.metrics)
+    assert bad.reason == "error" and bad.error == "RuntimeError: no such controller"
+    back, meta = load_sweep("unit", tmp_path)
+    assert back.loc[0, "metrics"] == json.loads(ok.metrics) and back.loc[0, "seed"] == seed0
+    assert meta["seed"] == 11 and meta["errors"] == 1 and meta["trials"] == 1
+    assert set(meta["versions"]) >= {"lfd", "mujoco", "numpy"}
+    assert meta["command"].startswith("python -m lfd.results --name unit --skills pick_shaft")
+    assert "--seed 11" in meta["command"] and meta["wall_s"] > 0
+    rows = {r["method"]: r for r in meta["summary"]}
+    assert rows["oracle"]["successes"] == 1 and rows["boom"]["errors"] == 1
+    assert rows["boom"]["trials"] == 0 and rows["boom"]["rate"] is None
+    with pytest.raises(TrialsFailed, match=f"method='boom', trial=0, seed={seed0}"):
+        run_sweep("unit2", ["pick_shaft"], ["boom"], 1, seed=11, n_jobs=1, progress=False,
+                  results_dir=tmp_path)
+    assert (tmp_path / "unit2.csv").exists() and (tmp_path / "unit2.json").exists()
