@@ -1,4 +1,4 @@
-"""Sessions: tests, tests_slow, book, figures, data, bench, lint, lock.
+"""Sessions: tests, tests_slow, book, figures, data, screenshots, bench, lint, lock.
 
 Every session installs the exact, hashed pins of ``environment.lock`` (``uv pip sync
 --require-hashes``) and then ``lfd`` itself without dependencies, so a run is reproducible.
@@ -60,6 +60,21 @@ def figures(session: nox.Session) -> None:
     """Regenerate every figure and table file under book/figures (without building HTML)."""
     _install(session)
     session.run("python", "-m", "lfd.cli", "figures", "--out", "book/figures", env=_env())
+
+
+@nox.session(python=PYTHON)
+def data(session: nox.Session) -> None:
+    """Regenerate the demonstrations of all seven skills into data/demos (with the manifest)."""
+    _install(session)
+    session.run("lfd", "demos", "all", *session.posargs, env=_env())
+
+
+@nox.session(python=PYTHON)
+def screenshots(session: nox.Session) -> None:
+    """Headless-Chromium screenshots of the built book's pages (needs Debian's chromium)."""
+    _install(session)
+    session.run("python", "-m", "lfd.book_check", "book/_build/html", "--out",
+                "book/_build/screenshots", *session.posargs, env=_env())
 
 
 @nox.session(python=PYTHON)
