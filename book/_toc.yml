@@ -7,4 +7,6 @@ parts:
       - file: demonstrations
   - caption: The paper, figure by figure
     chapters:
+      - file: fig1_skills
       - file: fig2_method
+      - file: fig4_workcell
