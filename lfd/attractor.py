@@ -1,4 +1,4 @@
-"""The attractor model of the demonstrations (paper Sec. IV-A.1, eq. 5).
+"""The attractor model of the demonstrations (paper Sec. V-A.1, eq. 5).
 
 The paper assumes that during kinesthetic teaching the robot behaves like a *virtual*
 mass-spring-damper pulled by an attractor pose ``y`` (Rozo et al. 2016)::
@@ -10,7 +10,7 @@ demonstration into one entity (eq. 5)::
 
     y_t = x_t + K_p^-1 (K_d xd_t + xdd_t - f_t)                       (paper eq. 5)
 
-On the pose manifold R^3 x S^3 (paper Sec. IV-A.3) the sum becomes the exponential map and the
+On the pose manifold R^3 x S^3 (paper Sec. V-A.3) the sum becomes the exponential map and the
 difference the logarithmic map::
 
     y_t = Exp_{x_t}( K_p^-1 u_t ),   u_t = K_d xd_t + xdd_t - f_t,
@@ -29,7 +29,7 @@ Conventions (DESIGN.md section 3, :mod:`lfd.manifolds`):
   ``q(t + dt) = exp(omega dt) * q(t)``.
 
 Gains and units. The paper sets "400 and 40 times identity with appropriate dimensions"
-(Sec. V-B.1, "Skill Learning"): ``K_p = 400 I_6``, ``K_d = 40 I_6``. The virtual system has
+(Sec. VI-B.1, "Skill Learning"): ``K_p = 400 I_6``, ``K_d = 40 I_6``. The virtual system has
 **unit mass and unit inertia** (1 kg, 1 kg m^2, isotropic), not the robot's task-space inertia.
 So
 
@@ -43,7 +43,7 @@ So
   bound of :class:`lfd.stiffness.StiffnessBounds`); here it only converts data into attractors,
   the stiffness used for execution is the optimised one of :mod:`lfd.stiffness` (eqs. 6-7).
 
-During execution (Sec. IV-B) the past "virtual attractor observations" are computed with the
+During execution (Sec. V-B) the past "virtual attractor observations" are computed with the
 execution gains: pass ``K_p`` per step, shape ``(T, 6, 6)``, e.g. the optimised stiffness of the
 active component ``K[s]``, and the matching damping.
 
@@ -69,9 +69,9 @@ __all__ = [
     "check_gain",
 ]
 
-#: Default attractor stiffness of the paper (Sec. V-B.1): N/m (translation) and Nm/rad (rotation).
+#: Default attractor stiffness of the paper (Sec. VI-B.1): N/m (translation) and Nm/rad (rotation).
 KP_DEFAULT = 400.0
-#: Default damping of the paper (Sec. V-B.1): Ns/m and Nms/rad; critical for unit mass, K_p = 400.
+#: Default damping of the paper (Sec. VI-B.1): Ns/m and Nms/rad; critical for unit mass, K_p = 400.
 KD_DEFAULT = 40.0
 
 
@@ -222,7 +222,7 @@ def attractor(
         World-frame twist, its derivative, and the wrench the environment exerts on the tool.
     K_p, K_d : (tdim, tdim) or (T, tdim, tdim), optional
         Stiffness (symmetric positive definite) and damping (symmetric PSD); default ``400 I`` and
-        ``40 I`` (paper Sec. V-B.1, unit-mass virtual system; see the module docstring for units).
+        ``40 I`` (paper Sec. VI-B.1, unit-mass virtual system; see the module docstring for units).
     manifold : Manifold
         ``R3S3`` (default) or ``Euclidean(n)`` for the literal eq. 5.
     validate : bool

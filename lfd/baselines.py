@@ -1,4 +1,4 @@
-"""Baselines of the paper's comparison (Sec. V-C, Table II, Fig. 8): demo-replay and manual.
+"""Baselines of the paper's comparison (Sec. VI-C, Table II, Fig. 8): demo-replay and manual.
 
 Two methods, registered in :data:`lfd.evaluate.METHODS` (``method(task, seed) -> dict``):
 
@@ -84,7 +84,7 @@ __all__ = [
     "record_trace",
 ]
 
-#: Default stiffness of the demo-replay (paper Sec. V: K = 400, D = 40 "with appropriate
+#: Default stiffness of the demo-replay (paper Sec. VI-B: K = 400, D = 40 "with appropriate
 #: dimensions"; rotation 40 Nm/rad, see :data:`lfd.sim.impedance.DEFAULT_ROTATIONAL_STIFFNESS`).
 DEFAULT_K = np.array([DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3)
 DEFAULT_K.setflags(write=False)

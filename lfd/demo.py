@@ -1,4 +1,4 @@
-"""Multi-modal demonstrations (paper eq. 3) and their on-disk format.
+"""Multi-modal demonstrations (paper eq. 4) and their on-disk format.
 
 A demonstration ``D_m = [((x_t, x'_t, x''_t, f_t), p_t)]`` holds, per step:
 
@@ -14,7 +14,7 @@ field         shape       meaning
 ``parts``     name: (T,7) poses of the parts / objects of interest (task frames)
 ``gripper``   (T,)        gripper opening [m]
 ``stage``     (T,) int    the teacher's true stage label: for checking only, never for learning
-``extras``    name: (T,..) optional per-step arrays that are not part of eq. 3 (e.g. the simulated
+``extras``    name: (T,..) optional per-step arrays that are not part of eq. 4 (e.g. the simulated
                           teacher's hand set-point and stiffness): ground truth for checking
 ============  ==========  ======================================================================
 
@@ -66,7 +66,7 @@ def _first_bad_row(mask: np.ndarray) -> int:
 
 @dataclass
 class Demo:
-    """One multi-modal demonstration (paper eq. 3). See the module docstring for the fields."""
+    """One multi-modal demonstration (paper eq. 4). See the module docstring for the fields."""
 
     t: np.ndarray
     pose: np.ndarray

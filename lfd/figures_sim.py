@@ -74,9 +74,9 @@ __all__ = [
 ]
 
 # ------------------------------------------------------------------------------------------
-# What the paper says (typed from the paper's Sec. V-A)
+# What the paper says (typed from the paper's Sec. VI-A)
 # ------------------------------------------------------------------------------------------
-#: Stages of each skill as named in the paper's Sec. V-A (the pick skills are not described).
+#: Stages of each skill as named in the paper's Sec. VI-A (the pick skills are not described).
 PAPER_STAGES: dict[str, tuple[str, ...]] = {
     "grasp_gear": (),
     "mount_gear": ("approaching", "sliding", "pushing"),
@@ -87,7 +87,7 @@ PAPER_STAGES: dict[str, tuple[str, ...]] = {
     "press_pcb": ("approaching", "pressing", "transition", "pressing", "retreating"),
 }
 
-#: Part sizes given in the paper's Sec. V-A [cm].
+#: Part sizes given in the paper's Sec. VI-A [cm].
 PAPER_SIZES_CM: dict[str, tuple[float, float, float]] = {
     "motor": (16.5, 14.6, 15.0),
     "PCB": (15.6, 7.5, 0.2),
@@ -887,7 +887,7 @@ def _fmt_cm(dims) -> str:
 
 
 def part_sizes():
-    """Part sizes, paper (Sec. V-A) vs simulation (:mod:`lfd.sim.tasks.params`) [cm]."""
+    """Part sizes, paper (Sec. VI-A) vs simulation (:mod:`lfd.sim.tasks.params`) [cm]."""
     import pandas as pd
 
     ours = {

@@ -8,7 +8,7 @@ space at ``mu``; its density at ``x`` is that of ``Log_mu(x)`` under ``N(0, Sigm
 The mean of weighted samples is the weighted Karcher mean, found by iterating
 ``mu <- Exp_mu( sum_i w_i Log_mu(x_i) / sum_i w_i )``; the covariance is the weighted scatter of
 ``Log_mu(x_i)``. The product of Gaussians (used to fuse the frames of a task-parameterized
-model, paper Sec. IV-B "Initial Synthesis") is closed form in R^n and iterated on manifolds, with
+model, paper Sec. V-B "Initial Synthesis") is closed form in R^n and iterated on manifolds, with
 each factor's covariance parallel-transported to the current estimate.
 """
 

@@ -1,10 +1,10 @@
-"""Finite-horizon linear quadratic tracking (LQT) of a Gaussian sequence (paper Sec. IV-B).
+"""Finite-horizon linear quadratic tracking (LQT) of a Gaussian sequence (paper Sec. V-B).
 
 Given the most likely component sequence ``s*`` (paper eq. 2, :mod:`lfd.viterbi`) and, in the
-online phase, the prepended transition component ``k_y`` (paper Sec. IV-B "Online Retrieval",
+online phase, the prepended transition component ``k_y`` (paper Sec. V-B "Online Retrieval",
 label ``eq:prepend``, numbered 9 in our LaTeX source), the reference (attractor)
 trajectory ``y*, y*', y*''`` is the optimal tracking of the Gaussians ``N(mu_t, Q_t^-1)`` of that
-sequence by a chain of integrators (paper Sec. IV-B, "Initial synthesis"; Bemporad 2002).
+sequence by a chain of integrators (paper Sec. V-B, "Initial synthesis"; Bemporad 2002).
 
 Euclidean problem (:func:`lqt`)
 -------------------------------

@@ -44,8 +44,8 @@ def method_diagram(ax=None):
     ax.set_ylim(0, 4.6)
     ax.axis("off")
     off, on, ctl = "#dbe9f6", "#e3f1dc", "#f8e3cf"
-    ax.text(2.6, 4.4, "Offline learning (Sec. IV-A)", ha="center", fontsize=11, weight="bold")
-    ax.text(8.0, 4.4, "Online execution (Sec. IV-B, Alg. 1)", ha="center", fontsize=11,
+    ax.text(2.6, 4.4, "Offline learning (Sec. V-A)", ha="center", fontsize=11, weight="bold")
+    ax.text(8.0, 4.4, "Online execution (Sec. V-B, Alg. 1)", ha="center", fontsize=11,
             weight="bold")  # fmt: skip
     ax.plot([5.35, 5.35], [0.1, 4.3], ls="--", color="0.6", lw=1)
 
@@ -65,9 +65,9 @@ def method_diagram(ax=None):
          "lfd.frames", on)  # fmt: skip
     _box(ax, (8.4, 3.2), 2.4, 0.8, "modified Viterbi (eq. 2)\n$s^\\star$, virtual attractors\n"
          "lfd.viterbi", on)  # fmt: skip
-    _box(ax, (8.4, 1.9), 2.4, 0.9, "transition $k_y$ (eq. 10)\n+ LQT: $Y^\\star, \\dot Y^\\star, "
+    _box(ax, (8.4, 1.9), 2.4, 0.9, "transition $k_y$ (eq. 9)\n+ LQT: $Y^\\star, \\dot Y^\\star, "
          "\\ddot Y^\\star$\nlfd.lqt", on)  # fmt: skip
-    _box(ax, (5.6, 1.9), 2.0, 0.9, "impedance control (eq. 9)\n$F = K_{s^\\star}(y^\\star - x)"
+    _box(ax, (5.6, 1.9), 2.0, 0.9, "impedance control (eq. 8)\n$F = K_{s^\\star}(y^\\star - x)"
          " + \\dots$\nlfd.sim.impedance", ctl, fontsize=8)  # fmt: skip
     _box(ax, (5.7, 0.35), 5.1, 0.9, "robot + scene (MuJoCo): measured $x_t, \\dot x_t, f_t$, "
          "part poses $p_t$\nlfd.sim", "white")  # fmt: skip

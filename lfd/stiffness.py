@@ -1,7 +1,7 @@
-"""Per-component stiffness of the attractor model (paper Sec. IV-A.2, eqs. 6-7).
+"""Per-component stiffness of the attractor model (paper Sec. V-A.2, eqs. 6-7).
 
 For component ``k`` and demonstration ``m`` the paper's accumulated residual (eq. 6) is, on
-R^3 x S^3 (Sec. IV-A.3: pose differences become logarithmic maps)::
+R^3 x S^3 (Sec. V-A.3: pose differences become logarithmic maps)::
 
     eps_m = sum_t p_{t,k} ( Log_{x_t}(mu_{k,m}) - S_k u_t ),   u_t = K_d xd_t + xdd_t - f_t
 

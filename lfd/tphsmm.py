@@ -773,7 +773,7 @@ class TPHSMM:
 
         Each component's local Gaussians are mapped to the world through their frame and
         multiplied (product of Gaussians, iterated with parallel transport on manifolds; paper
-        Sec. IV-B). Returns means (K, dim) and covariances (K, d, d).
+        Sec. V-B). Returns means (K, dim) and covariances (K, d, d).
         """
         self._require_fitted()
         frames = _check_frames(self.manifold, frames, "global_gmm", self.n_frames)

@@ -1,4 +1,4 @@
-"""Baselines of paper Sec. V-C (lfd.baselines): manual programs, demo-replay, traces (fast)."""
+"""Baselines of paper Sec. VI-C (lfd.baselines): manual programs, demo-replay, traces (fast)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""lfd.demo: the multi-modal demonstration (paper eq. 3), its files, and their checks."""
+"""lfd.demo: the multi-modal demonstration (paper eq. 4), its files, and their checks."""
 
 from __future__ import annotations
 

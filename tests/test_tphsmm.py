@@ -366,7 +366,7 @@ def test_recovers_ground_truth_on_r3s3_and_generalises_to_new_frames(fitted_pose
         np.testing.assert_allclose(np.diag(m.local_covs[p, k]), var, rtol=0.3)
     for s, lab in zip(m.state_sequences, labels, strict=True):
         assert (s == lab).mean() > 0.97
-    # unseen frames: the global GMM is the product over frames (Sec. IV-B). The ground truth in
+    # unseen frames: the global GMM is the product over frames (Sec. V-B). The ground truth in
     # the frame a component follows is known; in the other frame there is none (the data are
     # spread by the moving frames), so the reference product takes the model's own Gaussian
     # there: global GMM == product(true owning Gaussian, learned other Gaussian), to within the

@@ -1,6 +1,6 @@
-"""Cartesian impedance controller on R^3 x S^3: paper eq. 4 (and eq. 9 at execution time).
+"""Cartesian impedance controller on R^3 x S^3: paper eq. 3 (and eq. 8 at execution time).
 
-The paper's controller (Le et al. 2021, eq. 4; eq. 9 with the learned attractor y*):
+The paper's controller (Le et al. 2021, eq. 3; eq. 8 with the learned attractor y*):
 
     F = K (x_d - x) + D (xd_dot - x_dot) + Lambda(q) xd_ddot + Omega(q, qdot)
 
@@ -8,7 +8,7 @@ with ``F`` the control input projected to task space, ``K`` the stiffness (``K^r
 damping (``K^nu``), ``Lambda(q)`` the task-space inertia and ``Omega`` the task-space internal
 dynamics. We implement it as follows (all task-space quantities at the TCP, world frame):
 
-- ``x_d - x`` is the logarithmic map of the pose manifold (paper Sec. IV-C): the position
+- ``x_d - x`` is the logarithmic map of the pose manifold (paper Sec. V-A.3): the position
   difference, and the full-angle rotation vector of ``q_d * q^-1`` (world frame, the shorter of
   ``q_d q^-1`` and ``-q_d q^-1``), see :func:`orientation_error`. ``K`` is then in N/m and Nm/rad.
 - ``x_dot = J(q) qdot`` (6,), world-frame linear velocity of the TCP and world angular velocity.
@@ -27,7 +27,7 @@ dynamics. We implement it as follows (all task-space quantities at the TCP, worl
   Coriolis compensation. With exact model and no contact, the closed loop is
   ``Lambda e_ddot + D e_dot + K e = -f_ext`` (mass-spring-damper with the robot's own inertia).
 - If ``D`` is not given, ``D = 2 sqrtm(K)`` (matrix square root): critical damping of a unit
-  mass, which is the paper's choice (K = 400 I, D = 40 I, Sec. V, "Skill Learning"). The
+  mass, which is the paper's choice (K = 400 I, D = 40 I, Sec. VI-B, "Skill Learning"). The
   Panda's task inertia is not unit: at ``Q_HOME`` (with armature) ``Lambda_xx`` = 12.4 kg,
   ``Lambda_zz`` = 6.3 kg, rotational 0.05-0.6 kg m^2. Translation is then under-damped (slowest
   closed-loop mode -1.6 +- 4.7j rad/s: a 2 cm step settles to < 1 mm in ~2-3 s) and rotation
@@ -76,7 +76,7 @@ __all__ = [
 ]
 
 DEFAULT_TRANSLATIONAL_STIFFNESS = 400.0
-"""Paper Sec. V ("Skill Learning"): initial stiffness 400 (N/m here), damping 40."""
+"""Paper Sec. VI-B ("Skill Learning"): initial stiffness 400 (N/m here), damping 40."""
 DEFAULT_ROTATIONAL_STIFFNESS = 40.0
 """Rotational stiffness [Nm/rad]. The paper gives 400 "with appropriate dimensions"; 400 Nm/rad
 would be far stiffer than the translational part at the fingertips (lever ~0.1 m), so we use a
@@ -222,7 +222,7 @@ def _limit_torque(tau_user, grav, limits, state, out):  # pragma: no cover - num
 def _impedance_kernel(
     J, Mu, nle, grav, jdqd, H, q, qd, target, K, D, nullspace, limits, params, state, out, work
 ):  # pragma: no cover - numba
-    """One step of the eq. 4 controller. See the module docstring for the equations.
+    """One step of the eq. 3 controller. See the module docstring for the equations.
 
     J (6,7) world-aligned TCP Jacobian; Mu (7,7) mass matrix, upper triangle valid; nle (7)
     C qd + g; grav (7) g; jdqd (6) Jdot qd; H (4,4) homogeneous TCP pose; q, qd (7).
@@ -376,7 +376,7 @@ def _impedance_kernel(
 
 
 class CartesianImpedanceController:
-    """Cartesian impedance controller of paper eq. 4 / eq. 9 on R^3 x S^3 (see module docstring).
+    """Cartesian impedance controller of paper eq. 3 / eq. 8 on R^3 x S^3 (see module docstring).
 
     Parameters
     ----------
@@ -552,7 +552,7 @@ class CartesianImpedanceController:
 
     @property
     def task_force(self) -> np.ndarray:
-        """The paper's ``F`` (eq. 4) of the last impedance step, world frame (6,)."""
+        """The paper's ``F`` (eq. 3) of the last impedance step, world frame (6,)."""
         return self._out[7:13].copy()
 
     @property

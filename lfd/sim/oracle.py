@@ -39,7 +39,7 @@ __all__ = [
     "DEFAULT_K",
 ]
 
-#: Default stiffness of the pose-only replay (paper Sec. V-B: K = 400; rotation: 40 Nm/rad).
+#: Default stiffness of the pose-only replay (paper Sec. VI-B: K = 400; rotation: 40 Nm/rad).
 DEFAULT_K = np.array([DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3)
 #: Recording rate of the oracle's poses [Hz] (paper: demonstrations logged at 100 Hz).
 RECORD_HZ = 100.0

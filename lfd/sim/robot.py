@@ -9,7 +9,7 @@ Both engines load the URDF that ships in the PyPI package ``example-robot-data``
   force/torque sensor, the TCP site and the gripper actuator. This is the *world*.
 - Pinocchio: ``pin.buildModelFromUrdf`` on the same file, fingers locked, the same armature and
   base placement, frames for the TCP and the F/T site (:class:`PinocchioPanda`). This is the
-  *controller's model of the robot* (paper Sec. II: ``Lambda(q)`` and ``Omega(q, qdot)`` of eq. 4
+  *controller's model of the robot* (paper Sec. IV: ``Lambda(q)`` and ``Omega(q, qdot)`` of eq. 3
   come from a model, not from the world). ``pin.buildModelFromMJCF`` is not used: in pin 4.1 it
   misplaces sites on joint-less bodies and drops the root body pose (DESIGN.md Sec. 5).
 

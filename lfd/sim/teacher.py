@@ -1,6 +1,6 @@
 """A simulated kinesthetic teacher: a human hand that guides the gravity-compensated Panda.
 
-The paper's demonstrations are kinesthetic (Sec. III, eq. 3): a person grabs the robot, which is
+The paper's demonstrations are kinesthetic (Sec. IV, eq. 4): a person grabs the robot, which is
 in gravity compensation, and moves it through the skill while a wrist-mounted F/T sensor records
 the contact forces. Our demonstrations must come from such a teacher, **not** from the skill
 model under test (DESIGN.md Sec. 6). This module knows nothing of learning: it imports no
@@ -52,9 +52,9 @@ step (1 kHz) the hand applies
 Timing: each stage's nominal duration is multiplied by ``U(1 +- stage_time_jitter)`` and the
 whole demonstration is rescaled to ``T_m = T U(1 +- duration_jitter)`` where ``T`` is the skill's
 duration of paper Table I. Demonstrations therefore have ``T_m * 100`` steps, not exactly ``T``
-(paper eq. 3 indexes them ``t = 1..T_m``; the TP-HSMM's duration model absorbs the spread).
+(paper eq. 4 indexes them ``t = 1..T_m``; the TP-HSMM's duration model absorbs the spread).
 
-Recording (paper Sec. V-B: logged at 100 Hz; physics at 1 kHz)
+Recording (paper Sec. VI-B: logged at 100 Hz; physics at 1 kHz)
 ---------------------------------------------------------------
 Samples ``t_k = k / 100`` s, ``k = 0 .. N-1``, from the start of the demonstration:
 
@@ -112,7 +112,7 @@ __all__ = [
 ]
 
 RECORD_HZ = 100.0
-"""Logging rate of the demonstrations [Hz] (paper Sec. V-B)."""
+"""Logging rate of the demonstrations [Hz] (paper Sec. VI-B)."""
 
 
 # ------------------------------------------------------------------------------------------

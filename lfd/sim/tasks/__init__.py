@@ -1,4 +1,4 @@
-"""The skill scenes of the E-bike motor assembly (paper Sec. V-A), one module per skill.
+"""The skill scenes of the E-bike motor assembly (paper Sec. VI-A), one module per skill.
 
 ``make(skill, seed)`` builds a randomised trial of a skill (:class:`lfd.sim.tasks.common.Task`):
 ``task.world`` (the MuJoCo world with the Panda), ``task.part_poses()``, ``task.frames()``,

@@ -81,7 +81,7 @@ FRICTION_RANGE = (0.35, 0.65)  #: per-trial sliding friction of parts and fixtur
 TORSIONAL_FRICTION = 0.002  #: m; small spin friction of parts (condim 4 on grasps only).
 
 # ------------------------------------------------------------------------------------------
-# Parts (paper Sec. V-A sizes)
+# Parts (paper Sec. VI-A sizes)
 # ------------------------------------------------------------------------------------------
 GEAR_RADIUS = 0.0575  #: spur gear 11.5 x 11.5 cm.
 GEAR_HEIGHT = 0.037  #: 3.7 cm in total: disc + hub.

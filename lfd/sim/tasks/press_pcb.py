@@ -1,4 +1,4 @@
-"""press_pcb: press a PCB onto three press-fit pins of the motor base (paper Sec. V-A).
+"""press_pcb: press a PCB onto three press-fit pins of the motor base (paper Sec. VI-A).
 
 Scene: the motor base (fixture, jittered pose) with three pins; the PCB (15.6 x 7.5 x 0.2 cm)
 rests on the pin tips, 3 mm (``PCB_TRAVEL``) above its seat. The robot presses with its closed
