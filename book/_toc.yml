@@ -9,4 +9,6 @@ parts:
     chapters:
       - file: fig1_skills
       - file: fig2_method
+      - file: table1_skills
       - file: fig4_workcell
+      - file: fig5_stiffness

@@ -1,0 +1,830 @@
+"""A forceful skill learned from multi-modal demonstrations (paper Sec. V-A, Alg. 1 lines 1-3).
+
+:class:`ForcefulSkill` holds the two offline models of the paper (equations numbered as in the
+paper's source, see the README):
+
+* the **attractor model** ``Theta_y`` (Sec. V-A.1): every demonstration ``D_m`` (eq. 4) is turned
+  into an attractor demonstration ``Psi_m = [(y_t, p_t)]`` by eq. 5, first with the initial gains
+  of Sec. VI-B.1 (``K_p = 400 I``, ``K_d = 40 I``, :func:`lfd.attractor.default_gains`)::
+
+      y_t = Exp_{x_t}( K_p^-1 (K_d xd_t + xdd_t - f_t) )                           (eq. 5)
+
+  and a TP-HSMM (eq. 1, :class:`lfd.tphsmm.TPHSMM`) is fitted to the attractors seen from the
+  skill's task frames (paper Table I: :data:`TABLE_I`);
+* the **stiffness model** ``{K_k}`` (Sec. V-A.2): one 6x6 stiffness per component from the
+  residuals of eq. 6 with the responsibilities ``p_{t,k}``, solved by
+  :func:`lfd.stiffness.optimize_stiffness` (SDP, eq. 7; objective ``"wls"`` by default, the
+  literal ``"paper"`` objective is ill-posed for 3x3 blocks, see :mod:`lfd.stiffness`).
+
+The component mean in eq. 6 (``stiffness_mean``)
+-------------------------------------------------
+The paper uses the mean ``mu_k`` of ``Theta_y``, i.e. of attractors computed with ``K_p``
+(``"model"``). Then the residual ``mu_k - x_t - K_k^-1 u_t`` mostly gives back ``K_k = K_p``
+wherever the force is nearly constant within a component (``mu_k - x = K_p^-1 ubar``): measured
+K_z = 400-430 N/m in every press of press_pcb, where the teacher held 2500. Worse, directions
+that the data do not excite go to a bound (3000 N/m) while their attractors were computed with
+400: executing ``K_k`` on those attractors scales the demonstrated force by ``K_k / K_p``
+(press_pcb's release: 102 N instead of 27; mount_gear's slide: 15 N of press-down instead of 2,
+the gear jams). The default ``"consistent"`` uses in eq. 6 the mean that the candidate stiffness
+itself produces, ``mu_{k,m}(K_k) = xbar_{k,m} + K_k^-1 ubar_{k,m}``: the residual becomes
+``Log_{x_t}(xbar_{k,m}) - K_k^-1 (u_t - ubar_{k,m})`` (the within-component slope of the poses on
+eq. 5's input), a rigid contact gives the upper bound as it should, and the attractors are then
+recomputed with the learned compliance (``y_t = Exp_{x_t}(S_t u_t)``, ``S_t = sum_k p_{t,k}
+K_k^-1``), ``Theta_y`` refitted and the stiffness re-estimated, ``attractor_iterations`` (2)
+times, so that the executed pair (``mu_k``, ``K_k``) reproduces the demonstrated force (measured
+mismatch per component: <= 3 N instead of 16 N). ``"model"`` with ``attractor_iterations=0`` is
+the paper's single pass.
+
+Bounds (:data:`DEFAULT_BOUNDS`): from the robot's default Cartesian stiffness (400 N/m, 40 Nm/rad,
+the stiffness of the pose baseline) to the Franka's maximum (3000 N/m, 300 Nm/rad). In free space
+the data hardly constrain ``K`` (DESIGN.md Sec. 6) and a softer ``K`` makes the attractor lead
+the motion by ``K_d K^-1 x'`` (at 218 N/m, a component of press_pcb: 2 cm, the fingers hit the
+board); :class:`lfd.stiffness.StiffnessBounds()` restores lfd.stiffness's wider defaults.
+
+Covariance shrinkage (``shrinkage``, default 0.8)
+-------------------------------------------------
+The frames' local covariances are shrunk towards a block-isotropic target before the product of
+Gaussians (:func:`shrink_covariances`): with M = 2-4 demonstrations the scatter of a component
+between demonstrations spans at most M - 1 directions, so in the others an irrelevant frame (the
+robot's start pose, jittered in 3-D) looks as certain as the relevant one and pulls the product
+by up to half of a new scene's offset. Measured over 10 new scenes (offline, no simulation): the
+tunnel entry of mount_gear moves 5.6 mm on average from where the demonstrations put it in the
+fixture frame without shrinkage, 1.4 mm with 0.8 (press_pcb's press sites: 3.8 -> 1.0 mm).
+
+Free motion and contact (:attr:`ForcefulSkill.free_motion`)
+------------------------------------------------------------
+Per component, whether the demonstrations moved freely (eq. 5's motion term ``|K_d x' + x''|``
+exceeds :data:`FREE_MOTION_RATIO` = 2 times the wrench ``|f|``, responsibility-weighted) or were
+in contact; the executor feeds the reference's velocity forward only in free motion
+(:mod:`lfd.execution`).
+
+The gripper channel
+-------------------
+The paper does not write it down, but skills that grasp need a gripper command and the
+demonstrations record only the measured opening ``g_t`` (the fingers stop on the part). It is
+learned as an extra scalar per component, mapped through ``s*`` at execution: ``w_k = sum_{m,t}
+p_{t,k} g_t / sum_{m,t} p_{t,k}``, and ``grasp_k`` = ``w_k`` more than :data:`GRASP_THRESHOLD`
+below the opening the demonstrations start with. The executor commands "move to ``w_k``" or
+"grasp" (``w_k`` minus a squeeze margin, force-limited), like the Franka hand's ``move`` and
+``grasp``; skills whose opening never changes by more than :data:`GRASP_THRESHOLD` (the part is
+held throughout) send no gripper commands.
+
+Variants (constructor options) for the ablations and baselines
+--------------------------------------------------------------
+* ``use_force=False``: the **pose-based** baseline (Rozo et al. 2020): the TP-HSMM on the poses
+  ``x_t`` (the wrench is ignored), executed at :data:`POSE_BASELINE_STIFFNESS` (400 N/m,
+  40 Nm/rad, as the ``pose-oracle`` baseline of :mod:`lfd.evaluate`);
+* ``optimize_stiffness=False``: attractors as above, executed at ``K_p``;
+* ``manifold="euclidean"``: the TP-HSMM on 7-vectors (quaternion as a 4-vector, frames by left
+  quaternion multiplication, pbdlib-style); quaternion signs are made consistent first (the
+  hemisphere of :attr:`ForcefulSkill.quat_reference`), and the global Gaussians are mapped back
+  to R^3 x S^3 (normalised mean, covariance through the Jacobian of the rotation vector);
+* ``stiffness_mean="model"``, ``attractor_iterations=0``, ``shrinkage=0``,
+  ``bounds=StiffnessBounds()``: the paper's learning, literally.
+
+Time base: demonstrations are resampled to :data:`DT` = 10 ms (the paper logs at 100 Hz) if
+sampled otherwise (poses geodesically, the rest linearly, stages by the previous sample).
+Component durations are in these steps.
+
+Learning times (paper Table I's last column): :attr:`ForcefulSkill.learn_times` (eq. 5 + TP-HSMM
+EM, all iterations; eqs. 6-7, all iterations; total), seconds.
+
+Files: :meth:`ForcefulSkill.save` writes an ``lfd.skill`` version 1 archive (:mod:`lfd.io`, no
+pickle); the TP-HSMM is stored inside it as its own ``lfd.tphsmm`` archive (bytes) and read back
+by :meth:`lfd.tphsmm.TPHSMM.load`, so that format has one owner. :meth:`ForcefulSkill.load`
+refuses other kinds and versions (:class:`lfd.io.FormatError`).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lfd.attractor import attractor, control_input, default_gains
+from lfd.demo import Demo
+from lfd.frames import Frame
+from lfd.frames import global_gmm as _global_gmm
+from lfd.io import FormatError, load_archive, save_archive
+from lfd.manifolds import R3S3, Euclidean, quat_canonical, quat_conj, quat_mul
+from lfd.stiffness import OBJECTIVES, StiffnessBounds, StiffnessResult, optimize_stiffness
+from lfd.tphsmm import DEFAULT_REG, TPHSMM
+
+__all__ = [
+    "ForcefulSkill",
+    "LearnTimes",
+    "TABLE_I",
+    "SKILL_KIND",
+    "SKILL_VERSION",
+    "DT",
+    "DEFAULT_BOUNDS",
+    "GRASP_THRESHOLD",
+    "FREE_MOTION_RATIO",
+    "POSE_BASELINE_STIFFNESS",
+    "MANIFOLDS",
+    "resample_demo",
+    "shrink_covariances",
+    "stiffness_report",
+]
+
+SKILL_KIND = "lfd.skill"
+SKILL_VERSION = 1
+#: Time step of the attractor model [s]: the paper logs demonstrations at 100 Hz (Sec. VI-B.1).
+DT = 0.01
+#: A component whose mean finger opening is this much below the starting opening is a grasp [m].
+GRASP_THRESHOLD = 0.002
+#: A component moves freely when eq. 5's motion term exceeds this times the wrench term: the
+#: wrist sensor also reads the tool's own inertia (~1 kg x its acceleration) and the friction of a
+#: sliding contact, so the motion must clearly dominate (measured, ratio 1 vs 2: mount_gear
+#: 8/10 vs 10/10, the tunnel slide's end component is a sliding contact).
+FREE_MOTION_RATIO = 2.0
+#: Execution stiffness of the pose-based baseline: the robot's default (400 N/m, 40 Nm/rad).
+POSE_BASELINE_STIFFNESS = np.diag([400.0, 400.0, 400.0, 40.0, 40.0, 40.0])
+POSE_BASELINE_STIFFNESS.setflags(write=False)
+#: Default stiffness bounds of a skill: from the robot's default Cartesian stiffness (400 N/m,
+#: 40 Nm/rad, the pose baseline's) up to the Franka's maximum (3000 N/m, 300 Nm/rad).
+DEFAULT_BOUNDS = StiffnessBounds(trans_min=400.0, trans_max=3000.0, rot_min=40.0, rot_max=300.0)
+#: Choices of the TP-HSMM's manifold.
+MANIFOLDS = ("riemannian", "euclidean")
+#: Choices of the component mean in the residual of eq. 6 (see ForcefulSkill).
+STIFFNESS_MEANS = ("model", "consistent")
+
+#: Paper Table I: task frames and number of components per skill (M is in lfd.datasets).
+TABLE_I: dict[str, tuple[tuple[str, ...], int]] = {
+    "grasp_gear": (("robot", "object"), 8),
+    "mount_gear": (("robot", "global"), 18),
+    "pick_shaft": (("robot", "object"), 7),
+    "insert_shaft": (("robot", "global"), 23),
+    "pick_peg": (("robot", "global"), 10),
+    "slide_peg": (("robot", "object"), 24),
+    "press_pcb": (("robot", "global"), 22),
+}
+
+_DT_RTOL = 1e-6  # relative tolerance on the sampling period before a demo is resampled
+
+
+@dataclass
+class LearnTimes:
+    """Wall times of :meth:`ForcefulSkill.fit` [s] (paper Table I's ``t(Theta_y | K*)``)."""
+
+    attractor: float = 0.0  #: eq. 5 conversion + TP-HSMM EM (all iterations)
+    stiffness: float = 0.0  #: eqs. 6-7 (all iterations)
+    total: float = 0.0  #: the whole fit, including resampling and bookkeeping
+
+    def as_dict(self) -> dict[str, float]:
+        return {"attractor_s": self.attractor, "stiffness_s": self.stiffness,
+                "total_s": self.total}
+
+
+# ---------------------------------------------------------------------------------------------
+# Resampling to the model's time base
+# ---------------------------------------------------------------------------------------------
+def _slerp_rows(q0: np.ndarray, q1: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Geodesic interpolation between quaternion rows (shorter way)."""
+    from lfd.manifolds import quat_exp, quat_log
+
+    w = quat_log(quat_mul(q1, quat_conj(q0)))
+    return quat_mul(quat_exp(a[:, None] * w), q0)
+
+
+def _interp_pose(t: np.ndarray, pose: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    j = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 2)
+    a = np.clip((tq - t[j]) / (t[j + 1] - t[j]), 0.0, 1.0)
+    out = np.empty((len(tq), 7))
+    out[:, :3] = (1 - a)[:, None] * pose[j, :3] + a[:, None] * pose[j + 1, :3]
+    q = _slerp_rows(pose[j, 3:], pose[j + 1, 3:], a)
+    out[:, 3:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return out
+
+
+def resample_demo(demo: Demo, dt: float = DT) -> Demo:
+    """``demo`` on the uniform grid ``t_0 + k dt`` (returned unchanged if already on it).
+
+    Poses and part poses are interpolated along geodesics of R^3 x S^3, twist, acceleration,
+    wrench and gripper opening linearly, the stage label (and the extras) by the previous sample.
+    """
+    t = demo.t
+    steps = np.diff(t)
+    if np.all(np.abs(steps - dt) <= _DT_RTOL * dt):
+        return demo
+    n = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    if n < 2:
+        raise ValueError(f"demo of {t[-1] - t[0]:.4g} s is too short to resample at {dt} s")
+    tq = t[0] + dt * np.arange(n)
+    lin = lambda a: np.stack([np.interp(tq, t, a[:, i]) for i in range(a.shape[1])], axis=1)  # noqa: E731
+    prev = np.clip(np.searchsorted(t, tq + 1e-12, side="right") - 1, 0, len(t) - 1)
+    parts = {k: _interp_pose(t, v, tq) for k, v in demo.parts.items()}
+    extras = {k: np.asarray(v)[prev] for k, v in demo.extras.items()}
+    meta = dict(demo.meta)
+    meta["resampled_from_dt"] = float(np.median(steps))
+    return Demo(tq, _interp_pose(t, demo.pose, tq), lin(demo.twist),
+                lin(demo.accel), lin(demo.wrench), parts,
+                None if demo.gripper is None else np.interp(tq, t, demo.gripper),
+                None if demo.stage is None else demo.stage[prev], meta, extras)
+
+
+# ---------------------------------------------------------------------------------------------
+# Euclidean ablation: quaternion hemispheres and the map back to R^3 x S^3
+# ---------------------------------------------------------------------------------------------
+def _hemisphere(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``q`` (..., 4) with signs flipped into the hemisphere of ``ref`` (4,)."""
+    s = np.where((q @ ref) < 0.0, -1.0, 1.0)
+    return q * s[..., None]
+
+
+def _right_matrix(q: np.ndarray) -> np.ndarray:
+    """``R(q)`` with ``a * q = R(q) a`` (Hamilton product, (w, x, y, z))."""
+    w, x, y, z = q
+    return np.array([[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]])
+
+
+def _euclid_to_pose(means7: np.ndarray, covs7: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussians on R^7 (position, 4-vector quaternion) -> R^3 x S^3 (mean, 6x6 tangent cov).
+
+    The rotation vector of a perturbed quaternion ``q + dq`` relative to ``qh = q/|q|`` is, to
+    first order, ``2 vec(dq * conj(qh)) / |q|`` (the radial part of ``dq`` drops out).
+    """
+    K = means7.shape[0]
+    means = np.empty((K, 7))
+    covs = np.empty((K, 6, 6))
+    for k in range(K):
+        q = means7[k, 3:]
+        nq = float(np.linalg.norm(q))
+        qh = quat_canonical(q / nq)
+        J = np.zeros((6, 7))
+        J[:3, :3] = np.eye(3)
+        J[3:, 3:] = 2.0 / nq * _right_matrix(quat_conj(qh))[1:, :]
+        means[k, :3] = means7[k, :3]
+        means[k, 3:] = qh
+        c = J @ covs7[k] @ J.T
+        covs[k] = 0.5 * (c + c.T)
+    return means, covs
+
+
+# ---------------------------------------------------------------------------------------------
+# Covariance shrinkage of the frames' local Gaussians
+# ---------------------------------------------------------------------------------------------
+def shrink_covariances(covs: np.ndarray, lam: float, manifold=R3S3) -> np.ndarray:
+    """``(1 - lam) Sigma + lam T`` with ``T`` block-isotropic: on R^3 x S^3 the translational and
+    rotational 3x3 blocks are replaced by ``tr(block) / 3 I`` and the cross terms by 0 (on R^n
+    one isotropic block ``tr / n I``). ``covs`` (..., d, d); ``lam`` in [0, 1].
+
+    Why: each frame's covariance of component k mixes the spread within the component (the
+    same in every frame, up to rotation) and the scatter of the component between the
+    demonstrations (what tells the frames apart). With M = 2-4 demonstrations the scatter spans
+    at most M - 1 directions, so in the others even an irrelevant frame (e.g. the robot's start
+    pose, jittered in 3-D) looks as certain as the relevant one and pulls the product of
+    Gaussians by a large fraction of a new scene's offset in them. Shrinkage towards the
+    isotropic target (Ledoit & Wolf 2004) is the standard estimator for rank-deficient
+    sample covariances; it keeps each frame's overall spread and removes the spurious
+    certainty of the unexplored directions.
+    """
+    covs = np.asarray(covs, dtype=float)
+    if lam == 0.0:
+        return covs.copy()
+    d = covs.shape[-1]
+    blocks = [slice(0, 3), slice(3, 6)] if (manifold == R3S3 and d == 6) else [slice(0, d)]
+    target = np.zeros_like(covs)
+    for sl in blocks:
+        n = sl.stop - sl.start
+        tr = np.trace(covs[..., sl, sl], axis1=-2, axis2=-1) / n
+        target[..., sl, sl] = tr[..., None, None] * np.eye(n)
+    out = (1.0 - lam) * covs + lam * target
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
+
+
+# ---------------------------------------------------------------------------------------------
+# The self-consistent residual of eq. 6
+# ---------------------------------------------------------------------------------------------
+def _consistent_stiffness(x_list, u_list, resp_list, objective, bounds) -> StiffnessResult:
+    """Eqs. 6-7 with the component mean that the candidate stiffness itself produces.
+
+    The mean of component k's attractors for demonstration m is, for a compliance ``S_k``,
+    ``mu_{k,m}(S_k) = xbar_{k,m} + S_k ubar_{k,m}`` (weighted means of the poses and inputs;
+    on R^3 x S^3 ``xbar`` is the weighted Karcher mean and the sum is ``Exp``, to first order).
+    With it, the residual of eq. 6 becomes ``Log_{x_t}(xbar_{k,m}) - S_k (u_t - ubar_{k,m})``:
+    the stiffness is the slope of the poses against the inputs *within* the component, and a
+    rigid contact (the pose does not move while the force changes) gives the upper bound, as
+    it should. Solved by :func:`lfd.stiffness.optimize_stiffness` one component at a time (the
+    demeaned inputs differ per component); the results are stacked.
+    """
+    from lfd.gaussians import weighted_mean
+
+    K = resp_list[0].shape[1]
+    parts = []
+    for k in range(K):
+        xs, us, rs, ms = [], [], [], []
+        for x, u, r in zip(x_list, u_list, resp_list, strict=True):
+            w = r[:, k]
+            if w.sum() <= 1e-9:
+                continue
+            xs.append(x)
+            us.append(u - (w[:, None] * u).sum(axis=0) / w.sum())
+            rs.append(w[:, None])
+            ms.append(weighted_mean(R3S3, x, w)[None])
+        try:
+            parts.append(optimize_stiffness(xs, us, rs, ms, objective=objective, bounds=bounds
+                                            if np.ndim(bounds.trans_min) == 0 else None))
+        except Exception as e:
+            raise type(e)(f"component {k}: {e}") from e
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts], axis=0)  # noqa: E731
+    first = parts[0]
+    return StiffnessResult(
+        K=cat("K"), S=cat("S"), objective=first.objective, objective_value=cat("objective_value"),
+        wls_value=cat("wls_value"), paper_value=cat("paper_value"),
+        rms_residual=cat("rms_residual"), weight=cat("weight"), excitation=cat("excitation"),
+        status=[st for p in parts for st in p.status], solve_time=cat("solve_time"),
+        solver_time=cat("solver_time"), setup_time=sum(p.setup_time for p in parts),
+        build_time=sum(p.build_time for p in parts), total_time=sum(p.total_time for p in parts),
+        block_slices=first.block_slices, block_kinds=first.block_kinds,
+        K_min=None if first.K_min is None else cat("K_min"),
+        K_max=None if first.K_max is None else cat("K_max"))
+
+
+# ---------------------------------------------------------------------------------------------
+class ForcefulSkill:
+    """Attractor TP-HSMM + per-component stiffness + gripper channel (module docstring).
+
+    Parameters
+    ----------
+    frames : names of the task frames (paper Table I), e.g. ``("robot", "global")``; each must
+        be a key of every demonstration's ``parts`` (frames are constant within a
+        demonstration: the first sample is used).
+    n_components : N, the number of components (paper Table I).
+    use_force : fit the attractors (True, the paper) or the poses (False, pose-based baseline).
+    optimize_stiffness : learn ``{K_k}`` (True) or execute at a fixed stiffness (False).
+    objective : ``"wls"`` (default) or ``"paper"`` (eq. 7 literally), see :mod:`lfd.stiffness`.
+    manifold : ``"riemannian"`` (R^3 x S^3, default) or ``"euclidean"`` (R^7 ablation).
+    bounds : eigenvalue bounds of the stiffness blocks (default :data:`DEFAULT_BOUNDS`).
+    K_p, K_d : initial attractor gains of eq. 5 (default ``400 I``, ``40 I``, paper Sec. VI-B.1).
+    reg : the TP-HSMM's covariance regulariser (tangent units squared, :mod:`lfd.tphsmm`).
+    attractor_iterations : recomputations of the attractors with the learned compliance, each
+        followed by a refit of ``Theta_y`` and the stiffness (default 2; 0: the paper's pass).
+    stiffness_mean : ``"consistent"`` (default) or ``"model"`` (the paper's), the component mean
+        in the residual of eq. 6 (module docstring).
+    shrinkage : intensity in [0, 1] of the shrinkage of the frames' local covariances before
+        the product of Gaussians (default 0.8; 0: none).
+    skill : optional skill name (recorded, used by :meth:`for_skill`).
+    **tphsmm_options : passed to :class:`lfd.tphsmm.TPHSMM` (``max_iter``, ``topology``, ...).
+
+    Fitted attributes: :attr:`model` (TPHSMM), :attr:`K` (N, 6, 6) execution stiffness,
+    :attr:`gripper_width` (N,), :attr:`grasp` (N,) bool, :attr:`uses_gripper`,
+    :attr:`stiffness` (:class:`lfd.stiffness.StiffnessResult` or None), :attr:`learn_times`,
+    :attr:`demo_frames` (per demonstration, the frame poses), :attr:`duration` (mean demo
+    length, s), :attr:`demo_means` (M, N, 7) the per-demonstration global means ``mu_{k,m}``,
+    :attr:`free_motion` (N,) bool with :attr:`motion_term` and :attr:`force_term` (N),
+    :attr:`stiffness_history` (iterations, N, 6, 6), :attr:`fit_warnings`.
+    """
+
+    def __init__(
+        self,
+        frames: Sequence[str],
+        n_components: int,
+        *,
+        use_force: bool = True,
+        optimize_stiffness: bool = True,
+        objective: str = "wls",
+        manifold: str = "riemannian",
+        bounds: StiffnessBounds | None = None,
+        K_p: np.ndarray | None = None,
+        K_d: np.ndarray | None = None,
+        reg: float | Sequence[float] = DEFAULT_REG,
+        attractor_iterations: int = 2,
+        stiffness_mean: str = "consistent",
+        shrinkage: float = 0.8,
+        skill: str | None = None,
+        **tphsmm_options,
+    ):
+        frames = tuple(str(f) for f in frames)
+        if not frames:
+            raise ValueError("a skill needs at least one task frame (paper Table I)")
+        if len(set(frames)) != len(frames):
+            raise ValueError(f"task frames must be distinct, got {frames}")
+        if isinstance(n_components, bool) or int(n_components) != n_components or n_components < 1:
+            raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+        if manifold not in MANIFOLDS:
+            raise ValueError(f"manifold must be one of {MANIFOLDS}, got {manifold!r}")
+        if int(attractor_iterations) != attractor_iterations or attractor_iterations < 0:
+            raise ValueError(f"attractor_iterations must be >= 0, got {attractor_iterations!r}")
+        if not use_force and optimize_stiffness:
+            # the pose baseline has no attractor, hence no residual of eq. 6 to optimise
+            optimize_stiffness = False
+        Kp0, Kd0 = default_gains(R3S3)
+        self.frame_names = frames
+        self.n_components = int(n_components)
+        self.use_force = bool(use_force)
+        self.optimize_stiffness = bool(optimize_stiffness)
+        self.objective = objective
+        self.manifold = manifold
+        self.bounds = DEFAULT_BOUNDS if bounds is None else bounds
+        self.K_p = Kp0 if K_p is None else np.array(K_p, dtype=float)
+        self.K_d = Kd0 if K_d is None else np.array(K_d, dtype=float)
+        for name, G in (("K_p", self.K_p), ("K_d", self.K_d)):
+            if G.shape != (6, 6):
+                raise ValueError(f"{name}: expected a 6x6 gain, got shape {G.shape}")
+        self.reg = reg
+        self.attractor_iterations = int(attractor_iterations)
+        if stiffness_mean not in STIFFNESS_MEANS:
+            raise ValueError(f"stiffness_mean must be one of {STIFFNESS_MEANS}, "
+                             f"got {stiffness_mean!r}")
+        self.stiffness_mean = stiffness_mean
+        if not (np.isfinite(shrinkage) and 0.0 <= shrinkage <= 1.0):
+            raise ValueError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
+        self.shrinkage = float(shrinkage)
+        self.skill = skill
+        self.tphsmm_options = dict(tphsmm_options)
+        self.quat_reference = np.array([0.0, 1.0, 0.0, 0.0])
+        self._fitted = False
+
+    # ----------------------------------------------------------------------------------------
+    @classmethod
+    def for_skill(cls, skill: str, **kwargs) -> ForcefulSkill:
+        """A skill with paper Table I's frames and number of components (overridable)."""
+        try:
+            frames, n = TABLE_I[skill]
+        except KeyError:
+            raise ValueError(f"unknown skill {skill!r}; Table I has {', '.join(TABLE_I)}") from None
+        kwargs.setdefault("n_components", n)
+        kwargs.setdefault("frames", frames)
+        return cls(skill=skill, **kwargs)
+
+    @property
+    def is_fitted(self) -> bool:
+        return self._fitted
+
+    def _require_fitted(self) -> None:
+        if not self._fitted:
+            raise RuntimeError("this ForcefulSkill is not fitted: call fit(demos) or load()")
+
+    @property
+    def tp_manifold(self):
+        """The TP-HSMM's manifold: R^3 x S^3, or R^7 for the Euclidean ablation."""
+        return R3S3 if self.manifold == "riemannian" else Euclidean(7)
+
+    def __repr__(self) -> str:
+        kind = "attractor" if self.use_force else "pose"
+        state = "fitted" if self._fitted else "not fitted"
+        return (f"ForcefulSkill({self.skill or '?'}: {kind}, N={self.n_components}, "
+                f"frames={self.frame_names}, {self.manifold}, {state})")
+
+    # ----------------------------------------------------------------------------------------
+    def frames_from_poses(self, poses: Mapping[str, np.ndarray]) -> list[Frame]:
+        """The model's frames (in :attr:`frame_names` order) from poses ``name -> (7,)``."""
+        missing = [f for f in self.frame_names if f not in poses]
+        if missing:
+            raise ValueError(f"frame pose(s) {missing} missing; given: {sorted(poses)}")
+        man = self.tp_manifold
+        out = []
+        for f in self.frame_names:
+            p = np.array(poses[f], dtype=float)
+            if p.shape != (7,):
+                raise ValueError(f"frame {f!r}: expected a pose (7,), got shape {p.shape}")
+            if self.manifold == "euclidean":
+                p[3:] = _hemisphere(p[3:], self.quat_reference)
+            out.append(Frame.from_pose(p, man))
+        return out
+
+    def _demo_frames(self, demo: Demo, m: int) -> dict[str, np.ndarray]:
+        missing = [f for f in self.frame_names if f not in demo.parts]
+        if missing:
+            raise ValueError(
+                f"demo {m}: task frame(s) {missing} not among its parts {sorted(demo.parts)}"
+            )
+        return {f: demo.parts[f][0].copy() for f in self.frame_names}
+
+    def _to_model_space(self, x: np.ndarray) -> np.ndarray:
+        if self.manifold == "euclidean":
+            x = x.copy()
+            x[:, 3:] = _hemisphere(x[:, 3:], self.quat_reference)
+        return x
+
+    # ----------------------------------------------------------------------------------------
+    def fit(self, demos: Sequence[Demo], *, progress: bool = False) -> ForcefulSkill:
+        """Learn the skill from demonstrations (Alg. 1, lines 1-3); returns ``self``."""
+        t_start = time.perf_counter()
+        demos = list(demos)
+        if not demos:
+            raise ValueError("fit: no demonstrations given")
+        for m, d in enumerate(demos):
+            if not isinstance(d, Demo):
+                raise ValueError(f"demo {m}: expected an lfd.demo.Demo, got {type(d).__name__}")
+        demos = [resample_demo(d, DT) for d in demos]
+        N = self.n_components
+        for m, d in enumerate(demos):
+            if d.T < N:
+                raise ValueError(f"demo {m} has {d.T} steps for {N} components")
+        frame_poses = [self._demo_frames(d, m) for m, d in enumerate(demos)]
+        if self.manifold == "euclidean":
+            self.quat_reference = quat_canonical(demos[0].pose[0, 3:].copy())
+        frames = [self.frames_from_poses(fp) for fp in frame_poses]
+        x_list = [d.pose for d in demos]
+        u_list = [control_input(d.twist, d.accel, d.wrench, self.K_d) for d in demos]
+        times = LearnTimes()
+        man = self.tp_manifold
+        options = dict(self.tphsmm_options)
+        options.setdefault("reg", self.reg)
+
+        # --- attractor model Theta_y (eq. 5 + TP-HSMM EM) -----------------------------------
+        S_steps = [np.broadcast_to(np.linalg.inv(self.K_p), (d.T, 6, 6)) for d in demos]
+        stiff: StiffnessResult | None = None
+        history = []
+        for it in range(self.attractor_iterations + 1 if self.use_force else 1):
+            t0 = time.perf_counter()
+            if self.use_force:
+                data = [R3S3.exp(x, np.einsum("tij,tj->ti", S, u))
+                        for x, S, u in zip(x_list, S_steps, u_list, strict=True)]
+            else:
+                data = [x.copy() for x in x_list]
+            model = TPHSMM(N, man, **options)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                model.fit([self._to_model_space(y) for y in data], frames)
+            self.fit_warnings = [str(w.message) for w in caught]
+            for w in caught:  # recorded for the report, and passed on to the caller
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            mus = [self._global_gaussians(model, fr)[0] for fr in frames]
+            times.attractor += time.perf_counter() - t0
+            # --- stiffness model {K_k} (eqs. 6-7) ---------------------------------------------
+            if self.optimize_stiffness:
+                t1 = time.perf_counter()
+                if self.stiffness_mean == "model":
+                    stiff = optimize_stiffness(x_list, u_list, model.responsibilities, mus,
+                                               objective=self.objective, bounds=self.bounds)
+                else:
+                    stiff = _consistent_stiffness(x_list, u_list, model.responsibilities,
+                                                  self.objective, self.bounds)
+                times.stiffness += time.perf_counter() - t1
+                history.append(stiff.K.copy())
+                S_k = np.linalg.inv(stiff.K)
+                S_steps = [np.einsum("tk,kij->tij", r, S_k) for r in model.responsibilities]
+            elif it < self.attractor_iterations:
+                break  # nothing to iterate on
+        self.model = model
+        self.stiffness = stiff
+        self.stiffness_history = np.array(history) if history else np.zeros((0, N, 6, 6))
+        if not self.use_force:
+            self.K = np.broadcast_to(POSE_BASELINE_STIFFNESS, (N, 6, 6)).copy()
+        elif stiff is None:
+            self.K = np.broadcast_to(self.K_p, (N, 6, 6)).copy()
+        else:
+            self.K = stiff.K.copy()
+        self.demo_means = np.array(mus)
+        self.demo_frames = frame_poses
+        self.demo_lengths = np.array([d.T for d in demos], dtype=np.int64)
+        self.duration = float(np.mean([(d.T - 1) * DT for d in demos]))
+        self._fit_gripper(demos, model.responsibilities)
+        self._fit_free_motion(demos, model.responsibilities, u_list)
+        times.total = time.perf_counter() - t_start
+        self.learn_times = times
+        self._fitted = True
+        return self
+
+    def _fit_free_motion(self, demos: list[Demo], resp: list[np.ndarray], u_list) -> None:
+        """Per component: did the demonstrations move freely or push? ``free_motion[k]`` is
+        true when the motion term of eq. 5's input, ``|K_d x' + x''|``, exceeds
+        :data:`FREE_MOTION_RATIO` times the wrench term ``|f|`` (translational parts,
+        responsibility-weighted means over all samples)."""
+        num_m = sum(r.T @ np.linalg.norm(u[:, :3] + d.wrench[:, :3], axis=1)
+                    for r, u, d in zip(resp, u_list, demos, strict=True))
+        num_f = sum(r.T @ np.linalg.norm(d.wrench[:, :3], axis=1)
+                    for r, d in zip(resp, demos, strict=True))
+        self.motion_term = num_m / np.maximum(sum(r.sum(axis=0) for r in resp), 1e-12)
+        self.force_term = num_f / np.maximum(sum(r.sum(axis=0) for r in resp), 1e-12)
+        self.free_motion = self.motion_term > FREE_MOTION_RATIO * self.force_term
+
+    def _fit_gripper(self, demos: list[Demo], resp: list[np.ndarray]) -> None:
+        N = self.n_components
+        if any(d.gripper is None for d in demos):
+            self.gripper_width = np.full(N, np.nan)
+            self.grasp = np.zeros(N, dtype=bool)
+            self.uses_gripper = False
+            return
+        num = sum(r.T @ d.gripper for r, d in zip(resp, demos, strict=True))
+        den = sum(r.sum(axis=0) for r in resp)
+        self.gripper_width = num / np.maximum(den, 1e-12)
+        start = float(np.mean([d.gripper[0] for d in demos]))
+        self.grasp = self.gripper_width < start - GRASP_THRESHOLD
+        spread = max(float(np.ptp(d.gripper)) for d in demos)
+        self.uses_gripper = spread > GRASP_THRESHOLD
+
+    # ----------------------------------------------------------------------------------------
+    def _local_covs(self, model: TPHSMM) -> np.ndarray:
+        """The frames' local covariances used for the product of Gaussians: the TP-HSMM's,
+        shrunk towards a block-isotropic target with intensity :attr:`shrinkage`."""
+        return shrink_covariances(model.local_covs, self.shrinkage, self.tp_manifold)
+
+    def _global_gaussians(self, model: TPHSMM, frames: list[Frame]):
+        if self.shrinkage > 0.0:
+            means, covs = _global_gmm(self.tp_manifold, frames, model.local_means,
+                                      self._local_covs(model))
+        else:
+            means, covs = model.global_gmm(frames)
+        if self.manifold == "euclidean":
+            means, covs = _euclid_to_pose(means, covs)
+        return means, covs
+
+    def global_gaussians(self, frames: Sequence[Frame]) -> tuple[np.ndarray, np.ndarray]:
+        """Global Gaussians of the components for the frames of a scene (paper Sec. V-B):
+        means (N, 7) on R^3 x S^3 and covariances (N, 6, 6) in their tangent spaces (mapped
+        from R^7 for the Euclidean ablation)."""
+        self._require_fitted()
+        return self._global_gaussians(self.model, list(frames))
+
+    def observation(self, x, xd, xdd, f, K, K_d=None) -> np.ndarray:
+        """The observation the model sees: the virtual attractor of paper eq. 5 with gains
+        ``K`` (stiffness) and ``K_d`` (damping, default :attr:`K_d`), or the pose itself for
+        the pose baseline. Batched: ``x`` (T, 7), the others (T, 6), ``K`` (6, 6) or (T, 6, 6)."""
+        if not self.use_force:
+            return np.array(x, dtype=float)
+        return attractor(x, xd, xdd, f, K, self.K_d if K_d is None else K_d)
+
+    @property
+    def initial_component(self) -> np.ndarray:
+        """Components with a finite initial log-probability (where a sequence can start)."""
+        self._require_fitted()
+        return np.flatnonzero(np.isfinite(self.model.log_pi))
+
+    # ----------------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the skill as an ``lfd.skill`` v1 archive (see the module docstring)."""
+        self._require_fitted()
+        path = Path(path)
+        with tempfile.TemporaryDirectory() as tmp:
+            p = Path(tmp) / "model.npz"
+            self.model.save(p)
+            blob = np.frombuffer(p.read_bytes(), dtype=np.uint8).copy()
+        s = self.stiffness
+        arrays = {
+            "tphsmm_archive": blob,
+            "K": self.K,
+            "K_p": self.K_p,
+            "K_d": self.K_d,
+            "gripper_width": self.gripper_width,
+            "grasp": self.grasp,
+            "free_motion": self.free_motion,
+            "motion_term": self.motion_term,
+            "force_term": self.force_term,
+            "demo_means": self.demo_means,
+            "demo_lengths": self.demo_lengths,
+            "quat_reference": self.quat_reference,
+            "stiffness_history": self.stiffness_history,
+            "reg": np.atleast_1d(np.asarray(self.reg, dtype=float)),
+        }
+        for f in self.frame_names:
+            arrays[f"demo_frame:{f}"] = np.array([fp[f] for fp in self.demo_frames])
+        if s is not None:
+            arrays.update({"stiffness_excitation": s.excitation, "stiffness_weight": s.weight,
+                           "stiffness_rms_residual": s.rms_residual,
+                           "stiffness_objective_value": s.objective_value})
+        b = self.bounds
+        meta = {
+            "skill": self.skill,
+            "frames": list(self.frame_names),
+            "n_components": self.n_components,
+            "use_force": self.use_force,
+            "optimize_stiffness": self.optimize_stiffness,
+            "objective": self.objective,
+            "manifold": self.manifold,
+            "attractor_iterations": self.attractor_iterations,
+            "stiffness_mean": self.stiffness_mean,
+            "shrinkage": self.shrinkage,
+            "bounds": {k: np.asarray(getattr(b, k), dtype=float).tolist()
+                       for k in ("trans_min", "trans_max", "rot_min", "rot_max")},
+            "uses_gripper": bool(self.uses_gripper),
+            "duration": self.duration,
+            "dt": DT,
+            "learn_times": self.learn_times.as_dict(),
+            "tphsmm_options": self.tphsmm_options,
+        }
+        save_archive(path, SKILL_KIND, SKILL_VERSION, arrays, meta)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> ForcefulSkill:
+        """Read a skill written by :meth:`save`; refuses other kinds and versions."""
+        arrays, meta = load_archive(path, SKILL_KIND, (SKILL_VERSION,))
+        try:
+            if float(meta["dt"]) != DT:
+                raise FormatError(f"time step {meta['dt']} s differs from this lfd's {DT} s")
+            b = meta["bounds"]
+            reg = arrays["reg"]
+            skill = cls(
+                meta["frames"], meta["n_components"], use_force=meta["use_force"],
+                optimize_stiffness=meta["optimize_stiffness"], objective=meta["objective"],
+                manifold=meta["manifold"],
+                bounds=StiffnessBounds(b["trans_min"], b["trans_max"], b["rot_min"], b["rot_max"]),
+                K_p=arrays["K_p"], K_d=arrays["K_d"],
+                reg=float(reg[0]) if reg.size == 1 else reg,
+                attractor_iterations=meta["attractor_iterations"],
+                stiffness_mean=meta["stiffness_mean"], shrinkage=meta["shrinkage"],
+                skill=meta["skill"],
+                **meta["tphsmm_options"],
+            )
+            with tempfile.TemporaryDirectory() as tmp:
+                p = Path(tmp) / "model.npz"
+                p.write_bytes(arrays["tphsmm_archive"].tobytes())
+                skill.model = TPHSMM.load(p)
+            N = skill.n_components
+            if skill.model.n_components != N:
+                raise FormatError(f"TP-HSMM has {skill.model.n_components} components, "
+                                  f"the skill {N}")
+            for name, shape in (("K", (N, 6, 6)), ("gripper_width", (N,)), ("grasp", (N,)),
+                                ("free_motion", (N,))):
+                if arrays[name].shape != shape:
+                    raise FormatError(f"array {name!r} has shape {arrays[name].shape}, "
+                                      f"expected {shape}")
+            skill.K = arrays["K"]
+            skill.gripper_width = arrays["gripper_width"]
+            skill.grasp = arrays["grasp"].astype(bool)
+            skill.free_motion = arrays["free_motion"].astype(bool)
+            skill.motion_term = arrays["motion_term"]
+            skill.force_term = arrays["force_term"]
+            skill.demo_means = arrays["demo_means"]
+            skill.demo_lengths = arrays["demo_lengths"]
+            skill.quat_reference = arrays["quat_reference"]
+            skill.stiffness_history = arrays["stiffness_history"]
+            framesets = {f: arrays[f"demo_frame:{f}"] for f in skill.frame_names}
+            M = len(skill.demo_lengths)
+            skill.demo_frames = [{f: framesets[f][m] for f in skill.frame_names}
+                                 for m in range(M)]
+            skill.uses_gripper = bool(meta["uses_gripper"])
+            skill.duration = float(meta["duration"])
+            lt = meta["learn_times"]
+            skill.learn_times = LearnTimes(lt["attractor_s"], lt["stiffness_s"], lt["total_s"])
+            skill.stiffness = None
+            skill.stiffness_diagnostics = {
+                k: arrays[k] for k in ("stiffness_excitation", "stiffness_weight",
+                                       "stiffness_rms_residual", "stiffness_objective_value")
+                if k in arrays
+            }
+            skill.fit_warnings = []
+        except (KeyError, TypeError) as e:
+            raise FormatError(f"{path}: inconsistent lfd.skill archive: {e!r}") from None
+        skill._fitted = True
+        return skill
+
+
+# ---------------------------------------------------------------------------------------------
+# Learned vs. true stiffness (for reports only: the stage labels never enter learning)
+# ---------------------------------------------------------------------------------------------
+def stiffness_report(skill: ForcefulSkill, demos: Sequence[Demo]) -> list[dict]:
+    """Per teacher stage: learned vs. the teacher's true stiffness (translational, rotational).
+
+    Each component is mapped to the stage that holds the majority of its responsibility mass
+    (``sum_t p_{t,k}`` over the samples of each true stage label, all demonstrations). The
+    learned stiffness of a stage is the responsibility-weighted mean of the ``K_k`` of its
+    components; the true one is the teacher's world-frame stiffness of the stage
+    (``demo.meta["teacher"]["stages"]``), averaged over the demonstrations. The relative error
+    is ``||K_learned - K_true||_F / ||K_true||_F`` per block. The stage labels and the teacher's
+    stiffness are used here only; learning never sees them.
+
+    Returns one dict per stage with keys ``stage``, ``components``, ``K_trans_learned``,
+    ``K_trans_true``, ``K_rot_learned``, ``K_rot_true`` (3x3 lists), ``eig_*`` (eigenvalues),
+    ``rel_err_trans``, ``rel_err_rot``. Empty if the demonstrations carry no teacher truth.
+    """
+    skill._require_fitted()
+    demos = [resample_demo(d, DT) for d in demos]
+    if any(d.stage is None or "teacher" not in d.meta for d in demos):
+        return []
+    names = list(demos[0].meta["stage_names"])
+    resp = skill.model.responsibilities
+    if len(resp) != len(demos) or any(len(r) != d.T for r, d in zip(resp, demos, strict=True)):
+        raise ValueError("stiffness_report: the demonstrations are not the ones the skill "
+                         "was fitted to (different number or lengths)")
+    N = skill.n_components
+    mass = np.zeros((N, len(names)))
+    for r, d in zip(resp, demos, strict=True):
+        for s in range(len(names)):
+            mass[:, s] += r[d.stage == s].sum(axis=0)
+    owner = mass.argmax(axis=1)
+    out = []
+    for s, name in enumerate(names):
+        comps = np.flatnonzero(owner == s)
+        truth = [st for d in demos for st in d.meta["teacher"]["stages"] if st["index"] == s]
+        Kt_true = np.mean([np.array(st["K_trans"]) for st in truth], axis=0)
+        Kr_true = np.mean([np.array(st["K_rot"]) for st in truth], axis=0)
+        row = {"stage": name, "index": s, "components": comps.tolist(),
+               "K_trans_true": Kt_true.tolist(), "K_rot_true": Kr_true.tolist(),
+               "eig_trans_true": np.linalg.eigvalsh(Kt_true).tolist(),
+               "eig_rot_true": np.linalg.eigvalsh(Kr_true).tolist()}
+        if len(comps):
+            w = mass[comps, s] / mass[comps, s].sum()
+            Kt = np.einsum("k,kij->ij", w, skill.K[comps, :3, :3])
+            Kr = np.einsum("k,kij->ij", w, skill.K[comps, 3:, 3:])
+            row.update({
+                "K_trans_learned": Kt.tolist(), "K_rot_learned": Kr.tolist(),
+                "eig_trans_learned": np.linalg.eigvalsh(Kt).tolist(),
+                "eig_rot_learned": np.linalg.eigvalsh(Kr).tolist(),
+                "rel_err_trans": float(np.linalg.norm(Kt - Kt_true) / np.linalg.norm(Kt_true)),
+                "rel_err_rot": float(np.linalg.norm(Kr - Kr_true) / np.linalg.norm(Kr_true)),
+            })
+        out.append(row)
+    return out

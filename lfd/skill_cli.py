@@ -1,0 +1,224 @@
+"""Command-line functions ``lfd learn`` and ``lfd run`` (wired into :mod:`lfd.cli`).
+
+``lfd learn SKILL [--json] [--n-components N] [--objective wls|paper] [--out PATH]``
+    Learns the skill from ``<demo root>/SKILL`` (:func:`lfd.methods.demo_root`) with paper
+    Table I's frames and N, prints the learning times (attractor model, stiffness, total; paper
+    Table I's last column) and, where the demonstrations carry the simulated teacher's true
+    stiffness per stage, the learned vs. true stiffness per stage
+    (:func:`lfd.skill.stiffness_report`: components mapped to stages by the majority true stage
+    label of their responsibilities; the labels serve this report only). ``--out`` saves the
+    skill (``lfd.skill`` archive).
+
+``lfd run SKILL --method M --seed S [--disturb D] [--video FILE] [--trace FILE] [--skill PATH]``
+    One trial of a method on a fresh scene ``make(SKILL, S)``: prints success and reason (the
+    scene's physical check) and, for ``ours``/``pose``, the re-plan timing; ``--trace`` saves
+    the execution trace (``lfd.trace`` npz), ``--video`` an MP4/GIF of the close-up camera.
+    Methods: any of :data:`lfd.evaluate.METHODS` (``ours``, ``pose``, ``replay``, ``manual``,
+    ``oracle``, ...). Disturbances (:data:`DISTURBANCES`, paper Fig. 7): ``push-x``/``push-y``
+    (a 20 N push on the tool for 0.5 s starting at 30 % of the skill), ``force-z`` (15 N lift
+    for 0.5 s once in contact), ``force-z-down`` (15 N push down).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+__all__ = ["learn_main", "run_main", "DISTURBANCES", "make_disturbance"]
+
+
+def _push(axis: str, sign: float) -> Callable:
+    def make(task):
+        from lfd.sim.disturbances import Push
+
+        return Push(force=sign * 20.0, t0=0.3 * task.T, duration=0.5, axis=axis)
+
+    return make
+
+
+def _contact(force: float) -> Callable:
+    def make(task):
+        from lfd.sim.disturbances import ContactForce
+
+        return ContactForce(force=force, duration=0.5)
+
+    return make
+
+
+#: Named disturbances of ``lfd run --disturb`` (paper Fig. 7), as ``task -> hook``.
+DISTURBANCES: dict[str, Callable] = {
+    "push-x": _push("x", 1.0),
+    "push-y": _push("y", 1.0),
+    "push-minus-x": _push("x", -1.0),
+    "force-z": _contact(15.0),
+    "force-z-down": _contact(-15.0),
+}
+
+
+def make_disturbance(name: str, task):
+    """The pre-step hook of disturbance ``name`` for ``task`` (see :data:`DISTURBANCES`)."""
+    try:
+        return DISTURBANCES[name](task)
+    except KeyError:
+        known = ", ".join(DISTURBANCES)
+        raise ValueError(f"unknown disturbance {name!r}; known: {known}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+def _learn_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lfd learn", description="Learn a skill (paper Sec. V-A) "
+                                "from its demonstrations and report timings and stiffness.")
+    p.add_argument("skill")
+    p.add_argument("--n-components", type=int, default=None,
+                   help="number of components (default: paper Table I)")
+    p.add_argument("--objective", choices=("wls", "paper"), default="wls",
+                   help="stiffness objective (default wls; 'paper' is eq. 7 literally)")
+    p.add_argument("--pose", action="store_true", help="the pose-based baseline (no force)")
+    p.add_argument("--demos", default=None, help="demonstration root (default data/demos)")
+    p.add_argument("--out", default=None, help="save the learned skill to this file")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    return p
+
+
+def _fmt_eig(v) -> str:
+    return "[" + " ".join(f"{x:7.1f}" for x in v) + "]"
+
+
+def learn_main(argv: Sequence[str] | None = None) -> int:
+    """``lfd learn``: see the module docstring. Returns the exit status."""
+    from lfd.demo import load_demos
+    from lfd.methods import demo_root
+    from lfd.skill import TABLE_I, ForcefulSkill, stiffness_report
+
+    a = _learn_parser().parse_args(argv)
+    if a.skill not in TABLE_I:
+        raise ValueError(f"unknown skill {a.skill!r}; Table I has {', '.join(TABLE_I)}")
+    root = demo_root() if a.demos is None else __import__("pathlib").Path(a.demos)
+    demos = load_demos(root / a.skill)
+    opts = {"objective": a.objective}
+    if a.n_components is not None:
+        opts["n_components"] = a.n_components
+    if a.pose:
+        opts["use_force"] = False
+    skill = ForcefulSkill.for_skill(a.skill, **opts).fit(demos)
+    lt = skill.learn_times
+    report = stiffness_report(skill, demos) if skill.use_force else []
+    print(f"{a.skill}: M = {len(demos)} demonstrations, N = {skill.n_components}, frames "
+          f"{', '.join(skill.frame_names)}, objective {skill.objective}")
+    print(f"learning time: attractor model {lt.attractor:.3f} s, stiffness {lt.stiffness:.3f} s, "
+          f"total {lt.total:.3f} s")
+    if report:
+        print("stiffness per teacher stage (eigenvalues; translation N/m, rotation Nm/rad):")
+        for r in report:
+            if "rel_err_trans" not in r:
+                print(f"  {r['stage']:<11} no component")
+                continue
+            print(f"  {r['stage']:<11} comps {r['components']}")
+            print(f"    trans learned {_fmt_eig(r['eig_trans_learned'])}  true "
+                  f"{_fmt_eig(r['eig_trans_true'])}  rel. error {r['rel_err_trans']:.2f}")
+            print(f"    rot   learned {_fmt_eig(r['eig_rot_learned'])}  true "
+                  f"{_fmt_eig(r['eig_rot_true'])}  rel. error {r['rel_err_rot']:.2f}")
+    if a.out:
+        path = skill.save(a.out)
+        print(f"saved {path}")
+    if a.json:
+        print(json.dumps({"skill": a.skill, "n_demos": len(demos),
+                          "n_components": skill.n_components, "objective": skill.objective,
+                          "learn_times": lt.as_dict(),
+                          "stages": [{k: v for k, v in r.items()
+                                      if k.startswith(("stage", "rel_err", "eig", "comp"))}
+                                     for r in report]}))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+def _run_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lfd run", description="Execute one trial of a skill.")
+    p.add_argument("skill")
+    p.add_argument("--method", default="ours", help="ours, pose, replay, manual, oracle, ...")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--disturb", default=None, choices=sorted(DISTURBANCES))
+    p.add_argument("--video", default=None, help="write a video (.mp4 or .gif)")
+    p.add_argument("--camera", default="closeup")
+    p.add_argument("--trace", default=None, help="save the execution trace (.npz; ours/pose)")
+    p.add_argument("--skill-file", default=None, help="use a saved skill (ours/pose)")
+    p.add_argument("--replan-hz", type=float, default=None, help="re-plan rate (ours/pose)")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    return p
+
+
+def run_main(argv: Sequence[str] | None = None) -> int:
+    """``lfd run``: see the module docstring. Returns 0 on success, 1 on failure."""
+    from lfd.evaluate import METHODS, load_plugins
+    from lfd.sim.tasks import make
+
+    a = _run_parser().parse_args(argv)
+    load_plugins()
+    if a.method not in METHODS:
+        raise ValueError(f"unknown method {a.method!r}; registered: {', '.join(sorted(METHODS))}")
+    task = make(a.skill, a.seed)
+    if a.disturb:
+        task.world.pre_hooks.append(make_disturbance(a.disturb, task))
+    rec = None
+    if a.video:
+        from lfd.sim.render import VideoRecorder
+
+        rec = VideoRecorder(task.world, a.camera)
+        task.world.post_hooks.append(rec)
+    t0 = time.perf_counter()
+    trace = None
+    if a.method in ("ours", "pose") and (a.trace or a.skill_file or a.replan_hz is not None):
+        from lfd.execution import ExecutionConfig, SkillExecutor
+        from lfd.methods import learned_skill
+        from lfd.skill import ForcefulSkill
+
+        skill = (ForcefulSkill.load(a.skill_file) if a.skill_file
+                 else learned_skill(a.skill, a.method))
+        cfg = ExecutionConfig() if a.replan_hz is None else ExecutionConfig(replan_hz=a.replan_hz)
+        trace = SkillExecutor(skill, task.world, task.frames, task.T, cfg,
+                              meta={"method": a.method, "seed": a.seed,
+                                    "disturbance": a.disturb or ""}).run()
+        out = {"replan": trace.replan_stats()}
+    else:
+        out = METHODS[a.method](task, a.seed) or {}
+    task.run()
+    ok, reason, metrics = task.check()
+    wall = time.perf_counter() - t0
+    print(f"{a.skill} {a.method} seed {a.seed}{' ' + a.disturb if a.disturb else ''}: "
+          f"{'success' if ok else 'FAILURE'} ({reason}) in {wall:.1f} s")
+    print("metrics: " + ", ".join(f"{k} = {v}" for k, v in metrics.items()))
+    rs = out.get("replan") or ({"median_ms": out["replan_median_ms"], "n": out.get("replans")}
+                               if out.get("replan_median_ms") is not None else None)
+    if rs and rs.get("n"):
+        print(f"re-plans: {rs['n']}, median {rs['median_ms']:.3f} ms")
+    if trace is not None and a.trace:
+        trace.meta.update({"success": bool(ok), "reason": reason})
+        trace.save(a.trace)
+        print(f"trace saved to {a.trace}")
+    if rec is not None:
+        rec.save(a.video)
+        rec.close()
+        print(f"video saved to {a.video}")
+    if a.json:
+        def plain(o):
+            if isinstance(o, dict):
+                return {k: plain(v) for k, v in o.items()}
+            if isinstance(o, list | tuple):
+                return [plain(v) for v in o]
+            if isinstance(o, np.generic):
+                return o.item()
+            return o
+
+        print(json.dumps(plain({"skill": a.skill, "method": a.method, "seed": a.seed,
+                                "disturbance": a.disturb, "success": bool(ok), "reason": reason,
+                                "metrics": metrics, "method_out": out, "wall_s": wall})))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_main())

@@ -1,0 +1,340 @@
+"""Tests of lfd.execution: online Viterbi, the executor (Alg. 1), traces; Fig. 7 disturbances."""
+
+from __future__ import annotations
+
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from test_skill import synthetic_demos
+
+import lfd.execution as ex_mod
+from lfd.execution import (
+    ExecutionConfig,
+    OnlineViterbi,
+    SkillExecutor,
+    Trace,
+    critical_damping_inertia,
+)
+from lfd.manifolds import R3S3
+from lfd.skill import DT, ForcefulSkill
+from lfd.viterbi import hsmm_viterbi, sequence_log_prob
+
+
+# ---------------------------------------------------------------------------------------------
+# The online Viterbi equals the batch one (eq. 2)
+# ---------------------------------------------------------------------------------------------
+def test_online_viterbi_equals_hsmm_viterbi():
+    rng = np.random.default_rng(1)
+    n = 0
+    for _ in range(120):
+        K = int(rng.integers(1, 6))
+        T = int(rng.integers(2, 30))
+        log_pi = np.log(rng.dirichlet(np.ones(K)))
+        lt = np.log(rng.dirichlet(np.ones(K), size=K))
+        if rng.random() < 0.5:
+            lt[rng.random((K, K)) < 0.3] = -np.inf
+        dm, ds = rng.uniform(1, 10, K), rng.uniform(0.5, 4, K)
+        D = int(rng.integers(1, T + 1)) if rng.random() < 0.5 else None
+        lo = 2.0 * rng.normal(size=(T, K))
+        fin = rng.normal(size=K) if rng.random() < 0.7 else None
+        ov = OnlineViterbi(log_pi, lt, dm, ds, T, max_duration=D)
+        ov.set_final(fin)
+        for t in range(1, T):
+            ov.observe(lo[t - 1])
+            try:
+                s_ref, lp_ref = hsmm_viterbi(log_pi, lt, dm, ds, lo[:t], T, log_obs_final=fin,
+                                             max_duration=ov.D, return_log_prob=True)
+            except ValueError:
+                with pytest.raises(ValueError):
+                    ov.plan()
+                continue
+            s, lp, start = ov.plan()
+            full = ov.full_sequence()
+            own = sequence_log_prob(full, log_pi, lt, dm, ds, lo[:t], log_obs_final=fin,
+                                    max_duration=ov.D)
+            assert lp == pytest.approx(lp_ref, rel=1e-10, abs=1e-9)
+            assert own == pytest.approx(lp_ref, rel=1e-10, abs=1e-9)  # ties may differ
+            np.testing.assert_array_equal(full[t - 1:], s)
+            assert full[start - 1] == s[0] and (start == 1 or full[start - 2] != s[0])
+            n += 1
+    assert n > 500
+
+
+def test_online_viterbi_input_checks():
+    ov = OnlineViterbi(np.log([0.5, 0.5]), np.log([[0.5, 0.5], [0.5, 0.5]]), [3, 3], [1, 1], 5)
+    with pytest.raises(ValueError, match="observe"):
+        ov.plan()
+    with pytest.raises(ValueError, match="finite"):
+        ov.observe([0.0, np.inf])
+    for _ in range(4):
+        ov.observe([0.0, -1.0])
+    with pytest.raises(ValueError, match="beyond"):
+        ov.observe([0.0, 0.0])
+
+
+def test_critical_damping_inertia_is_modal():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(6, 6))
+    Lam = A @ A.T + 3 * np.eye(6)
+    K = np.diag([400.0, 900.0, 3000.0, 40.0, 100.0, 300.0])
+    for zeta in (1.0, 0.7):
+        D = critical_damping_inertia(K, Lam, zeta)
+        import scipy.linalg
+
+        w, V = scipy.linalg.eigh(K, Lam)
+        np.testing.assert_allclose(V.T @ D @ V, np.diag(2 * zeta * np.sqrt(w)), atol=1e-8)
+    # unit mass: the paper's 2 sqrt(K)
+    np.testing.assert_allclose(critical_damping_inertia(400 * np.eye(6), np.eye(6)),
+                               40 * np.eye(6), atol=1e-10)
+
+
+# ---------------------------------------------------------------------------------------------
+# The executor on a stub world (no simulator): the robot goes where it is commanded
+# ---------------------------------------------------------------------------------------------
+class StubWorld:
+    """A robot that reaches every commanded pose within one control step (or is blocked from
+    ``freeze_at`` on, an unmeasured obstacle); no forces, no inertia model."""
+
+    def __init__(self, start, dt=1e-3, freeze_at=None):
+        self.dt = dt
+        self.t = 0.0
+        self.pose = np.array(start, dtype=float)
+        self.twist = np.zeros(6)
+        self.cmd = self.pose.copy()
+        self.freeze_at = freeze_at
+        self.gripper = []
+
+    def observe(self):
+        return SimpleNamespace(time=self.t, tcp_pose=self.pose.copy(), tcp_twist=self.twist.copy(),
+                               wrench=np.zeros(6), q=np.zeros(7), gripper_width=0.0)
+
+    def command(self, pose, twist=None, accel=None, K=None, D=None):
+        self.cmd = np.array(pose, dtype=float)
+
+    def set_gripper(self, width, force=70.0):
+        self.gripper.append((self.t, width, force))
+
+    def step(self, n=1):
+        for _ in range(n):
+            self.t += self.dt
+            if self.freeze_at is not None and self.t >= self.freeze_at:
+                self.twist[:] = 0.0
+                continue
+            self.twist = R3S3.log(self.pose, self.cmd) / self.dt
+            self.pose = self.cmd.copy()
+
+
+@pytest.fixture(scope="module")
+def stub_skill():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ForcefulSkill(("robot", "object"), 6, skill="synthetic").fit(synthetic_demos())
+
+
+def _perceive(demo):
+    return lambda: {"robot": demo.parts["robot"][0], "object": demo.parts["object"][0]}
+
+
+def path_deviation(ref, init, window: int = 50):
+    """Per sample of ``ref`` (n, 7): the distance to the nearest point of ``init`` within
+    ``window`` samples, and the time shift (samples) to it: consistency of the path, invariant
+    to the re-timing that the Viterbi does."""
+    dev = np.empty(len(ref))
+    shift = np.empty(len(ref), dtype=int)
+    for i in range(len(ref)):
+        a, b = max(0, i - window), min(len(init), i + window + 1)
+        p0, p1 = init[a:b - 1, :3], init[a + 1:b, :3]  # the path's segments
+        seg = p1 - p0
+        lam = np.clip(((ref[i, :3] - p0) * seg).sum(1) / np.maximum((seg * seg).sum(1), 1e-18),
+                      0.0, 1.0)
+        d = np.linalg.norm(p0 + lam[:, None] * seg - ref[i, :3], axis=1)
+        j = int(np.argmin(d))
+        dev[i], shift[i] = d[j], a + j - i
+    return dev, shift
+
+
+def test_replanned_reference_stays_close_to_the_initial_plan(stub_skill):
+    demo = synthetic_demos(M=1, seed=11)[0]
+    world = StubWorld(demo.parts["robot"][0])
+    # the stub tracks every command exactly, as eq. 8 with feed-forward does (with g = 0 a real
+    # arm lags the anchor; the stub would not, and its virtual attractor would lead)
+    cfg = ExecutionConfig(feedforward="always")
+    ex = SkillExecutor(stub_skill, world, _perceive(demo), 1.5, cfg, inertia=None)
+    tr = ex.run()
+    n = len(tr.samples["time"])
+    dev, shift = path_deviation(tr.samples["ref_pose"], tr.initial_pose)
+    assert dev.max() < 2e-3, f"re-planned reference left the initial path by {dev.max():.4f} m"
+    assert np.abs(shift).max() <= 40  # re-timed by the Viterbi by at most 0.4 s
+    assert (tr.replans["d_y"] == 0).all()  # everything explained: no transition
+    # the initial synthesis + one re-plan per 10 ms sample but the last (step T is the end)
+    assert len(tr.replans["replan_ms"]) == n - 1
+    # the gripper channel: open at the start, a grasp (squeeze below the learned opening) later
+    widths = [w for _, w, _ in world.gripper]
+    assert widths[0] == pytest.approx(0.06, abs=2e-3) and min(widths) < 0.03
+
+
+def _capture_lqt(monkeypatch):
+    calls = []
+    orig = ex_mod.lqt_pose
+
+    def spy(mu, prec, dt, **kw):
+        res = orig(mu, prec, dt, **kw)
+        calls.append({"mu": np.array(mu), "x0": np.array(kw["x0"]), "pose0": res.pose[0].copy()})
+        return res
+
+    monkeypatch.setattr(ex_mod, "lqt_pose", spy)
+    return calls
+
+
+def test_transition_starts_at_the_current_pose(stub_skill, monkeypatch):
+    """Paper's transition (``transition_start="measured"``): when the robot is blocked by an
+    unmeasured obstacle, the re-planned reference starts at the robot's pose and ramps to the
+    via-point y_t (here the pose itself: no force is measured) within d_y steps."""
+    demo = synthetic_demos(M=1, seed=12)[0]
+    world = StubWorld(demo.parts["robot"][0], freeze_at=0.4)
+    cfg = ExecutionConfig(transition_start="measured", transition_gate=1.0,
+                          transition_persistence=1, transition_noise=(1e-4, 1e-3))
+    calls = _capture_lqt(monkeypatch)
+    ex = SkillExecutor(stub_skill, world, _perceive(demo), 1.0, cfg, inertia=None)
+    tr = ex.run()
+    d_y = tr.replans["d_y"].astype(int)
+    assert (d_y > 0).any(), "the blocked robot should trigger a transition"
+    frozen = world.pose
+    obs = tr.samples["observation"]
+    for i, (c, dy) in enumerate(zip(calls, d_y, strict=True)):
+        if dy > 0:
+            # re-plan i (sample i): the LQT starts at the measured pose, which is the frozen one
+            np.testing.assert_allclose(c["x0"], c["pose0"], atol=1e-12)
+            np.testing.assert_allclose(c["x0"][:3], frozen[:3], atol=1e-12)
+            # the transition component: a geodesic ramp from there to the via-point y_t
+            np.testing.assert_allclose(c["mu"][dy - 1], obs[i], atol=1e-9)
+            step = np.linalg.norm(np.diff(c["mu"][:dy, :3], axis=0), axis=1)
+            assert dy == 1 or np.ptp(step) < 1e-9  # evenly spaced: the transition speed
+
+
+def test_reference_mode_keeps_the_command_continuous(stub_skill, monkeypatch):
+    """Default ``transition_start="reference"``: each re-plan starts at the current reference,
+    so the commanded pose never jumps (the robot may be blocked, the command stays smooth)."""
+    demo = synthetic_demos(M=1, seed=13)[0]
+    world = StubWorld(demo.parts["robot"][0], freeze_at=0.4)
+    cfg = ExecutionConfig(transition_gate=1.0, transition_persistence=1,
+                          transition_noise=(1e-4, 1e-3))
+    calls = _capture_lqt(monkeypatch)
+    cmds = []
+    orig = world.command
+
+    def record(pose, *a, **k):
+        cmds.append(np.array(pose))
+        orig(pose, *a, **k)
+
+    world.command = record
+    SkillExecutor(stub_skill, world, _perceive(demo), 1.0, cfg, inertia=None).run()
+    cmds = np.array(cmds)
+    step = np.linalg.norm(np.diff(cmds[:, :3], axis=0), axis=1)
+    assert step.max() < 1e-3  # < 1 m/s at 1 kHz
+    for c in calls[1:]:
+        np.testing.assert_allclose(c["x0"], c["pose0"], atol=1e-12)
+
+
+def test_trace_round_trip(stub_skill, tmp_path):
+    demo = synthetic_demos(M=1, seed=14)[0]
+    tr = SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 0.5,
+                       inertia=None).run()
+    tr.save(tmp_path / "trace.npz")
+    back = Trace.load(tmp_path / "trace.npz")
+    for k, v in tr.samples.items():
+        np.testing.assert_array_equal(back.samples[k], v)
+    for k, v in tr.replans.items():
+        np.testing.assert_array_equal(back.replans[k], v)
+    np.testing.assert_array_equal(back.initial_pose, tr.initial_pose)
+    assert back.meta["skill"] == "synthetic" and back.meta["config.replan_hz"] == 100.0
+    st = tr.replan_stats()
+    assert st["n"] == len(tr.replans["replan_ms"]) - 1 and st["median_ms"] > 0
+
+
+def test_config_checks():
+    with pytest.raises(ValueError, match="transition_start"):
+        ExecutionConfig(transition_start="robot")
+    with pytest.raises(ValueError, match="observation"):
+        ExecutionConfig(observation="magic")
+    with pytest.raises(ValueError, match="feedforward"):
+        ExecutionConfig(feedforward="sometimes")
+    with pytest.raises(ValueError, match="replan_hz"):
+        ExecutionConfig(replan_hz=-1)
+
+
+def test_replan_rate_must_divide_the_control_rate(stub_skill):
+    demo = synthetic_demos(M=1, seed=15)[0]
+    with pytest.raises(ValueError, match="replan_hz"):
+        SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 1.0,
+                      ExecutionConfig(replan_hz=300.0), inertia=None)
+    # every control step is allowed
+    SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 1.0,
+                  ExecutionConfig(replan_hz=1000.0), inertia=None)
+
+
+# ---------------------------------------------------------------------------------------------
+# In the simulated workcell: insert_shaft learned from two teacher demonstrations
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def insert_skill():
+    from lfd.sim.tasks import make
+    from lfd.sim.teacher import demonstrate
+
+    demos = [demonstrate(make("insert_shaft", 500 + i), 900 + i) for i in range(2)]
+    assert all(d.meta["success"] for d in demos)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ForcefulSkill.for_skill("insert_shaft").fit(demos)
+
+
+def _run(skill, seed, disturbance=None):
+    from lfd.sim.tasks import make
+
+    task = make("insert_shaft", seed)
+    if disturbance is not None:
+        task.world.pre_hooks.append(disturbance(task))
+    tr = SkillExecutor(skill, task.world, task.frames, task.T).run()
+    task.run()
+    return task, tr
+
+
+@pytest.mark.sim
+def test_insert_shaft_succeeds_and_replanning_is_consistent(insert_skill):
+    task, tr = _run(insert_skill, 2024)
+    ok, reason, metrics = task.check()
+    assert ok, (reason, metrics)
+    # no disturbance: the re-planned reference stays on the initial synthesis' path (measured
+    # ~0.5 mm), re-timed by the Viterbi by a few tenths of a second at most
+    dev, shift = path_deviation(tr.samples["ref_pose"], tr.initial_pose)
+    assert dev.max() < 2e-3 and np.abs(shift).max() * DT <= 0.5
+    assert tr.replan_stats()["n"] >= 500 and tr.meta["lqt_convergence_warnings"] == 0
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("kind", ["push-x", "force-z"])
+def test_fig7_disturbances_are_recovered(insert_skill, kind):
+    """Paper Fig. 7: a push along x (on the tool, measured by the wrist sensor) during the
+    approach, and a lifting force along z during the insertion: the execution recovers and the
+    shaft clicks."""
+    from lfd.sim.disturbances import ContactForce, Push
+
+    if kind == "push-x":
+        def make_push(task):
+            return Push(force=25.0, t0=1.2, duration=0.6, axis="x")
+        task, tr = _run(insert_skill, 77, make_push)
+        t = tr.samples["time"]
+        e = np.linalg.norm(tr.samples["pose"][:, :2] - tr.samples["ref_pose"][:, :2], axis=1)
+        before = (t > 0.8) & (t < 1.15)
+        during = (t > 1.35) & (t < 1.65)
+        after = (t > 1.9) & (t < 2.3)  # before the shaft reaches the gear (~2.4 s)
+        assert e[during].max() > 2e-3 + 2 * e[before].max()  # the push displaced the tool ...
+        assert e[after].max() < 1e-3  # ... and it came back to the reference
+    else:
+        def make_lift(task):
+            return ContactForce(force=15.0, duration=0.5, contact_threshold=5.0, delay=0.05)
+        task, tr = _run(insert_skill, 78, make_lift)
+    ok, reason, metrics = task.check()
+    assert ok, (kind, reason, metrics)
