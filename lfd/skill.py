@@ -32,8 +32,9 @@ eq. 5's input), a rigid contact gives the upper bound as it should, and the attr
 recomputed with the learned compliance (``y_t = Exp_{x_t}(S_t u_t)``, ``S_t = sum_k p_{t,k}
 K_k^-1``), ``Theta_y`` refitted and the stiffness re-estimated, ``attractor_iterations`` (2)
 times, so that the executed pair (``mu_k``, ``K_k``) reproduces the demonstrated force (measured
-mismatch per component: <= 3 N instead of 16 N). ``"model"`` with ``attractor_iterations=0`` is
-the paper's single pass.
+on press_pcb, the largest ``|K_k (mu_{k,m} - xbar_{k,m}) - ubar_{k,m}|`` over its contact
+components: 6.7 N, against 18.9 N for the paper's single pass). ``"model"`` with
+``attractor_iterations=0`` is the paper's single pass.
 
 Bounds (:data:`DEFAULT_BOUNDS`): from the robot's default Cartesian stiffness (400 N/m, 40 Nm/rad,
 the stiffness of the pose baseline) to the Franka's maximum (3000 N/m, 300 Nm/rad). In free space
