@@ -23,21 +23,30 @@ Online adaptation (Sec. V-B.2) every ``1 / replan_hz`` s (default 100 Hz, up to 
 1. Frames from the current part poses; the global GMM (and everything derived from it) is
    recomputed only if a frame moved.
 2. The virtual attractor of the newest 10 ms sample, eq. 5 "with the stiffness and damping terms
-   as used during execution in the impedance controller": solving the closed loop of eq. 8,
-   ``Lambda (x'' - y*''_c) = K (y* - x) + D (y*'_c - x') + f``, for the attractor::
+   as used during execution in the impedance controller" (``observation="controller"``,
+   default): solving eq. 8's closed loop, ``Lambda (x'' - y*''_c) = K (y* - x) + D (y*'_c - x')
+   + f``, for the attractor::
 
        y_l = Exp_{x_l}( K_l^-1 ( D_l (x'_l - y*'_c) + Lambda_l (x''_l - y*''_c) - f_l ) )
 
-   (``observation="controller"``; ``K_l, D_l`` and the fed-forward ``y*'_c, y*''_c`` are what
-   eq. 8 was given, ``x''`` the mean acceleration over the sample). It is eq. 5 with the
+   (``K_l, D_l`` and the fed-forward ``y*'_c, y*''_c`` are what eq. 8 was given, ``x''`` the mean
+   acceleration over the sample, ``f`` the wrist sensor). It is eq. 5 with all of the
    execution's gains and the arm's inertia in place of the virtual unit mass, and equals the
-   reference ``y*`` whenever the arm obeys the controller and every external force is measured
-   (contacts, a push on the tool); measured: median 0.7 mm from ``y*`` over a whole
-   insert_shaft run. ``"eq5"`` is eq. 5 as printed (``K_l^-1 (K_d x' + x'' - f)``, virtual
-   ``K_d = 40 I``): under eq. 8 it leads ``y*`` by ``K_d K^-1 x'`` in every motion (measured
-   p90 34 mm), and with the transition below it diverges within 0.2 s. ``"tracking"`` drops
-   the velocity and acceleration terms (``y = x - K^-1 f``): wrong by ``K^-1 D y*'`` whenever
-   the arm is blocked while the reference moves (every push). The pose baseline observes ``x``.
+   reference ``y*`` when the arm obeys the controller and every external force is measured
+   (contacts, a push on the tool): median 0.7 mm from ``y*`` over an insert_shaft run.
+   ``"eq5"`` is eq. 5 as printed with the active stiffness and the virtual ``K_d = 40 I``,
+   ``y_l = Exp_{x_l}(K_l^-1 (K_d x'_l + x''_l - f_l))``: under eq. 8 the arm tracks the reference,
+   so this leads ``y*`` by ``K_d K_l^-1 x'`` in every motion (p90 34 mm), and the Viterbi
+   advances the plan: up to 0.86 s ahead of the initial synthesis on insert_shaft (0.5 s with
+   ``"controller"``), the shaft reaching the gear 0.4 s early. Measured with Fig. 7's
+   disturbances (x pushes of 30 N at 30 % and 45 % of the skill, +-20 N along z in contact;
+   8 trials each on insert_shaft, press_pcb, slide_peg, mount_gear): 119/128 with
+   ``"controller"`` (press_pcb's push between the sites 4/8: the pushed arm's virtual attractor,
+   through the sensor's filter and the finite-difference accelerations, re-times the plan by
+   about a component and the later, lower reference lets the fingers graze the board), 122/128
+   with ``"eq5"``; undisturbed 24/24 both. ``"tracking"`` drops the velocity and acceleration
+   terms (``y = x - K^-1 f``): wrong by ``K^-1 D y*'`` whenever the arm is blocked while the
+   reference moves. The pose baseline observes ``x``.
 3. Its log-likelihoods under the global Gaussians extend the observed past (one row per sample,
    computed once), and eq. 2 with observations ``1..t`` and ``xi_T`` is solved by
    :class:`OnlineViterbi` (identical to :func:`lfd.viterbi.hsmm_viterbi`, tested; ``O(K D^2)`` per
@@ -407,7 +416,8 @@ class ExecutionConfig:
     transition_start : ``"reference"`` (default: the LQT starts at the current reference) or
         ``"measured"`` (the paper's: at the robot's pose and twist).
     observation : ``"controller"`` (default: eq. 5 with the stiffness, damping and inertia of
-        eq. 8), ``"eq5"`` (as printed, virtual unit-mass gains ``K_d``) or ``"tracking"``.
+        eq. 8), ``"eq5"`` (as printed: the active stiffness and the virtual ``K_d``) or
+        ``"tracking"``.
     outlier_sigma : the uniform outlier density of the Viterbi's observations sits this many
         standard deviations out on the widest component (0: pure Gaussians).
     lqt_residual_noise : add the initial synthesis' LQT residual (the covariance of

@@ -158,9 +158,9 @@ def path_deviation(ref, init, window: int = 50):
 def test_replanned_reference_stays_close_to_the_initial_plan(stub_skill):
     demo = synthetic_demos(M=1, seed=11)[0]
     world = StubWorld(demo.parts["robot"][0])
-    # the stub tracks every command exactly, as eq. 8 with feed-forward does (with g = 0 a real
-    # arm lags the anchor; the stub would not, and its virtual attractor would lead)
-    cfg = ExecutionConfig(feedforward="always")
+    # the stub tracks every command exactly, as eq. 8 with feed-forward does, and its virtual
+    # attractor is the reference exactly with the controller's own inversion of eq. 8
+    cfg = ExecutionConfig(feedforward="always", observation="controller")
     ex = SkillExecutor(stub_skill, world, _perceive(demo), 1.5, cfg, inertia=None)
     tr = ex.run()
     n = len(tr.samples["time"])
@@ -203,8 +203,9 @@ def test_transition_starts_at_the_current_pose(stub_skill, monkeypatch):
     assert (d_y > 0).any(), "the blocked robot should trigger a transition"
     frozen = world.pose
     obs = tr.samples["observation"]
+    t_replan = tr.replans["replan_time"]
     for i, (c, dy) in enumerate(zip(calls, d_y, strict=True)):
-        if dy > 0:
+        if dy > 0 and t_replan[i] > 0.41:  # after the arm got blocked
             # re-plan i (sample i): the LQT starts at the measured pose, which is the frozen one
             np.testing.assert_allclose(c["x0"], c["pose0"], atol=1e-12)
             np.testing.assert_allclose(c["x0"][:3], frozen[:3], atol=1e-12)
