@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lfd._qkernels import qexp, qlog, qmul
 from lfd.manifolds import R3S3, Euclidean, Manifold
 
 __all__ = [
@@ -188,32 +189,17 @@ def product_of_gaussians(
 # ---------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _qmul(a, b):  # pragma: no cover - compiled
-    return np.array([
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ])  # fmt: skip
+    return np.array(qmul(a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]))
 
 
 @numba.njit(cache=True)
 def _qlog(q):  # pragma: no cover - compiled
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = np.sqrt(x * x + y * y + z * z)
-    if s < 1e-6:
-        k = 2.0 / w * (1.0 - s * s / (3.0 * w * w))
-    else:
-        k = 2.0 * np.arctan2(s, w) / s
-    return np.array([k * x, k * y, k * z])
+    return np.array(qlog(q[0], q[1], q[2], q[3]))
 
 
 @numba.njit(cache=True)
 def _qexp(v):  # pragma: no cover - compiled
-    th = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    k = 0.5 - th * th / 48.0 if th < 1e-4 else np.sin(0.5 * th) / th
-    return np.array([np.cos(0.5 * th), k * v[0], k * v[1], k * v[2]])
+    return np.array(qexp(v[0], v[1], v[2]))
 
 
 @numba.njit(cache=True)

@@ -104,6 +104,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from lfd._qkernels import qexp as _qexp
+from lfd._qkernels import qlog as _qlog
+from lfd._qkernels import qmul as _qmul
 from lfd.manifolds import QUAT_TOL, check_unit_quaternion, quat_canonical
 
 __all__ = [
@@ -758,41 +761,6 @@ def lqt(
 # ---------------------------------------------------------------------------------------------
 # Poses on R^3 x S^3
 # ---------------------------------------------------------------------------------------------
-@numba.njit(inline="always")
-def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):  # pragma: no cover - compiled
-    return (
-        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-    )
-
-
-@numba.njit(inline="always")
-def _qlog(w, x, y, z):  # pragma: no cover - compiled
-    """Rotation vector of a unit quaternion, shorter of q/-q (as lfd.manifolds.quat_log)."""
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-6:
-        ww = max(w, 1e-300)
-        k = 2.0 / ww * (1.0 - s * s / (3.0 * ww * ww))
-    else:
-        k = 2.0 * math.atan2(s, w) / s
-    return k * x, k * y, k * z
-
-
-@numba.njit(inline="always")
-def _qexp(x, y, z):  # pragma: no cover - compiled
-    """Unit quaternion of a rotation vector (as lfd.manifolds.quat_exp)."""
-    th = math.sqrt(x * x + y * y + z * z)
-    if th < 1e-4:
-        k = 0.5 - th * th / 48.0
-    else:
-        k = math.sin(0.5 * th) / th
-    return math.cos(0.5 * th), k * x, k * y, k * z
-
-
 @numba.njit(cache=True)
 def _pose_log(x, y):  # pragma: no cover - compiled
     """Batched ``Log_x(y)`` of R^3 x S^3, (T, 7) x (T, 7) -> (T, 6) (tested vs lfd.manifolds)."""

@@ -150,7 +150,10 @@ def test_matches_batch_least_squares(problem):
     assert rel_err(res.vel, X[:, 1]) < 1e-8
     acc = U if order == 2 else X[:, 2]
     assert rel_err(res.acc, acc) < 1e-8
-    assert rel_err(res.control, U) < 1e-8
+    # a control that is tiny next to the states (here 4e-10 beside O(1) positions) is known
+    # only to round-off of the states' scale: compare on that scale
+    floor = 1e-6 * np.abs(X).max(initial=0.0)
+    assert np.abs(res.control - U).max(initial=0.0) < 1e-8 * max(np.abs(U).max(initial=0.0), floor)
 
 
 @pytest.mark.parametrize("order", [2, 3])
