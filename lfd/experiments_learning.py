@@ -68,7 +68,7 @@ from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
 from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul
 from lfd.skill import DT, TABLE_I, ForcefulSkill, resample_demo, stiffness_report
-from lfd.stiffness import StiffnessBounds
+from lfd.stiffness import StiffnessBounds, StiffnessPrior
 
 __all__ = [
     "PAPER_TABLE_I",
@@ -90,6 +90,10 @@ __all__ = [
     "ABLATION_VARIANTS",
     "ANALYSIS_BOUNDS",
     "PAPER_PROCEDURE",
+    "FIG5_PRIOR",
+    "prior_variants",
+    "stage_peaks",
+    "fig5_pattern",
     "paper_procedure",
     "supports",
     "describe",
@@ -567,7 +571,12 @@ ANALYSIS_BOUNDS = StiffnessBounds()
 #: The paper's procedure (Sec. V-A): attractors with the initial gains, one pass, the residual
 #: of eq. 6 with the attractor model's mean, least squares (the well-posed reading of eq. 7).
 PAPER_PROCEDURE: dict = {"stiffness_mean": "model", "attractor_iterations": 0,
-                         "objective": "wls", "bounds": ANALYSIS_BOUNDS}
+                         "objective": "wls", "bounds": ANALYSIS_BOUNDS, "stiffness_prior": None}
+
+#: The MAP prior of the stiffness shown in Fig. 5 (:class:`lfd.stiffness.StiffnessPrior`):
+#: towards the robot's default 400 N/m and 40 Nm/rad, as strong as inputs varying by
+#: sqrt(3) N (Nm) RMS.
+FIG5_PRIOR = StiffnessPrior(K_trans=400.0, K_rot=40.0, var_trans=3.0, var_rot=3.0)
 
 
 def _skill_options() -> set[str]:
@@ -632,6 +641,49 @@ def fit_variants(skill: str, variants: Mapping[str, dict] | None = None, *,
     return out
 
 
+def prior_variants(variances: Sequence[float] = (0.0, 0.3, 1.0, 3.0, 10.0)) -> dict[str, dict]:
+    """Variants of the lfd learning that differ only in the MAP prior's strength ``var`` (N^2
+    and Nm^2, :class:`lfd.stiffness.StiffnessPrior`; ``0``: no prior), for
+    :func:`fit_variants`."""
+    out = {}
+    for v in variances:
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"prior_variants: variances must be finite and >= 0, got {v!r}")
+        out[f"prior var = {v:g}"] = {"stiffness_prior": None if v == 0 else StiffnessPrior(
+            FIG5_PRIOR.K_trans, FIG5_PRIOR.K_rot, float(v), float(v))}
+    return out
+
+
+def stage_peaks(fit: SkillFit) -> dict[str, tuple[float, float]]:
+    """Per teacher stage, the largest eigenvalue of the learned translational and rotational
+    stiffness (N/m, Nm/rad; responsibility-weighted over the stage's components, as in
+    :func:`lfd.skill.stiffness_report`); NaN for a stage no component represents."""
+    out = {}
+    for r in stiffness_report(fit.model, fit.demos):
+        if "eig_trans_learned" in r:
+            out[r["stage"]] = (float(r["eig_trans_learned"][-1]), float(r["eig_rot_learned"][-1]))
+        else:
+            out[r["stage"]] = (np.nan, np.nan)
+    return out
+
+
+def fig5_pattern(shaft: SkillFit, peg: SkillFit) -> dict[str, float]:
+    """The paper's Fig. 5 claim in numbers: insert_shaft's push has the highest translational
+    stiffness, slide_peg's twist the highest rotational one. Returns the peak of the claimed
+    stage (``push_trans``, ``twist_rot``), the highest peak among the other stages
+    (``shaft_other_trans``, ``peg_other_rot``) and their ratios (> 1: the pattern holds)."""
+    if shaft.skill != "insert_shaft" or peg.skill != "slide_peg":
+        raise ValueError("fig5_pattern: expected fits of insert_shaft and slide_peg, got "
+                         f"{shaft.skill} and {peg.skill}")
+    ps, pp = stage_peaks(shaft), stage_peaks(peg)
+    push = ps["push"][0]
+    other_t = max(v[0] for k, v in ps.items() if k != "push")
+    twist = pp["twist"][1]
+    other_r = max(v[1] for k, v in pp.items() if k != "twist")
+    return {"push_trans": push, "shaft_other_trans": other_t, "push_ratio": push / other_t,
+            "twist_rot": twist, "peg_other_rot": other_r, "twist_ratio": twist / other_r}
+
+
 def describe(fit: SkillFit | ForcefulSkill) -> str:
     """The stiffness-learning options of a skill in one line (mean, iterations, objective,
     bounds, K_p)."""
@@ -641,7 +693,15 @@ def describe(fit: SkillFit | ForcefulSkill) -> str:
             f"objective {sk.objective}, bounds {float(np.min(b.trans_min)):g}-"
             f"{float(np.max(b.trans_max)):g} N/m and {float(np.min(b.rot_min)):g}-"
             f"{float(np.max(b.rot_max)):g} Nm/rad, K_p = {sk.K_p[0, 0]:g} N/m, "
-            f"{sk.K_p[5, 5]:g} Nm/rad")
+            f"{sk.K_p[5, 5]:g} Nm/rad, {_prior_text(sk)}")
+
+
+def _prior_text(sk: ForcefulSkill) -> str:
+    pr = getattr(sk, "stiffness_prior", None)
+    if pr is None:
+        return "no stiffness prior"
+    return (f"MAP prior towards {pr.K_trans:g} N/m and {pr.K_rot:g} Nm/rad with var "
+            f"{pr.var_trans:g} N^2, {pr.var_rot:g} Nm^2")
 
 
 def stiffness_ablation(fits: Mapping[str, SkillFit], stages: Sequence[str] | None = None):

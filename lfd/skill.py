@@ -42,6 +42,22 @@ the data hardly constrain ``K`` (DESIGN.md Sec. 6) and a softer ``K`` makes the 
 the motion by ``K_d K^-1 x'`` (at 218 N/m, a component of press_pcb: 2 cm, the fingers hit the
 board); :class:`lfd.stiffness.StiffnessBounds()` restores lfd.stiffness's wider defaults.
 
+The MAP prior (``stiffness_prior``, default none)
+-------------------------------------------------
+``stiffness_prior=StiffnessPrior(...)`` (:mod:`lfd.stiffness`) adds ``lambda ||S_k - S0||_F^2``
+to the residual of eq. 6, so that directions the data do not excite take the prior's
+stiffness instead of a bound. Measured (``book/fig5_stiffness.md``; towards 400 N/m and
+40 Nm/rad, ``var = 3`` N^2 and Nm^2): the paper's Fig. 5 pattern appears from the data alone
+(insert_shaft's push ~1160 N/m along z against <= 480 N/m in the other stages; slide_peg's
+twist ~180 Nm/rad, the other stages <= 85), where without it nearly every stage sits at the
+upper bounds. It is **not** the default because execution then fails press_pcb
+(``lfd evaluate --skills press_pcb --methods ours --trials 10 --seed 0``: 0/10 at ``var = 3``,
+0/5 at ``var = 1``, all "board_damaged", peak 104-107 N): the stiff components at the onset
+of a press (2200-3000 N/m, where the force rises against the rigid board) are followed by a
+softer hold (~500 N/m, whose attractor lies 60 mm below the board), and while the
+reference descends towards the deep attractor the stiff gain is still active. mount_gear,
+insert_shaft and slide_peg stayed 10/10 with the prior.
+
 Covariance shrinkage (``shrinkage``, default 0.8)
 -------------------------------------------------
 The frames' local covariances are shrunk towards a block-isotropic target before the product of
@@ -114,7 +130,13 @@ from lfd.frames import Frame
 from lfd.frames import global_gmm as _global_gmm
 from lfd.io import FormatError, load_archive, save_archive
 from lfd.manifolds import R3S3, Euclidean, quat_canonical, quat_conj, quat_mul
-from lfd.stiffness import OBJECTIVES, StiffnessBounds, StiffnessResult, optimize_stiffness
+from lfd.stiffness import (
+    OBJECTIVES,
+    StiffnessBounds,
+    StiffnessPrior,
+    StiffnessResult,
+    optimize_stiffness,
+)
 from lfd.tphsmm import DEFAULT_REG, TPHSMM
 
 __all__ = [
@@ -125,6 +147,7 @@ __all__ = [
     "SKILL_VERSION",
     "DT",
     "DEFAULT_BOUNDS",
+    "DEFAULT_PRIOR",
     "GRASP_THRESHOLD",
     "FREE_MOTION_RATIO",
     "POSE_BASELINE_STIFFNESS",
@@ -151,6 +174,9 @@ POSE_BASELINE_STIFFNESS.setflags(write=False)
 #: Default stiffness bounds of a skill: from the robot's default Cartesian stiffness (400 N/m,
 #: 40 Nm/rad, the pose baseline's) up to the Franka's maximum (3000 N/m, 300 Nm/rad).
 DEFAULT_BOUNDS = StiffnessBounds(trans_min=400.0, trans_max=3000.0, rot_min=40.0, rot_max=300.0)
+#: Default MAP prior of the stiffness model: none (module docstring, "The MAP prior": with
+#: ``StiffnessPrior(var_trans=3, var_rot=3)`` Fig. 5's pattern emerges, but press_pcb fails).
+DEFAULT_PRIOR: StiffnessPrior | None = None
 #: Choices of the TP-HSMM's manifold.
 MANIFOLDS = ("riemannian", "euclidean")
 #: Choices of the component mean in the residual of eq. 6 (see ForcefulSkill).
@@ -303,7 +329,8 @@ def shrink_covariances(covs: np.ndarray, lam: float, manifold=R3S3) -> np.ndarra
 # ---------------------------------------------------------------------------------------------
 # The self-consistent residual of eq. 6
 # ---------------------------------------------------------------------------------------------
-def _consistent_stiffness(x_list, u_list, resp_list, objective, bounds) -> StiffnessResult:
+def _consistent_stiffness(x_list, u_list, resp_list, objective, bounds,
+                          prior=None) -> StiffnessResult:
     """Eqs. 6-7 with the component mean that the candidate stiffness itself produces.
 
     The mean of component k's attractors for demonstration m is, for a compliance ``S_k``,
@@ -312,40 +339,23 @@ def _consistent_stiffness(x_list, u_list, resp_list, objective, bounds) -> Stiff
     With it, the residual of eq. 6 becomes ``Log_{x_t}(xbar_{k,m}) - S_k (u_t - ubar_{k,m})``:
     the stiffness is the slope of the poses against the inputs *within* the component, and a
     rigid contact (the pose does not move while the force changes) gives the upper bound, as
-    it should. Solved by :func:`lfd.stiffness.optimize_stiffness` one component at a time (the
-    demeaned inputs differ per component); the results are stacked.
+    it should. All components in one call of :func:`lfd.stiffness.optimize_stiffness`
+    (``centre_inputs=True``, the means ``xbar_{k,m}`` as ``mu_list``; one Clarabel solve),
+    with the MAP ``prior`` (:class:`lfd.stiffness.StiffnessPrior`) if given.
     """
     from lfd.gaussians import weighted_mean
 
     K = resp_list[0].shape[1]
-    parts = []
-    for k in range(K):
-        xs, us, rs, ms = [], [], [], []
-        for x, u, r in zip(x_list, u_list, resp_list, strict=True):
+    mus = []
+    for x, r in zip(x_list, resp_list, strict=True):
+        mu = np.empty((K, x.shape[1]))
+        for k in range(K):
             w = r[:, k]
-            if w.sum() <= 1e-9:
-                continue
-            xs.append(x)
-            us.append(u - (w[:, None] * u).sum(axis=0) / w.sum())
-            rs.append(w[:, None])
-            ms.append(weighted_mean(R3S3, x, w)[None])
-        try:
-            parts.append(optimize_stiffness(xs, us, rs, ms, objective=objective, bounds=bounds
-                                            if np.ndim(bounds.trans_min) == 0 else None))
-        except Exception as e:
-            raise type(e)(f"component {k}: {e}") from e
-    cat = lambda name: np.concatenate([getattr(p, name) for p in parts], axis=0)  # noqa: E731
-    first = parts[0]
-    return StiffnessResult(
-        K=cat("K"), S=cat("S"), objective=first.objective, objective_value=cat("objective_value"),
-        wls_value=cat("wls_value"), paper_value=cat("paper_value"),
-        rms_residual=cat("rms_residual"), weight=cat("weight"), excitation=cat("excitation"),
-        status=[st for p in parts for st in p.status], solve_time=cat("solve_time"),
-        solver_time=cat("solver_time"), setup_time=sum(p.setup_time for p in parts),
-        build_time=sum(p.build_time for p in parts), total_time=sum(p.total_time for p in parts),
-        block_slices=first.block_slices, block_kinds=first.block_kinds,
-        K_min=None if first.K_min is None else cat("K_min"),
-        K_max=None if first.K_max is None else cat("K_max"))
+            # a component without weight in this demonstration: any pose (its terms vanish)
+            mu[k] = weighted_mean(R3S3, x, w) if w.sum() > 1e-9 else x[0]
+        mus.append(mu)
+    return optimize_stiffness(x_list, u_list, resp_list, mus, objective=objective,
+                              bounds=bounds, prior=prior, centre_inputs=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -363,6 +373,9 @@ class ForcefulSkill:
     objective : ``"wls"`` (default) or ``"paper"`` (eq. 7 literally), see :mod:`lfd.stiffness`.
     manifold : ``"riemannian"`` (R^3 x S^3, default) or ``"euclidean"`` (R^7 ablation).
     bounds : eigenvalue bounds of the stiffness blocks (default :data:`DEFAULT_BOUNDS`).
+    stiffness_prior : MAP prior of the compliance (:class:`lfd.stiffness.StiffnessPrior`),
+        None, or ``"default"`` (:data:`DEFAULT_PRIOR` for the wls objective, none for
+        ``"paper"``); module docstring.
     K_p, K_d : initial attractor gains of eq. 5 (default ``400 I``, ``40 I``, paper Sec. VI-B.1).
     reg : the TP-HSMM's covariance regulariser (tangent units squared, :mod:`lfd.tphsmm`).
     attractor_iterations : recomputations of the attractors with the learned compliance, each
@@ -371,6 +384,9 @@ class ForcefulSkill:
         in the residual of eq. 6 (module docstring).
     shrinkage : intensity in [0, 1] of the shrinkage of the frames' local covariances before
         the product of Gaussians (default 0.8; 0: none).
+    warm_start : start the EM of the second and later refits of ``Theta_y`` from the previous
+        refit's parameters instead of the time-based initialisation (default False: measured,
+        it does not keep the learned model, see :meth:`fit`).
     skill : optional skill name (recorded, used by :meth:`for_skill`).
     **tphsmm_options : passed to :class:`lfd.tphsmm.TPHSMM` (``max_iter``, ``topology``, ...).
 
@@ -393,12 +409,14 @@ class ForcefulSkill:
         objective: str = "wls",
         manifold: str = "riemannian",
         bounds: StiffnessBounds | None = None,
+        stiffness_prior: StiffnessPrior | str | None = "default",
         K_p: np.ndarray | None = None,
         K_d: np.ndarray | None = None,
         reg: float | Sequence[float] = DEFAULT_REG,
         attractor_iterations: int = 2,
         stiffness_mean: str = "consistent",
         shrinkage: float = 0.8,
+        warm_start: bool = False,
         skill: str | None = None,
         **tphsmm_options,
     ):
@@ -426,6 +444,19 @@ class ForcefulSkill:
         self.objective = objective
         self.manifold = manifold
         self.bounds = DEFAULT_BOUNDS if bounds is None else bounds
+        if isinstance(stiffness_prior, str):
+            if stiffness_prior != "default":
+                raise ValueError(f"stiffness_prior must be a StiffnessPrior, None or 'default', "
+                                 f"got {stiffness_prior!r}")
+            # the default for the objective: the paper's eq. 7 has no prior
+            stiffness_prior = DEFAULT_PRIOR if objective == "wls" else None
+        if stiffness_prior is not None and not isinstance(stiffness_prior, StiffnessPrior):
+            raise ValueError(f"stiffness_prior: expected a StiffnessPrior or None, got "
+                             f"{type(stiffness_prior).__name__}")
+        if stiffness_prior is not None and objective != "wls":
+            raise ValueError("stiffness_prior: defined for the wls objective only; pass "
+                             "stiffness_prior=None with objective='paper'")
+        self.stiffness_prior = stiffness_prior
         self.K_p = Kp0 if K_p is None else np.array(K_p, dtype=float)
         self.K_d = Kd0 if K_d is None else np.array(K_d, dtype=float)
         for name, G in (("K_p", self.K_p), ("K_d", self.K_d)):
@@ -440,6 +471,7 @@ class ForcefulSkill:
         if not (np.isfinite(shrinkage) and 0.0 <= shrinkage <= 1.0):
             raise ValueError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
         self.shrinkage = float(shrinkage)
+        self.warm_start = bool(warm_start)
         self.skill = skill
         self.tphsmm_options = dict(tphsmm_options)
         self.quat_reference = np.array([0.0, 1.0, 0.0, 0.0])
@@ -537,6 +569,7 @@ class ForcefulSkill:
         S_steps = [np.broadcast_to(np.linalg.inv(self.K_p), (d.T, 6, 6)) for d in demos]
         stiff: StiffnessResult | None = None
         history = []
+        prev_model: TPHSMM | None = None
         for it in range(self.attractor_iterations + 1 if self.use_force else 1):
             t0 = time.perf_counter()
             if self.use_force:
@@ -545,9 +578,20 @@ class ForcefulSkill:
             else:
                 data = [x.copy() for x in x_list]
             model = TPHSMM(N, man, **options)
+            # warm start (off by default; measured on the shipped demos, Dec 2026): the first
+            # refit (initial K_p -> learned compliance) moves the attractors so much that EM
+            # from the previous fit lands in another, worse local optimum (press_pcb: penalised
+            # log-likelihood 1.4 % lower, durations 59 steps off), so only the second and later
+            # refits may start warm. Even then the skill differs from the cold fit's by as much
+            # as the cold fit differs from one at tol=1e-8 (slide_peg: means 0.1, stiffness
+            # 530 N/m; insert_shaft: log-likelihood 1 % lower) for at most 20 % of the attractor
+            # time: the alternation EM -> stiffness -> attractors amplifies EM's stopping
+            # tolerance, so the cold start stays the default.
+            init = prev_model if self.warm_start and it >= 2 else None
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                model.fit([self._to_model_space(y) for y in data], frames)
+                model.fit([self._to_model_space(y) for y in data], frames, init=init)
+            prev_model = model
             self.fit_warnings = [str(w.message) for w in caught]
             for w in caught:  # recorded for the report, and passed on to the caller
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -558,10 +602,12 @@ class ForcefulSkill:
                 t1 = time.perf_counter()
                 if self.stiffness_mean == "model":
                     stiff = optimize_stiffness(x_list, u_list, model.responsibilities, mus,
-                                               objective=self.objective, bounds=self.bounds)
+                                               objective=self.objective, bounds=self.bounds,
+                                               prior=self.stiffness_prior)
                 else:
                     stiff = _consistent_stiffness(x_list, u_list, model.responsibilities,
-                                                  self.objective, self.bounds)
+                                                  self.objective, self.bounds,
+                                                  self.stiffness_prior)
                 times.stiffness += time.perf_counter() - t1
                 history.append(stiff.K.copy())
                 S_k = np.linalg.inv(stiff.K)
@@ -699,6 +745,9 @@ class ForcefulSkill:
             "shrinkage": self.shrinkage,
             "bounds": {k: np.asarray(getattr(b, k), dtype=float).tolist()
                        for k in ("trans_min", "trans_max", "rot_min", "rot_max")},
+            "stiffness_prior": None if self.stiffness_prior is None else {
+                k: float(getattr(self.stiffness_prior, k))
+                for k in ("K_trans", "K_rot", "var_trans", "var_rot")},
             "uses_gripper": bool(self.uses_gripper),
             "duration": self.duration,
             "dt": DT,
@@ -722,6 +771,9 @@ class ForcefulSkill:
                 optimize_stiffness=meta["optimize_stiffness"], objective=meta["objective"],
                 manifold=meta["manifold"],
                 bounds=StiffnessBounds(b["trans_min"], b["trans_max"], b["rot_min"], b["rot_max"]),
+                # archives written before the prior existed were learned without one
+                stiffness_prior=(None if meta.get("stiffness_prior") is None
+                                 else StiffnessPrior(**meta["stiffness_prior"])),
                 K_p=arrays["K_p"], K_d=arrays["K_d"],
                 reg=float(reg[0]) if reg.size == 1 else reg,
                 attractor_iterations=meta["attractor_iterations"],

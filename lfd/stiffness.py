@@ -59,13 +59,35 @@ and excite ``K`` little.
 The paper computes the attractor model with the initial gains and optimises the stiffness once,
 without iterating; so does this module (a caller may iterate).
 
+MAP prior (``prior=StiffnessPrior(...)``, wls only). Directions that the data do not excite
+(free space, a steady push) should be decided by a stated prior, not by an accident of the
+regression or by the bounds. The prior adds ``lambda_kb ||S_kb - S0_b||_F^2`` to the wls
+objective, ``S0_b = I / K0_b`` (default the robot's default stiffness, 400 N/m and 40 Nm/rad)
+and ``lambda_kb = w_k var_b`` with ``w_k`` the component's weight: it counts as much as inputs
+of variance ``var_b`` (N^2, Nm^2) along every direction, so that along a direction whose inputs
+vary by ``v`` (:attr:`StiffnessResult.excitation`) the compliance is the average
+``(v c_data + var_b c0) / (v + var_b)``. The term is folded into the statistics
+(``C += lambda I``, ``B += lambda S0``), so the program is the same convex SDP. Measured on the
+dataset (``lfd.experiments_learning``, ``book/fig5_stiffness.md``): with ``var = 3`` the
+paper's Fig. 5 pattern appears without stage labels (insert_shaft's push ~1160 N/m along z
+against ~450 N/m elsewhere; slide_peg's twist the highest rotational stiffness, ~180 Nm/rad
+against 75-85); without the prior nearly every stage sits near the upper bounds.
+
+Solving. One cvxpy problem (Parameters, DPP) holds **all** components and blocks; it is
+compiled once per (objective, block sizes, number of components) and cached, and each call
+is a single Clarabel solve (the components share no variable, so the joint minimiser is the
+tuple of the per-component ones; ``tests/test_stiffness.py`` checks it against solving each
+component alone). If the joint solve is not ``optimal`` the components are re-solved one by
+one only to name the failing one: :class:`StiffnessError` with ``.component``; there is no
+fallback to another method. Measured here: ~0.06 s per call for 23-24 components (was
+0.12 s with one solve per component), plus ~0.5-1 s once per process to compile.
+
 Computation. The wls objective is reduced to sufficient statistics per component and block,
 ``C = sum w u u^T``, ``B = sum w e u^T``, ``c = sum w e^T e`` (``w = p_{t,k}``,
 ``e = Log_{x_t}(mu_{k,m})``), so that ``sum w ||e - S u||^2 = c - 2 <S, B> + tr(S C S)`` and the
 SDP's size does not depend on ``T``; the paper objective needs only ``E = sum w e`` and
-``U = sum w u``. Each problem is built once (cvxpy Parameters, DPP), cached per objective and
-block structure, and re-solved per component with ``solver=cp.CLARABEL``. A solve whose status is
-not ``optimal`` raises :class:`StiffnessError` naming the component; there is no fallback.
+``U = sum w u`` (with ``centre_inputs``, ``u`` is replaced by ``u_t - ubar_{k,m}``), solved
+with ``solver=cp.CLARABEL`` as described under "Solving".
 """
 
 from __future__ import annotations
@@ -84,6 +106,7 @@ from lfd.manifolds import R3S3, Euclidean, Manifold
 
 __all__ = [
     "StiffnessBounds",
+    "StiffnessPrior",
     "StiffnessResult",
     "StiffnessError",
     "optimize_stiffness",
@@ -151,6 +174,44 @@ class StiffnessBounds:
         return np.stack(cols_min, axis=1), np.stack(cols_max, axis=1)
 
 
+@dataclass(frozen=True)
+class StiffnessPrior:
+    """MAP prior of the compliance (wls objective): the term ``lambda_kb ||S_kb - S0_b||_F^2``.
+
+    ``S0_b = I / K0_b`` is the prior compliance of block ``b`` (``K_trans`` N/m, ``K_rot``
+    Nm/rad, isotropic) and ``lambda_kb = w_k * var_b`` with ``w_k = sum_m sum_t p_{t,k}`` the
+    component's number of samples and ``var_b`` the **prior input variance** (``var_trans``
+    N^2, ``var_rot`` Nm^2). Along a direction ``d`` in which the component's inputs have
+    variance ``v = d^T (C_k / w_k) d`` (:attr:`StiffnessResult.excitation`), the 1-D solution
+    is the average ``c = (v c_data + var_b / K0_b) / (v + var_b)`` of the data's compliance and
+    the prior's: the data decide where their input varies by more than ``sqrt(var_b)``, the
+    prior where it varies less. The objective stays a convex SDP in ``S``.
+    """
+
+    K_trans: float = 400.0
+    K_rot: float = 40.0
+    var_trans: float = 1.0
+    var_rot: float = 1.0
+
+    def __post_init__(self):
+        for name in ("K_trans", "K_rot"):
+            v = getattr(self, name)
+            if not (np.isscalar(v) and np.isfinite(v) and v > 0):
+                raise ValueError(f"StiffnessPrior.{name}: expected a finite stiffness > 0, "
+                                 f"got {v!r}")
+        for name in ("var_trans", "var_rot"):
+            v = getattr(self, name)
+            if not (np.isscalar(v) and np.isfinite(v) and v >= 0):
+                raise ValueError(f"StiffnessPrior.{name}: expected a finite variance >= 0, "
+                                 f"got {v!r}")
+
+    def block(self, kind: str) -> tuple[float, float]:
+        """``(K0, var)`` of the ``"translational"`` or ``"rotational"`` block."""
+        if kind == "translational":
+            return float(self.K_trans), float(self.var_trans)
+        return float(self.K_rot), float(self.var_rot)
+
+
 @dataclass
 class StiffnessResult:
     """The optimised stiffness model ``{K_k}`` (paper eq. 7) and diagnostics, per component.
@@ -178,10 +239,15 @@ class StiffnessResult:
     status : list of str
         Solver status per component (always ``"optimal"``: anything else raised).
     solve_time, solver_time : (n_components,)
-        Wall time of each re-solve (cvxpy + Clarabel) and Clarabel's own time, seconds.
+        Each component's equal share of the one joint solve (cvxpy + Clarabel) and of
+        Clarabel's own time, seconds (:attr:`joint_solve_time` is the whole solve).
     setup_time, build_time, total_time : float
         Validation + statistics; building and compiling the cvxpy problem (0 when cached);
         the whole call. Seconds.
+    prior, prior_weight, prior_value
+        The :class:`StiffnessPrior` (or None), its weights ``lambda`` (n_components, n_blocks;
+        N^2, Nm^2) and the prior term at the solution (n_components,); ``objective_value`` of
+        the wls objective is ``wls_value + prior_value``.
     """
 
     K: np.ndarray
@@ -203,6 +269,10 @@ class StiffnessResult:
     block_kinds: list[str] = field(default_factory=list)
     K_min: np.ndarray | None = None
     K_max: np.ndarray | None = None
+    prior: StiffnessPrior | None = None
+    prior_weight: np.ndarray | None = None
+    prior_value: np.ndarray | None = None
+    joint_solve_time: float = 0.0
 
     @property
     def n_components(self) -> int:
@@ -306,8 +376,22 @@ def _validate(manifold, x_list, u_list, resp_list, mu_list):
     return out, n_comp
 
 
+def _component_inputs(u: np.ndarray, p: np.ndarray, centre: bool) -> np.ndarray:
+    """The inputs each component sees, ``(T, K, d)``: ``u_t`` itself, or with ``centre`` the
+    inputs minus their responsibility-weighted mean ``ubar_{k,m}`` in this demonstration
+    (the self-consistent residual of :mod:`lfd.skill`; a component without weight in the
+    demonstration keeps ``u_t``, its terms vanish anyway)."""
+    T, K = p.shape
+    uk = np.broadcast_to(u[:, None, :], (T, K, u.shape[1]))
+    if not centre:
+        return uk
+    w = p.sum(axis=0)
+    ub = (p.T @ u) / np.where(w > 0, w, 1.0)[:, None]
+    return uk - ub[None]
+
+
 def sufficient_statistics(
-    x_list, u_list, resp_list, mu_list, *, manifold: Manifold = R3S3
+    x_list, u_list, resp_list, mu_list, *, manifold: Manifold = R3S3, centre_inputs: bool = False
 ) -> dict[str, np.ndarray]:
     """Responsibility-weighted statistics of eqs. 6-7 per component (inputs as in
     :func:`optimize_stiffness`, validated).
@@ -315,71 +399,116 @@ def sufficient_statistics(
     With ``e_t = Log_{x_t}(mu_{k,m})`` and ``w = p_{t,k}``, summed over demonstrations and time:
     ``C = sum w u u^T`` (K, d, d), ``B = sum w e u^T`` (K, d, d), ``c = sum w e^T e`` (K, d) per
     tangent coordinate, ``E = sum w e`` (K, d), ``U = sum w u`` (K, d), ``weight = sum w`` (K,).
+    With ``centre_inputs``, ``u`` is replaced by ``u_t - ubar_{k,m}`` (see
+    :func:`optimize_stiffness`).
     """
     data, _ = _validate(manifold, x_list, u_list, resp_list, mu_list)
-    return _statistics(manifold, data)
+    return _statistics(manifold, data, centre_inputs)
 
 
-def _statistics(manifold, data):
+def _statistics(manifold, data, centre=False):
     stats = None
     for x, u, p, mu in data:
         T, K = p.shape
         d = u.shape[1]
         e = manifold.log(x[:, None, :], mu[None, :, :])  # (T, K, d): Log_{x_t}(mu_{k,m})
         pe = p[:, :, None] * e  # (T, K, d)
-        uu = (u[:, :, None] * u[:, None, :]).reshape(T, d * d)
-        s = {
-            "C": (p.T @ uu).reshape(K, d, d),  # sum_t p_tk u_t u_t^T
-            "B": (pe.reshape(T, K * d).T @ u).reshape(K, d, d),  # sum_t p_tk e_tk u_t^T
+        if centre:
+            uk = _component_inputs(u, p, True)  # (T, K, d)
+            pu = p[:, :, None] * uk
+            s = {
+                "C": np.einsum("tki,tkj->kij", pu, uk),
+                "B": np.einsum("tki,tkj->kij", pe, uk),
+                "U": pu.sum(axis=0),
+            }
+        else:
+            uu = (u[:, :, None] * u[:, None, :]).reshape(T, d * d)
+            s = {
+                "C": (p.T @ uu).reshape(K, d, d),  # sum_t p_tk u_t u_t^T
+                "B": (pe.reshape(T, K * d).T @ u).reshape(K, d, d),  # sum_t p_tk e_tk u_t^T
+                "U": p.T @ u,  # sum_t p_tk u_t
+            }
+        s.update({
             "c": (pe * e).sum(axis=0),  # sum_t p_tk e_tk * e_tk (per coordinate)
             "E": pe.sum(axis=0),  # sum_t p_tk e_tk
-            "U": p.T @ u,  # sum_t p_tk u_t
             "weight": p.sum(axis=0),
-        }
+        })
         stats = s if stats is None else {k: stats[k] + s[k] for k in stats}
     return stats
+
+
+def _add_prior(stats, prior: StiffnessPrior, slices, kinds):
+    """The MAP term ``lambda_kb ||S_b - S0_b||_F^2`` folded into the wls statistics: it equals
+    ``tr(S (lambda I) S) - 2 <S, lambda S0> + lambda ||S0||^2``, i.e. ``C += lambda I``,
+    ``B += lambda S0``, ``c += lambda s0^2`` per coordinate (``S0_b = s0 I``). Returns the new
+    statistics and ``lambda`` (K, n_blocks)."""
+    out = {k: v.copy() for k, v in stats.items()}
+    lam = np.zeros((stats["weight"].shape[0], len(slices)))
+    for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
+        k0, var = prior.block(kind)
+        lam[:, b] = var * stats["weight"]
+        n = sl.stop - sl.start
+        eye = np.eye(n)
+        out["C"][:, sl, sl] += lam[:, b, None, None] * eye
+        out["B"][:, sl, sl] += (lam[:, b] / k0)[:, None, None] * eye
+        out["c"][:, sl] += (lam[:, b] / k0**2)[:, None]
+    return out, lam
 
 
 # ---------------------------------------------------------------------------------------------
 # The convex programs, built once (DPP) and cached
 # ---------------------------------------------------------------------------------------------
 class _Program:
-    """One cvxpy problem per (objective, block sizes), re-solved for each component.
+    """One cvxpy problem per (objective, block sizes, number of components): all components and
+    blocks in one problem, so that a learning is a single Clarabel call.
 
-    Variables are scaled compliance blocks ``St_b = S_b / s_b`` with ``s_b = sqrt(lo_b hi_b)``
+    Variables are scaled compliance blocks ``St_kb = S_kb / s_kb`` with ``s_kb = sqrt(lo hi)``
     (geometric middle of the compliance bounds), so the feasible set is
-    ``lo_b/s_b I <= St_b <= hi_b/s_b I`` around 1, and each block's data are normalised to unit
-    size. These scalings change neither the minimisers (see the module docstring) nor the DPP
-    structure.
+    ``lo/s I <= St_kb <= hi/s I`` around 1, and each (component, block) term is normalised to
+    unit size. The objective is the sum of the components' objectives (wls: sums of squares;
+    paper: one norm per component); the terms share no variable, so the joint minimiser is the
+    tuple of the separate ones, and scaling a term by a positive factor changes no minimiser.
     """
 
-    def __init__(self, objective: str, sizes: tuple[int, ...]):
+    def __init__(self, objective: str, sizes: tuple[int, ...], n_comp: int):
         t0 = time.perf_counter()
         self.objective = objective
         self.sizes = sizes
-        self.St = [cp.Variable((n, n), symmetric=True, name=f"S{b}") for b, n in enumerate(sizes)]
-        self.lo = [cp.Parameter(nonneg=True, name=f"lo{b}") for b in range(len(sizes))]
-        self.hi = [cp.Parameter(nonneg=True, name=f"hi{b}") for b in range(len(sizes))]
+        self.n_comp = n_comp
+        nb = len(sizes)
+        self.St = [[cp.Variable((n, n), symmetric=True, name=f"S{k}_{b}")
+                    for b, n in enumerate(sizes)] for k in range(n_comp)]
+        self.lo = [[cp.Parameter(nonneg=True, name=f"lo{k}_{b}") for b in range(nb)]
+                   for k in range(n_comp)]
+        self.hi = [[cp.Parameter(nonneg=True, name=f"hi{k}_{b}") for b in range(nb)]
+                   for k in range(n_comp)]
         cons = []
-        for St, lo, hi, n in zip(self.St, self.lo, self.hi, sizes, strict=True):
-            cons += [St - lo * np.eye(n) >> 0, hi * np.eye(n) - St >> 0]
+        for k in range(n_comp):
+            for St, lo, hi, n in zip(self.St[k], self.lo[k], self.hi[k], sizes, strict=True):
+                cons += [St - lo * np.eye(n) >> 0, hi * np.eye(n) - St >> 0]
+        terms = []
         if objective == "wls":
-            # sum_b ( ||St_b L_b||_F^2 - 2 <St_b, B_b> ),  L_b L_b^T = C_b (normalised)
-            self.L = [cp.Parameter((n, n), name=f"L{b}") for b, n in enumerate(sizes)]
-            self.B = [cp.Parameter((n, n), name=f"B{b}") for b, n in enumerate(sizes)]
-            obj = sum(
-                cp.sum_squares(St @ L) - 2 * cp.sum(cp.multiply(St, B))
-                for St, L, B in zip(self.St, self.L, self.B, strict=True)
-            )
+            # sum_kb ( ||St_kb L_kb||_F^2 - 2 <St_kb, B_kb> ),  L L^T = C (normalised)
+            self.L = [[cp.Parameter((n, n), name=f"L{k}_{b}") for b, n in enumerate(sizes)]
+                      for k in range(n_comp)]
+            self.B = [[cp.Parameter((n, n), name=f"B{k}_{b}") for b, n in enumerate(sizes)]
+                      for k in range(n_comp)]
+            for k in range(n_comp):
+                terms += [cp.sum_squares(St @ L) - 2 * cp.sum(cp.multiply(St, B))
+                          for St, L, B in zip(self.St[k], self.L[k], self.B[k], strict=True)]
         elif objective == "paper":
-            # || stack_b (E_b - St_b U_b) ||_2
-            self.E = [cp.Parameter(n, name=f"E{b}") for b, n in enumerate(sizes)]
-            self.U = [cp.Parameter(n, name=f"U{b}") for b, n in enumerate(sizes)]
-            residual = [E - St @ U for St, E, U in zip(self.St, self.E, self.U, strict=True)]
-            obj = cp.norm(cp.hstack(residual), 2)
+            # sum_k || stack_b (E_kb - St_kb U_kb) ||_2
+            self.E = [[cp.Parameter(n, name=f"E{k}_{b}") for b, n in enumerate(sizes)]
+                      for k in range(n_comp)]
+            self.U = [[cp.Parameter(n, name=f"U{k}_{b}") for b, n in enumerate(sizes)]
+                      for k in range(n_comp)]
+            for k in range(n_comp):
+                residual = [E - St @ U
+                            for St, E, U in zip(self.St[k], self.E[k], self.U[k], strict=True)]
+                terms.append(cp.norm(cp.hstack(residual), 2))
         else:  # pragma: no cover - checked by the caller
             raise ValueError(objective)
-        self.problem = cp.Problem(cp.Minimize(obj), cons)
+        self.problem = cp.Problem(cp.Minimize(cp.sum(cp.hstack(terms))), cons)
         if not self.problem.is_dpp():  # pragma: no cover - a programming error
             raise RuntimeError("stiffness program is not DPP")
         self.lock = threading.Lock()
@@ -401,16 +530,48 @@ class _Program:
         opts.update(user)
         return opts
 
+    def set_parameters(self, data, comps: Sequence[int], lo, hi, scale):
+        """Load the normalised data and bounds of components ``comps`` into the program's slots
+        ``0 .. len(comps) - 1``."""
+        for j, k in enumerate(comps):
+            for b, blk in enumerate(data):
+                self.lo[j][b].value = lo[k, b] / scale[k, b]
+                self.hi[j][b].value = hi[k, b] / scale[k, b]
+                if self.objective == "wls":
+                    self.L[j][b].value = blk["L"][k]
+                    self.B[j][b].value = blk["B"][k]
+                else:
+                    self.E[j][b].value = blk["E"][k]
+                    self.U[j][b].value = blk["U"][k]
 
-_PROGRAMS: dict[tuple[str, tuple[int, ...]], _Program] = {}
+    def solve(self, opts: dict) -> tuple[str, float, float, str | None]:
+        """One Clarabel call: (status, wall time, Clarabel's time, solver error or None)."""
+        t0 = time.perf_counter()
+        err = None
+        try:
+            with warnings.catch_warnings():
+                # cvxpy warns "Solution may be inaccurate"; we raise on any non-optimal status
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=cp.CLARABEL, **opts)
+        except cp.error.SolverError as exc:
+            err = str(exc)
+        dt = time.perf_counter() - t0
+        self.compiled = True
+        if err is not None:
+            return "solver_error", dt, np.nan, err
+        st = self.problem.solver_stats
+        return self.problem.status, dt, np.nan if st.solve_time is None else st.solve_time, None
+
+
+_PROGRAMS: dict[tuple[str, tuple[int, ...], int], _Program] = {}
 _PROGRAMS_LOCK = threading.Lock()
 
 
-def _program(objective: str, sizes: tuple[int, ...]) -> _Program:
-    key = (objective, sizes)
+def _program(objective: str, sizes: tuple[int, ...], n_comp: int) -> _Program:
+    key = (objective, sizes, n_comp)
     with _PROGRAMS_LOCK:
         if key not in _PROGRAMS:
-            _PROGRAMS[key] = _Program(objective, sizes)
+            _PROGRAMS[key] = _Program(objective, sizes, n_comp)
         return _PROGRAMS[key]
 
 
@@ -445,19 +606,6 @@ def _normalised_data(objective: str, stats, slices, scale) -> list[dict[str, np.
     return out
 
 
-def _set_parameters(prog: _Program, data, k: int, lo, hi, scale):
-    """Load component k's normalised data and bounds into the program's parameters."""
-    for b, blk in enumerate(data):
-        prog.lo[b].value = lo[b] / scale[b]
-        prog.hi[b].value = hi[b] / scale[b]
-        if prog.objective == "wls":
-            prog.L[b].value = blk["L"][k]
-            prog.B[b].value = blk["B"][k]
-        else:
-            prog.E[b].value = blk["E"][k]
-            prog.U[b].value = blk["U"][k]
-
-
 # ---------------------------------------------------------------------------------------------
 # The optimiser
 # ---------------------------------------------------------------------------------------------
@@ -469,6 +617,8 @@ def optimize_stiffness(
     *,
     objective: str = "wls",
     bounds: StiffnessBounds | None = None,
+    prior: StiffnessPrior | None = None,
+    centre_inputs: bool = False,
     manifold: Manifold = R3S3,
     min_weight: float = 1e-6,
     solver_options: dict | None = None,
@@ -490,6 +640,12 @@ def optimize_stiffness(
         See the module docstring.
     bounds : StiffnessBounds
         Eigenvalue bounds of each block of ``K_k``; default :class:`StiffnessBounds()`.
+    prior : StiffnessPrior or None
+        MAP prior of the compliance (wls objective only; module docstring). None: no prior.
+    centre_inputs : bool
+        Use ``u_t - ubar_{k,m}`` (the responsibility-weighted mean input of component ``k`` in
+        demonstration ``m``) in the residual instead of ``u_t``: with ``mu_{k,m}`` the weighted
+        mean pose this is the self-consistent residual of :mod:`lfd.skill`.
     manifold : ``R3S3`` (default) or ``Euclidean(n)`` (one n x n block, translational bounds).
     min_weight : float
         A component whose total responsibility ``sum_m sum_t p_{t,k}`` is below this has no
@@ -505,7 +661,8 @@ def optimize_stiffness(
     Raises
     ------
     ValueError
-        Malformed input (shapes, NaN, non-unit quaternions, responsibilities outside [0, 1]).
+        Malformed input (shapes, NaN, non-unit quaternions, responsibilities outside [0, 1]), a
+        prior with the paper objective.
     StiffnessError
         Infeasible bounds (``K_min > K_max``), a component without data, or a solve whose
         status is not optimal; ``.component`` names the component.
@@ -516,6 +673,12 @@ def optimize_stiffness(
     bounds = StiffnessBounds() if bounds is None else bounds
     if not isinstance(bounds, StiffnessBounds):
         raise ValueError(f"bounds: expected a StiffnessBounds, got {type(bounds).__name__}")
+    if prior is not None:
+        if not isinstance(prior, StiffnessPrior):
+            raise ValueError(f"prior: expected a StiffnessPrior or None, got "
+                             f"{type(prior).__name__}")
+        if objective != "wls":
+            raise ValueError("prior: a stiffness prior is defined for the wls objective only")
     slices, kinds = _blocks(manifold)
     data, n_comp = _validate(manifold, x_list, u_list, resp_list, mu_list)
     kmin, kmax = bounds.resolve(n_comp, kinds)
@@ -529,7 +692,8 @@ def optimize_stiffness(
                     component=k,
                     status="infeasible_bounds",
                 )
-    stats = _statistics(manifold, data)
+    centre = bool(centre_inputs)
+    stats = _statistics(manifold, data, centre)
     weight = stats["weight"]
     for k in range(n_comp):
         if not weight[k] >= min_weight:
@@ -539,70 +703,64 @@ def optimize_stiffness(
                 component=k,
                 status="no_data",
             )
+    lam = np.zeros((n_comp, len(slices)))
+    solve_stats = stats
+    if prior is not None:
+        solve_stats, lam = _add_prior(stats, prior, slices, kinds)
     # compliance bounds: K_max^-1 I <= S_b <= K_min^-1 I
     s_lo, s_hi = 1.0 / kmax, 1.0 / kmin
     scale = np.sqrt(s_lo * s_hi)
 
-    pdata = _normalised_data(objective, stats, slices, scale)
-    prog = _program(objective, tuple(sl.stop - sl.start for sl in slices))
+    pdata = _normalised_data(objective, solve_stats, slices, scale)
+    sizes = tuple(sl.stop - sl.start for sl in slices)
+    prog = _program(objective, sizes, n_comp)
     d = manifold.tdim
     S = np.zeros((n_comp, d, d))
-    status: list[str] = []
-    solve_time = np.zeros(n_comp)
-    solver_time = np.zeros(n_comp)
     build_time = 0.0
     t_setup = time.perf_counter() - t_start
+    user_opts = dict(solver_options or {})
     with prog.lock:
-        opts = prog.options(dict(solver_options or {}))
-        if not prog.compiled:
-            build_time = prog.build_time
-        for k in range(n_comp):
-            _set_parameters(prog, pdata, k, s_lo[k], s_hi[k], scale[k])
-            t0 = time.perf_counter()
-            try:
-                with warnings.catch_warnings():
-                    # cvxpy warns "Solution may be inaccurate"; we raise on any non-optimal status
-                    warnings.simplefilter("ignore", UserWarning)
-                    prog.problem.solve(solver=cp.CLARABEL, **opts)
-            except cp.error.SolverError as exc:
+        opts = prog.options(user_opts)
+        first = not prog.compiled
+        prog.set_parameters(pdata, range(n_comp), s_lo, s_hi, scale)
+        st, dt, solver_dt, err = prog.solve(opts)
+        if first:
+            build_time = prog.build_time + dt  # the first solve compiles the DPP program
+        if st == cp.OPTIMAL:
+            blocks = [[prog.St[k][b].value for b in range(len(slices))] for k in range(n_comp)]
+        else:
+            # Diagnose: solve the components one by one to name the one that fails. (The
+            # problem is separable, so if each alone is optimal these are the joint optimum.)
+            blocks = _solve_one_by_one(objective, sizes, pdata, n_comp, s_lo, s_hi, scale,
+                                       user_opts, st, err)
+    solve_time = np.full(n_comp, dt / n_comp)
+    solver_time = np.full(n_comp, solver_dt / n_comp)
+    for k in range(n_comp):
+        for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
+            Sb = blocks[k][b]
+            if Sb is None:
                 raise StiffnessError(
-                    f"component {k}: Clarabel failed ({objective} objective): {exc}",
+                    f"component {k}: solver returned no value for the {kind} block",
                     component=k,
-                    status="solver_error",
-                ) from exc
-            dt = time.perf_counter() - t0
-            if not prog.compiled:
-                build_time += dt  # the first solve compiles the DPP program
-                prog.compiled = True
-            solve_time[k] = dt
-            st = prog.problem.status
-            stats_k = prog.problem.solver_stats
-            solver_time[k] = np.nan if stats_k.solve_time is None else stats_k.solve_time
-            if st != cp.OPTIMAL:
-                raise StiffnessError(
-                    f"component {k}: stiffness optimisation ({objective} objective) ended with "
-                    f"status {st!r}, not 'optimal'",
-                    component=k,
-                    status=st,
+                    status=cp.OPTIMAL,
                 )
-            for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
-                Sb = prog.St[b].value
-                if Sb is None:
-                    raise StiffnessError(
-                        f"component {k}: solver returned no value for the {kind} block",
-                        component=k,
-                        status=st,
-                    )
-                S[k, sl, sl] = _into_bounds(scale[k, b] * Sb, s_lo[k, b], s_hi[k, b], k, kind, st)
-            status.append(st)
+            S[k, sl, sl] = _into_bounds(scale[k, b] * Sb, s_lo[k, b], s_hi[k, b], k, kind,
+                                        cp.OPTIMAL)
+    status = [cp.OPTIMAL] * n_comp
 
     K = np.zeros_like(S)
     for sl in slices:
-        lam, V = np.linalg.eigh(S[:, sl, sl])
-        K[:, sl, sl] = (V / lam[:, None, :]) @ np.swapaxes(V, -1, -2)
+        ev, V = np.linalg.eigh(S[:, sl, sl])
+        K[:, sl, sl] = (V / ev[:, None, :]) @ np.swapaxes(V, -1, -2)
     K = 0.5 * (K + np.swapaxes(K, -1, -2))
 
-    wls_value, paper_value, rms = _evaluate(manifold, data, S, slices, weight)
+    wls_value, paper_value, rms = _evaluate(manifold, data, S, slices, weight, centre)
+    prior_value = np.zeros(n_comp)
+    if prior is not None:
+        for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
+            k0 = prior.block(kind)[0]
+            dev = S[:, sl, sl] - np.eye(sl.stop - sl.start) / k0
+            prior_value += lam[:, b] * np.sum(dev * dev, axis=(-2, -1))
     excitation = np.stack(
         [np.linalg.eigvalsh(stats["C"][:, sl, sl] / weight[:, None, None]) for sl in slices],
         axis=1,
@@ -611,7 +769,7 @@ def optimize_stiffness(
         K=K,
         S=S,
         objective=objective,
-        objective_value=wls_value if objective == "wls" else paper_value,
+        objective_value=wls_value + prior_value if objective == "wls" else paper_value,
         wls_value=wls_value,
         paper_value=paper_value,
         rms_residual=rms,
@@ -627,7 +785,39 @@ def optimize_stiffness(
         block_kinds=list(kinds),
         K_min=kmin,
         K_max=kmax,
+        prior=prior,
+        prior_weight=lam,
+        prior_value=prior_value,
+        joint_solve_time=dt,
     )
+
+
+def _solve_one_by_one(objective, sizes, pdata, n_comp, s_lo, s_hi, scale, user_opts, joint_status,
+                      joint_error):
+    """After a joint solve that was not optimal: each component alone (a one-component program),
+    raising :class:`StiffnessError` for the first that fails; the blocks if none does."""
+    prog = _program(objective, sizes, 1)
+    blocks = []
+    with prog.lock:
+        opts = prog.options(user_opts)
+        for k in range(n_comp):
+            prog.set_parameters(pdata, [k], s_lo, s_hi, scale)
+            st, _, _, err = prog.solve(opts)
+            if err is not None:
+                raise StiffnessError(
+                    f"component {k}: Clarabel failed ({objective} objective): {err}",
+                    component=k,
+                    status="solver_error",
+                )
+            if st != cp.OPTIMAL:
+                raise StiffnessError(
+                    f"component {k}: stiffness optimisation ({objective} objective) ended with "
+                    f"status {st!r}, not 'optimal'",
+                    component=k,
+                    status=st,
+                )
+            blocks.append([v.value for v in prog.St[0]])
+    return blocks
 
 
 def _into_bounds(Sb, lo, hi, k, kind, status):
@@ -647,14 +837,15 @@ def _into_bounds(Sb, lo, hi, k, kind, status):
     return 0.5 * (Sb + Sb.T)
 
 
-def _evaluate(manifold, data, S, slices, weight):
+def _evaluate(manifold, data, S, slices, weight, centre=False):
     """Exact objective values at the solution (no cancellation from the statistics)."""
     n_comp = S.shape[0]
     wls_blocks = np.zeros((n_comp, len(slices)))
     eps_sum = np.zeros((n_comp, manifold.tdim))
     for x, u, p, mu in data:
         e = manifold.log(x[:, None, :], mu[None, :, :])
-        r = e - np.transpose(S @ u.T, (2, 0, 1))  # residual of eq. 6 per time step, (T, K, d)
+        uk = _component_inputs(u, p, centre)  # (T, K, d)
+        r = e - np.einsum("kij,tkj->tki", S, uk)  # residual of eq. 6 per time step, (T, K, d)
         eps_sum += np.einsum("tk,tki->ki", p, r)
         for b, sl in enumerate(slices):
             wls_blocks[:, b] += np.einsum("tk,tki->k", p, r[:, :, sl] ** 2)

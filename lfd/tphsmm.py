@@ -15,8 +15,12 @@ Learning (:meth:`TPHSMM.fit`)
 1. Every demonstration ``xi_t`` (world frame) is seen from each frame p (``b^(p), A^(p)``, constant
    within a demonstration): ``xi_t^(p) = A^(p)^-1 (xi_t - b^(p))`` (paper Sec. III-A).
 2. EM in log space, from a time-based initialisation (every demonstration cut into K segments of
-   equal duration). The observation density of component k is the product over frames (eq. 1's
-   TP-GMM): ``log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))``. The E-step gives
+   equal duration), or from the parameters of a fitted model (``fit(..., init=model)``, a warm
+   start: local Gaussians, mixing weights, stay probabilities; EM then climbs from there, so it
+   reaches the cold fit's optimum only when the data are close to those ``model`` was fitted
+   to, see ``tests/test_tphsmm.py`` and :meth:`lfd.skill.ForcefulSkill.fit`). The observation
+   density of component k is the product over frames (eq. 1's TP-GMM):
+   ``log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))``. The E-step gives
    the responsibilities ``p_{t,k}`` that paper eq. 6 needs, in one of two ways (``topology``):
 
    * ``"mixture"`` (pbdlib's TP-GMM EM): ``log p_tk = log pi_k + log b_k(xi_t)``, normalised by
@@ -85,7 +89,10 @@ Performance: all K components and P frames are handled at once with batched tang
 arrays of shape (P, K, tdim, n) (samples last and contiguous); Log on R^n, S^3 and their
 products is a vectorised kernel (the quaternion products of all pairs as one matrix product).
 With the chain, component k is only evaluated on the steps it can occupy (a band of about half
-of every demonstration when ``min_stay = 0.5``). The chain's forward-backward is compiled with
+of every demonstration when ``min_stay = 0.5``), and the chain's forward-backward runs on those
+windows directly, all demonstrations in one compiled call (:func:`_chain_estep`: no scatter of
+the emissions into a (K, N) array and no gather of the posteriors back, 15-20 % of an EM
+iteration on press_pcb; same arithmetic, results identical to rounding). It is compiled with
 numba (``cache=True``: the first call in a fresh environment compiles, a few seconds; later
 processes load the cache). No Python loop runs over samples.
 """
@@ -230,72 +237,94 @@ def _lae(a: float, b: float) -> float:  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _chain_recursions(logb, log_stay, log_adv, D):  # pragma: no cover - numba
-    """The forward and backward recursions of :func:`_chain_forward_backward` (log space)."""
-    T, K = logb.shape
+def _chain_window(lb, log_stay, log_adv, D, gamma, stays):  # pragma: no cover - numba
+    """Forward-backward of one demonstration on the chain, in window coordinates (log space).
+
+    ``lb`` (K, L): ``lb[k, j] = log b_k(xi_{k D + j})``, the emissions of component k on the
+    only steps it can occupy, ``k D .. k D + L - 1`` of a demonstration of ``T = L + (K-1) D``
+    steps (the other components need D steps each). Writes the posteriors of those steps into
+    ``gamma`` (K, L), adds the expected extra steps to ``stays`` (K,) and returns ``log Z``.
+
+    Recursions (see :func:`_chain_forward_backward`) with window index ``j = t - k D``: entry
+    steps of k are ``e = 0 .. L - D`` (``s = k D + e``), the block "first D steps done" ends
+    at ``j = e + D - 1``; leaving k - 1 at its window index ``e + D - 1`` enters k at ``e``.
+    """
+    K, L = lb.shape
     ninf = -np.inf
-    S = T - D + 1  # possible entry steps 0..T-D
-    # component k can be entered at s in [k D, T - (K - k) D] only (the others need D steps each)
-    s_lo = np.empty(K, dtype=np.int64)
-    s_hi = np.empty(K, dtype=np.int64)
+    Se = L - D + 1  # entry positions of every component
+    Wb = np.zeros((K, Se))  # block sums Wb[k, e] = sum_{i<D} lb[k, e + i]
     for k in range(K):
-        s_lo[k] = k * D
-        s_hi[k] = T - (K - k) * D
-    W = np.zeros((S, K))  # block sums W[s, k] = sum_{j<D} logb[s + j, k]
-    for s in range(S):
-        for j in range(D):
-            for k in range(K):
-                W[s, k] += logb[s + j, k]
-    R = np.full((T, K), ninf)
-    enter = np.full((S, K), ninf)
+        for e in range(Se):
+            acc = 0.0
+            for i in range(D):
+                acc += lb[k, e + i]
+            Wb[k, e] = acc
+    R = np.full((K, L), ninf)
+    enter = np.full((K, Se), ninf)
     enter[0, 0] = 0.0
     for k in range(K):
-        # k is "ready" from its earliest block end to the last step from which the remaining
-        # K - 1 - k components still fit (later cells cannot reach the end: left at -inf)
-        for t in range(s_lo[k] + D - 1, s_hi[k] + D):
-            s = t - D + 1  # entry step of a block completed at t
+        for j in range(D - 1, L):
+            e = j - D + 1
             if k > 0:
-                enter[s, k] = R[s - 1, k - 1] + log_adv[k - 1]
-            v = enter[s, k] + W[s, k]
-            if t > s_lo[k] + D - 1:
-                v = _lae(v, R[t - 1, k] + log_stay[k] + logb[t, k])
-            R[t, k] = v
-    G = np.full((T, K), ninf)
-    H = np.full((S, K), ninf)  # H[s, k] = log p(xi_s..T-1 | enter k at s)
-    G[T - 1, K - 1] = 0.0
+                enter[k, e] = R[k - 1, e + D - 1] + log_adv[k - 1]
+            v = enter[k, e] + Wb[k, e]
+            if j > D - 1:
+                v = _lae(v, R[k, j - 1] + log_stay[k] + lb[k, j])
+            R[k, j] = v
+    G = np.full((K, L), ninf)
+    H = np.full((K, Se), ninf)  # H[k, e] = log p(xi_s..T-1 | enter k at s = k D + e)
+    G[K - 1, L - 1] = 0.0
     for k in range(K - 1, -1, -1):
-        for t in range(s_hi[k] + D - 1, s_lo[k] + D - 2, -1):
-            if t < T - 1:
-                v = log_stay[k] + logb[t + 1, k] + G[t + 1, k]
-                if k < K - 1 and t + 1 <= s_hi[k + 1]:
-                    v = _lae(v, log_adv[k] + H[t + 1, k + 1])
-                G[t, k] = v
-            H[t - D + 1, k] = W[t - D + 1, k] + G[t, k]
-    return R, G, enter + H
+        for j in range(L - 1, D - 2, -1):
+            if k < K - 1 or j < L - 1:
+                v = ninf
+                if j < L - 1:
+                    v = log_stay[k] + lb[k, j + 1] + G[k, j + 1]
+                if k < K - 1:
+                    v = _lae(v, log_adv[k] + H[k + 1, j + 1 - D])
+                G[k, j] = v
+            H[k, j - D + 1] = Wb[k, j - D + 1] + G[k, j]
+    logz = R[K - 1, L - 1]
+    ent = np.empty(Se)
+    for k in range(K):
+        for j in range(D - 1, L):  # "first D steps done": exp(R + G - log Z)
+            gamma[k, j] = np.exp(R[k, j] + G[k, j] - logz)
+            if j < L - 1:
+                stays[k] += np.exp(R[k, j] + log_stay[k] + lb[k, j + 1] + G[k, j + 1] - logz)
+        for j in range(D - 1):
+            gamma[k, j] = 0.0
+        if D > 1:  # the first D - 1 steps of a visit entered at e: add V_e(k) for j = e..e+D-2
+            for e in range(Se):
+                ent[e] = np.exp(enter[k, e] + H[k, e] - logz)
+            acc = 0.0
+            for j in range(L - 1):
+                if j <= L - D:
+                    acc += ent[j]
+                if j - D + 1 >= 0:
+                    acc -= ent[j - D + 1]
+                gamma[k, j] += max(acc, 0.0)
+    return logz
 
 
 @numba.njit(cache=True)
-def _chain_posteriors(logb, log_stay, R, G, log_entry, D):  # pragma: no cover - numba
-    """Posteriors and expected extra steps from the recursions (inside the reachable windows)."""
-    T, K = logb.shape
-    logz = R[T - 1, K - 1]
-    gamma = np.zeros((T, K))
+def _chain_estep(log_b, wb, d_min, log_stay, log_adv, gamma):  # pragma: no cover - numba
+    """The chain's E-step for all demonstrations at once, on the windows of the fit.
+
+    ``log_b`` (K, n): emissions on the concatenated windows, demonstration m on columns
+    ``wb[m] .. wb[m+1] - 1`` (``wb[m+1] - wb[m] = T_m - (K-1) d_m``); posteriors into ``gamma``
+    (K, n). Returns the log-likelihood (sum of the demonstrations' ``log Z``) and the expected
+    extra steps (K,).
+    """
+    K = log_b.shape[0]
     stays = np.zeros(K)
-    for k in range(K):
-        t0, t1 = k * D, T - (K - 1 - k) * D  # steps at which k can be occupied
-        for t in range(t0 + D - 1, t1):  # "first D steps done": exp(R + G - log Z)
-            gamma[t, k] = np.exp(R[t, k] + G[t, k] - logz)
-            if t < t1 - 1:
-                stays[k] += np.exp(R[t, k] + log_stay[k] + logb[t + 1, k] + G[t + 1, k] - logz)
-        if D > 1:  # the first D - 1 steps of a visit entered at s: add V_s(k) for t = s..s+D-2
-            acc = 0.0
-            for t in range(t0, t1 - 1):
-                if t <= t1 - D:
-                    acc += np.exp(log_entry[t, k] - logz)
-                if t - D + 1 >= t0:
-                    acc -= np.exp(log_entry[t - D + 1, k] - logz)
-                gamma[t, k] += max(acc, 0.0)
-    return gamma, logz, stays
+    ll = 0.0
+    for m in range(len(d_min)):
+        a, b = wb[m], wb[m + 1]
+        lb = np.ascontiguousarray(log_b[:, a:b])
+        g = np.empty((K, b - a))
+        ll += _chain_window(lb, log_stay, log_adv, d_min[m], g, stays)
+        gamma[:, a:b] = g
+    return ll, stays
 
 
 def _chain_forward_backward(
@@ -312,12 +341,26 @@ def _chain_forward_backward(
     steps done"; backward ``G_t(k)``: of ``xi_t+1..T-1`` given that. With the entry
     posteriors ``V_s(k) = P(enter k at s | xi)``, the posterior of being in k at t is
     ``exp(R_t + G_t - log Z) + sum_{s=t-d_min+2..t} V_s(k)``. Cost O(T K d_min) additions and
-    O(T K) log-add-exps. Returns the posteriors (T, K), ``log Z = log p(xi_0..T-1)`` and the
-    expected numbers of extra steps (beyond ``d_min``) of each component: the M-step of
-    ``a_kk`` divides them by themselves plus the one advance per demonstration.
+    O(T K) log-add-exps, on the steps k can occupy only (:func:`_chain_window`, which
+    :meth:`TPHSMM.fit` calls directly). Returns the posteriors (T, K; zero where k cannot be),
+    ``log Z = log p(xi_0..T-1)`` and the expected numbers of extra steps (beyond ``d_min``) of
+    each component: the M-step of ``a_kk`` divides them by themselves plus the one advance per
+    demonstration.
     """
-    R, G, log_entry = _chain_recursions(logb, log_stay, log_adv, int(d_min))
-    gamma, logz, stays = _chain_posteriors(logb, log_stay, R, G, log_entry, int(d_min))
+    logb = np.asarray(logb, dtype=float)
+    T, K = logb.shape
+    D = int(d_min)
+    L = T - (K - 1) * D
+    if D < 1 or L < D:
+        raise ValueError(f"chain: {T} steps cannot pass {K} components of >= {D} steps each")
+    j = np.arange(L)
+    k = np.arange(K)[:, None]
+    lb = np.ascontiguousarray(logb[k * D + j, k])
+    g = np.empty((K, L))
+    stays = np.zeros(K)
+    logz = _chain_window(lb, np.asarray(log_stay, float), np.asarray(log_adv, float), D, g, stays)
+    gamma = np.zeros((T, K))
+    gamma[k * D + j, k] = g
     return gamma, float(logz), stays
 
 
@@ -434,6 +477,9 @@ class TPHSMM:
         (the first: the time-based initialisation; the last: the returned model).
     n_iter, converged : EM iterations run, and whether ``tol`` was reached.
     visited : (K,) bool, whether component k is the most likely state somewhere.
+    stay : (K,) the chain's stay probabilities ``a_kk`` (None for the mixture; None in files
+        written before they were stored), used to warm-start another fit.
+    warm_started : whether EM started from another model (``fit(..., init=...)``).
     """
 
     def __init__(
@@ -568,16 +614,26 @@ class TPHSMM:
         return demos, frame_lists
 
     # ----------------------------------------------------------------------------------------
-    def fit(self, data: Sequence[np.ndarray], frames: Sequence[Sequence[Frame]]) -> TPHSMM:
+    def fit(
+        self,
+        data: Sequence[np.ndarray],
+        frames: Sequence[Sequence[Frame]],
+        *,
+        init: TPHSMM | None = None,
+    ) -> TPHSMM:
         """Learn the TP-HSMM from M demonstrations seen from P frames (paper Sec. III-A).
 
         ``data``: M arrays (T_m, dim) of world-frame points; ``frames``: M lists of P
         :class:`~lfd.frames.Frame` (the task parameters of each demonstration, constant within
-        it). Returns ``self``.
+        it). ``init``: a fitted TPHSMM (same K, manifold and number of frames) whose local
+        Gaussians, mixing weights and (chain) stay probabilities start EM instead of the
+        time-based initialisation (a warm start, module docstring). Returns ``self``.
         """
         demos, frame_lists = self._check_data(data, frames)
         man, K = self.manifold, self.n_components
         P = len(frame_lists[0])
+        if init is not None:
+            self._check_init(init, P)
         lengths = [len(x) for x in demos]
         bounds = np.concatenate([[0], np.cumsum(lengths)])
         N = int(bounds[-1])
@@ -608,37 +664,54 @@ class TPHSMM:
             )  # fmt: skip
             Xk = np.ascontiguousarray(np.moveaxis(X[:, :, idx], 2, 1))
             rows = np.arange(K)[:, None]
+            wb = np.concatenate([[0], np.cumsum([T - (K - 1) * d for T, d in
+                                                 zip(lengths, d_min, strict=True)])])
+            d_arr = np.array(d_min, dtype=np.int64)
         else:
             idx = None
             Xk = X[:, None]
         n = Xk.shape[-1]
 
-        def windowed(g: np.ndarray) -> np.ndarray:  # (K, N) -> (K, n)
-            return g if idx is None else g[rows, idx]
-
-        # time-based initialisation: K segments of equal duration per demonstration
-        labels = np.concatenate([(np.arange(T) * K) // T for T in lengths])
-        gamma = np.zeros((K, N))
-        gamma[labels, np.arange(N)] = 1.0
-        Nk = gamma.sum(axis=1)
-        W = windowed(gamma) / Nk[:, None]
-        mid = np.array([np.flatnonzero(labels == k)[int(Nk[k]) // 2] for k in range(K)])
-        mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
         E = np.empty((P, K, man.tdim, n))
-        for _ in range(1 if euclid else _INIT_KARCHER_ITER):
+        gamma = np.zeros((K, N))
+        if init is None:
+            # time-based initialisation: K segments of equal duration per demonstration
+            labels = np.concatenate([(np.arange(T) * K) // T for T in lengths])
+            gamma[labels, np.arange(N)] = 1.0
+            Nk = gamma.sum(axis=1)
+            # the segments' Karcher means and scatters on the segments' samples only (the
+            # other samples of the windows have weight 0): sidx (K, ns), padded with weight 0
+            seg = [np.flatnonzero(labels == k) for k in range(K)]
+            ns = max(len(sk) for sk in seg)
+            sidx = np.stack([np.pad(sk, (0, ns - len(sk)), mode="edge") for sk in seg])
+            Ws = np.zeros((K, ns))
+            for k, sk in enumerate(seg):
+                Ws[k, : len(sk)] = 1.0 / Nk[k]
+            Xs = np.ascontiguousarray(np.moveaxis(X[:, :, sidx], 2, 1))  # (P, K, dim, ns)
+            Es = np.empty((P, K, man.tdim, ns))
+            mid = np.array([sk[len(sk) // 2] for sk in seg])
+            mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
+            for _ in range(1 if euclid else _INIT_KARCHER_ITER):
+                _batch_log(man, mu, Xs, out=Es)
+                delta = (Es @ Ws[None, :, :, None])[..., 0]
+                mu = man.exp(mu, delta)
+                if np.abs(delta).max() < _INIT_KARCHER_TOL:
+                    break
+            _batch_log(man, mu, Xs, out=Es)
+            covs = self._covariances(Es, Ws, c_reg / Nk)
+            _batch_log(man, mu, Xk, out=E)  # on the windows, for the first E-step
+            priors = Nk / N
+            # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
+            extra = np.maximum(Nk - sum(d_min), 0.0)
+            stay = extra / (extra + M)
+            stay[-1] = 1.0
+        else:  # warm start: EM goes on from the parameters of `init` (on the new data)
+            mu = np.array(init.local_means, dtype=float)
+            covs = np.array(init.local_covs, dtype=float)
+            priors = np.array(init.priors, dtype=float)
+            stay = self._init_stay(init, float(np.mean(d_min)))
             _batch_log(man, mu, Xk, out=E)
-            delta = (E @ W[None, :, :, None])[..., 0]
-            mu = man.exp(mu, delta)
-            if np.abs(delta).max() < _INIT_KARCHER_TOL:
-                break
-        _batch_log(man, mu, Xk, out=E)
-        covs = self._covariances(E, W, c_reg / Nk)
-        priors = Nk / N
-        # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
-        extra = np.maximum(Nk - sum(d_min), 0.0)
-        stay = extra / (extra + M)
-        stay[-1] = 1.0
-        log_b = np.full((K, N), -np.inf)  # chain: emissions outside the windows are never used
+        gw = np.empty((K, n))  # chain: the posteriors on the windows (all of their mass)
 
         history: list[float] = []
         converged = False
@@ -647,25 +720,15 @@ class TPHSMM:
             # E-step: log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))  (eq. 1)
             log_n, trace = _log_gauss(E, covs, self.reg)
             if chain:
-                log_b[rows, idx] = log_n.sum(axis=0)
                 with np.errstate(divide="ignore"):
                     log_stay, log_adv = np.log(stay), np.log1p(-stay)
-                ll = 0.0
-                stays = np.zeros(K)
-                for m in range(M):
-                    sl = slice(bounds[m], bounds[m + 1])
-                    g, lz, st = _chain_forward_backward(
-                        np.ascontiguousarray(log_b[:, sl].T), log_stay, log_adv, d_min[m]
-                    )
-                    gamma[:, sl] = g.T
-                    ll += lz
-                    stays += st
+                ll, stays = _chain_estep(log_n.sum(axis=0), wb, d_arr, log_stay, log_adv, gw)
             else:  # mixture: log pi_k + log b_k, normalised with log-sum-exp over k
                 log_joint = np.log(np.maximum(priors, np.finfo(float).tiny))[:, None]
                 log_joint = log_joint + log_n.sum(axis=0)
                 lse = _logsumexp0(log_joint)
                 ll = float(lse.sum())
-                gamma = np.exp(log_joint - lse[None, :])
+                gamma = gw = np.exp(log_joint - lse[None, :])
             # the objective EM increases: log-likelihood + log prior of the covariances
             history.append(float(ll) - 0.5 * c_reg * float(trace.sum()))
             if len(history) > 1:
@@ -677,7 +740,6 @@ class TPHSMM:
                 break
             n_iter += 1
             # M-step: priors, per-frame weighted Karcher means (warm start), tangent covariances
-            gw = windowed(gamma)  # all of the chain's posterior mass lies in the windows
             Nk = gw.sum(axis=1)
             starved = Nk < _STARVED
             Nk_safe = np.maximum(Nk, _STARVED)
@@ -708,12 +770,45 @@ class TPHSMM:
         self.log_likelihood_history = np.array(history)
         self.n_iter = n_iter
         self.converged = converged
+        self.stay = stay if chain else None
+        self.warm_started = init is not None
+        if chain:  # back from the windows to all steps (zero where k cannot be)
+            gamma = np.zeros((K, N))
+            gamma[rows, idx] = gw
         self.responsibilities = [
             np.ascontiguousarray(gamma[:, bounds[m] : bounds[m + 1]].T) for m in range(len(lengths))
         ]
         self._fit_hsmm()
         self._fitted = True
         return self
+
+    def _check_init(self, init: Any, P: int) -> None:
+        """A warm start needs a fitted TPHSMM of the same size, manifold and frames."""
+        if not isinstance(init, TPHSMM):
+            raise ValueError(f"init: expected a fitted TPHSMM, got {type(init).__name__}")
+        if not init.is_fitted:
+            raise ValueError("init: the TPHSMM to warm-start from is not fitted")
+        if init.n_components != self.n_components:
+            raise ValueError(
+                f"init: the model has {init.n_components} components, this one "
+                f"{self.n_components}"
+            )
+        if init.manifold != self.manifold:
+            raise ValueError(f"init: the model is on {init.manifold}, this one on {self.manifold}")
+        if init.n_frames != P:
+            raise ValueError(f"init: the model has {init.n_frames} frames, the data {P}")
+
+    def _init_stay(self, init: TPHSMM, d_mean: float) -> np.ndarray:
+        """Stay probabilities ``a_kk`` to warm-start the chain from: those ``init`` learned,
+        or (a mixture model, or one loaded from a file without them) those of geometric extra
+        steps with the mean of its run lengths beyond the minimum stay."""
+        stay = getattr(init, "stay", None)
+        if stay is None or init.topology != self.topology:
+            extra = np.maximum(np.asarray(init.dur_mean, dtype=float) - d_mean, 0.0)
+            stay = extra / (extra + 1.0)
+        stay = np.array(stay, dtype=float)
+        stay[-1] = 1.0
+        return stay
 
     def _covariances(self, E: np.ndarray, W: np.ndarray, reg_scale: np.ndarray) -> np.ndarray:
         """M-step covariances (P, K, d, d): ``sum_t w_tk e e^T + (N / (K N_k)) diag(reg)``.
@@ -816,6 +911,8 @@ class TPHSMM:
             "lengths": np.array([len(r) for r in self.responsibilities], dtype=np.int64),
             "visited": self.visited,
         }
+        if getattr(self, "stay", None) is not None:
+            arrays["stay"] = self.stay  # optional (older files lack it): warm starts use it
         meta = {
             "manifold": self.manifold.name,
             "n_components": self.n_components,
@@ -828,6 +925,7 @@ class TPHSMM:
             "min_stay": self.min_stay,
             "n_iter": self.n_iter,
             "converged": self.converged,
+            "warm_started": bool(getattr(self, "warm_started", False)),
         }
         save_archive(path, TPHSMM_KIND, TPHSMM_VERSION, arrays, meta)
 
@@ -879,5 +977,10 @@ class TPHSMM:
         model.responsibilities = list(np.split(resp, np.cumsum(lengths)[:-1], axis=0))
         model.n_iter = int(meta["n_iter"])
         model.converged = bool(meta["converged"])
+        model.warm_started = bool(meta.get("warm_started", False))
+        stay = arrays.get("stay")
+        if stay is not None and stay.shape != (model.n_components,):
+            raise FormatError(f"{path}: array 'stay' has shape {stay.shape}, expected ({K},)")
+        model.stay = stay
         model._fitted = True
         return model

@@ -239,3 +239,30 @@ def test_describe_and_model_attractors(fits, default_fit):
         ys = X.model_attractors(fit)
         assert [y.shape for y in ys] == [d.pose.shape for d in fit.demos]
         assert np.allclose(np.linalg.norm(ys[0][:, 3:], axis=1), 1.0)
+
+
+def test_prior_variants_and_fig5_pattern(fits, default_fit):
+    v = X.prior_variants((0.0, 3.0))
+    assert v["prior var = 0"]["stiffness_prior"] is None
+    assert v["prior var = 3"]["stiffness_prior"] == X.FIG5_PRIOR
+    with pytest.raises(ValueError, match="variances"):
+        X.prior_variants((-1.0,))
+    assert X.PAPER_PROCEDURE["stiffness_prior"] is None
+    assert "no stiffness prior" in X.describe(fits["insert_shaft"])
+    peaks = X.stage_peaks(default_fit)
+    assert set(peaks) == {"approach", "wiggle", "push"}
+    pat = X.fig5_pattern(fits["insert_shaft"], fits["slide_peg"])
+    assert pat["push_ratio"] == pytest.approx(pat["push_trans"] / pat["shaft_other_trans"])
+    assert pat["twist_ratio"] == pytest.approx(pat["twist_rot"] / pat["peg_other_rot"])
+    with pytest.raises(ValueError, match="insert_shaft and slide_peg"):
+        X.fig5_pattern(fits["slide_peg"], fits["insert_shaft"])
+
+
+def test_the_prior_gives_the_fig5_pattern_from_the_data():
+    """With X.FIG5_PRIOR, insert_shaft's push is the stiffest stage in translation and
+    slide_peg's twist the stiffest in rotation (no stage labels enter learning)."""
+    shaft = X.fit_skill("insert_shaft", stiffness_prior=X.FIG5_PRIOR)
+    peg = X.fit_skill("slide_peg", stiffness_prior=X.FIG5_PRIOR)
+    pat = X.fig5_pattern(shaft, peg)
+    assert pat["push_ratio"] > 1.5 and pat["twist_ratio"] > 1.5
+    assert "MAP prior" in X.describe(shaft)

@@ -253,3 +253,26 @@ def test_learn_from_the_teacher_and_report_stiffness():
         if r["components"]:
             assert r["rel_err_trans"] >= 0 and len(r["eig_trans_true"]) == 3
     assert sk.uses_gripper and sk.grasp.any() and not sk.grasp[0]
+
+
+def test_stiffness_prior_option_saves_and_loads(demos, tmp_path):
+    """The MAP prior is an option of the skill (default none, lfd.skill.DEFAULT_PRIOR), refused
+    with the paper objective, and kept by save/load."""
+    from lfd.skill import DEFAULT_PRIOR
+    from lfd.stiffness import StiffnessPrior
+
+    assert ForcefulSkill(("robot", "object"), 6).stiffness_prior is DEFAULT_PRIOR
+    assert ForcefulSkill(("robot", "object"), 6, objective="paper").stiffness_prior is None
+    with pytest.raises(ValueError, match="wls objective only"):
+        ForcefulSkill(("robot", "object"), 6, objective="paper",
+                      stiffness_prior=StiffnessPrior())
+    with pytest.raises(ValueError, match="stiffness_prior"):
+        ForcefulSkill(("robot", "object"), 6, stiffness_prior="strong")
+    prior = StiffnessPrior(K_trans=500.0, K_rot=50.0, var_trans=2.0, var_rot=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sk = ForcefulSkill(("robot", "object"), 6, stiffness_prior=prior).fit(demos)
+    assert sk.stiffness.prior == prior and np.all(sk.stiffness.prior_weight > 0)
+    back = ForcefulSkill.load(sk.save(tmp_path / "prior.npz"))
+    assert back.stiffness_prior == prior
+    np.testing.assert_array_equal(back.K, sk.K)

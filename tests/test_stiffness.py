@@ -19,6 +19,7 @@ from lfd.manifolds import R3S3, Euclidean, quat_exp, rotvec_to_matrix
 from lfd.stiffness import (
     StiffnessBounds,
     StiffnessError,
+    StiffnessPrior,
     StiffnessResult,
     optimize_stiffness,
     sufficient_statistics,
@@ -415,3 +416,102 @@ def test_result_diagnostics(data):
     assert res.total_time >= res.solve_time.sum()
     assert np.array_equal(res.K_trans, res.K[:, :3, :3])
     assert np.array_equal(res.K_rot, res.K[:, 3:, 3:])
+
+
+# --- one joint solve for all components ------------------------------------------------------
+@pytest.mark.parametrize("objective", ["wls", "paper"])
+def test_joint_solve_equals_the_per_component_solves(data, objective):
+    """All components in one Clarabel call give what each component solved alone gives (the
+    problem is separable), to solver tolerance."""
+    n = data["n_comp"]
+    x, u, p, mu = inputs(data, soft(data["seg_of"], n, 2.0))
+    joint = optimize_stiffness(x, u, p, mu, objective=objective)
+    for k in range(n):
+        alone = optimize_stiffness(x, u, [pi[:, k : k + 1] for pi in p],
+                                   [m[k : k + 1] for m in mu], objective=objective)
+        rel = np.linalg.norm(joint.S[k] - alone.S[0]) / np.linalg.norm(alone.S[0])
+        # wls: a unique minimiser; paper: a set of minimisers (module docstring), the interior
+        # point lands near its centre either way, and the objective values agree
+        assert rel < (1e-4 if objective == "wls" else 1e-2), (k, rel)
+        assert joint.objective_value[k] == pytest.approx(alone.objective_value[0], rel=1e-4,
+                                                         abs=1e-8)
+    assert joint.joint_solve_time > 0
+    assert joint.solve_time.sum() == pytest.approx(joint.joint_solve_time)
+
+
+def test_centred_inputs_equal_explicitly_centred_data(small):
+    """``centre_inputs`` is the residual ``e - S (u - ubar_{k,m})``: the same as passing each
+    component its own centred inputs."""
+    x, u, p, mu = small
+    res = optimize_stiffness(x, u, p, mu, centre_inputs=True)
+    for k in range(p[0].shape[1]):
+        uc = [ui - (pi[:, k : k + 1] * ui).sum(axis=0) / pi[:, k].sum()
+              for ui, pi in zip(u, p, strict=True)]
+        alone = optimize_stiffness(x, uc, [pi[:, k : k + 1] for pi in p],
+                                   [m[k : k + 1] for m in mu])
+        # interior-point tolerance: entries agree to ~1e-4 of the block's largest compliance
+        tol = 1e-4 * np.abs(alone.S[0]).max()
+        assert np.allclose(res.S[k], alone.S[0], rtol=1e-4, atol=tol)
+        assert res.wls_value[k] == pytest.approx(alone.wls_value[0], rel=1e-6)
+        assert res.excitation[k] == pytest.approx(alone.excitation[0], rel=1e-9)
+
+
+# --- the MAP prior -------------------------------------------------------------------------------
+def test_prior_gives_the_closed_form_average_in_one_dimension():
+    """On R^1 the prior's solution is ``c = (sum p e u + lambda c0) / (sum p u^2 + lambda)``,
+    ``lambda = w var``: the data's and the prior's compliance averaged with the weights
+    ``var(u)`` and ``var`` (StiffnessPrior docstring)."""
+    man = Euclidean(1)
+    rng = np.random.default_rng(5)
+    T = 400
+    u = rng.normal(scale=2.0, size=(T, 1))
+    x = 0.02 - u / 1500.0 + rng.normal(scale=2e-4, size=(T, 1))  # data say K = 1500 N/m
+    mu = np.array([[0.02]])
+    p = np.ones((T, 1))
+    e = mu[0, 0] - x[:, 0]
+    bounds = StiffnessBounds(trans_min=50.0, trans_max=1e5)
+    for var in (0.0, 0.5, 4.0, 100.0):
+        prior = StiffnessPrior(K_trans=400.0, var_trans=var)
+        res = optimize_stiffness([x], [u], [p], [mu], manifold=man, bounds=bounds, prior=prior)
+        lam = var * T
+        c = ((e * u[:, 0]).sum() + lam / 400.0) / ((u[:, 0] ** 2).sum() + lam)
+        assert res.S[0, 0, 0] == pytest.approx(c, rel=1e-5)
+        assert res.prior_weight[0, 0] == pytest.approx(lam)
+        assert res.objective_value[0] == pytest.approx(res.wls_value[0] + res.prior_value[0])
+    # weak prior: the data's 1500 N/m; strong prior: the prior's 400 N/m
+    weak = optimize_stiffness([x], [u], [p], [mu], manifold=man, bounds=bounds,
+                              prior=StiffnessPrior(var_trans=1e-3))
+    strong = optimize_stiffness([x], [u], [p], [mu], manifold=man, bounds=bounds,
+                                prior=StiffnessPrior(var_trans=1e4))
+    assert weak.K[0, 0, 0] == pytest.approx(1500.0, rel=0.03)
+    assert strong.K[0, 0, 0] == pytest.approx(400.0, rel=0.01)
+
+
+def test_prior_decides_the_directions_the_data_do_not_excite(data):
+    """Rotational inputs removed: without a prior the rotational stiffness is whatever the
+    solver lands on; with one it is the prior's, while the excited translational blocks stay
+    close to the no-prior solution (the data win where they carry information)."""
+    n = data["n_comp"]
+    x, u, p, mu = inputs(data, one_hot(data["seg_of"], n))
+    u = [ui.copy() for ui in u]
+    for ui in u:
+        ui[:, 3:] = 0.0
+    free = optimize_stiffness(x, u, p, mu)
+    prior = StiffnessPrior(K_trans=400.0, K_rot=40.0, var_trans=0.01, var_rot=1.0)
+    res = optimize_stiffness(x, u, p, mu, prior=prior)
+    assert np.allclose(res.K[:, 3:, 3:], 40.0 * np.eye(3), rtol=1e-5)
+    assert np.abs(block_errors(res.K, free.K)[:, 0]).max() < 0.05
+    assert np.all(res.excitation[:, 1] == pytest.approx(0.0, abs=1e-12))
+
+
+def test_prior_validation(small):
+    with pytest.raises(ValueError, match="wls objective only"):
+        optimize_stiffness(*small, objective="paper", prior=StiffnessPrior())
+    with pytest.raises(ValueError, match="expected a StiffnessPrior"):
+        optimize_stiffness(*small, prior={"var_trans": 1.0})
+    with pytest.raises(ValueError, match="K_trans"):
+        StiffnessPrior(K_trans=0.0)
+    with pytest.raises(ValueError, match="var_rot"):
+        StiffnessPrior(var_rot=-1.0)
+    with pytest.raises(ValueError, match="var_trans"):
+        StiffnessPrior(var_trans=float("nan"))

@@ -639,3 +639,116 @@ def test_bad_hyperparameters(kwargs, match):
     kwargs = {"n_components": 3, **kwargs}
     with pytest.raises(ValueError, match=match):
         TPHSMM(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# the chain's E-step on the windows, and warm starts
+# ---------------------------------------------------------------------------------------------
+def test_chain_estep_on_windows_equals_per_demo_forward_backward():
+    from lfd.tphsmm import _chain_estep
+
+    rng = np.random.default_rng(5)
+    K, lengths, dmins = 5, [40, 33, 51], [3, 2, 4]
+    stay = rng.uniform(0.2, 0.9, K)
+    stay[-1] = 1.0
+    with np.errstate(divide="ignore"):
+        log_stay, log_adv = np.log(stay), np.log1p(-stay)
+    full = [rng.normal(size=(T, K)) * 3.0 for T in lengths]
+    # windows: component k of demo m on steps k d .. T - (K - 1 - k) d - 1
+    wins = [np.stack([f[k * d: k * d + T - (K - 1) * d, k] for k in range(K)])
+            for f, T, d in zip(full, lengths, dmins, strict=True)]
+    wb = np.concatenate([[0], np.cumsum([w.shape[1] for w in wins])])
+    gw = np.empty((K, wb[-1]))
+    ll, stays = _chain_estep(np.concatenate(wins, axis=1), wb, np.array(dmins), log_stay,
+                             log_adv, gw)
+    ll_ref, stays_ref = 0.0, np.zeros(K)
+    for m, (f, T, d) in enumerate(zip(full, lengths, dmins, strict=True)):
+        g, lz, st = _chain_forward_backward(f, log_stay, log_adv, d)
+        ll_ref += lz
+        stays_ref += st
+        for k in range(K):
+            np.testing.assert_allclose(gw[k, wb[m]:wb[m + 1]],
+                                       g[k * d: k * d + T - (K - 1) * d, k], atol=1e-13)
+            outside = np.r_[g[: k * d, k], g[k * d + T - (K - 1) * d:, k]]
+            assert (outside == 0).all()  # no posterior mass where k cannot be
+    assert ll == pytest.approx(ll_ref, rel=1e-13)
+    np.testing.assert_allclose(stays, stays_ref, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("topology", TOPOLOGIES)
+def test_warm_start_reaches_the_cold_fit_on_perturbed_data(topology):
+    """EM from a model fitted to nearby data (the situation of the skill's refits) reaches the
+    same fixed point as a cold fit: means to 1e-6, log-likelihood to 1e-9 relative (both run
+    to a tight tol), in fewer iterations."""
+    rng = np.random.default_rng(3)
+    data, frames, _ = sample_pose_demos(rng, M=6)
+    moved = [R3S3.exp(x, rng.normal(size=(len(x), 6)) * np.r_[[2e-4] * 3, [2e-3] * 3])
+             for x in data]
+    opts = dict(topology=topology, tol=1e-12, max_iter=500)
+    first = TPHSMM(4, **opts).fit(data, frames)
+    cold = TPHSMM(4, **opts).fit(moved, frames)
+    warm = TPHSMM(4, **opts).fit(moved, frames, init=first)
+    assert warm.warm_started and not cold.warm_started
+    assert warm.n_iter < cold.n_iter
+    _assert_non_decreasing(warm.log_likelihood_history)
+    ll_c, ll_w = cold.log_likelihood_history[-1], warm.log_likelihood_history[-1]
+    assert abs(ll_w - ll_c) <= 1e-9 * abs(ll_c)
+    for p in range(2):
+        assert np.abs(R3S3.log(cold.local_means[p], warm.local_means[p])).max() < 1e-6
+    np.testing.assert_allclose(warm.local_covs, cold.local_covs, rtol=1e-4, atol=1e-12)
+    for a, b in zip(warm.state_sequences, cold.state_sequences, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_warm_start_from_its_own_fit_stops_at_once_and_survives_save_load(tmp_path,
+                                                                          fitted_pose):
+    model, data, frames = fitted_pose[0]["left-to-right"], fitted_pose[1], fitted_pose[2]
+    assert model.stay.shape == (4,) and model.stay[-1] == 1.0
+    path = tmp_path / "m.npz"
+    model.save(path)
+    loaded = TPHSMM.load(path)
+    np.testing.assert_array_equal(loaded.stay, model.stay)
+    again = TPHSMM(4).fit(data, frames, init=loaded)
+    assert again.n_iter <= 2  # already at the fixed point (within tol)
+    assert again.log_likelihood_history[-1] >= model.log_likelihood_history[-1] - 1e-6 * abs(
+        model.log_likelihood_history[-1])
+    # a mixture model (no stay probabilities): the chain starts from its durations
+    mix = fitted_pose[0]["mixture"]
+    assert mix.stay is None
+    TPHSMM(4).fit(data, frames, init=mix)
+
+
+def test_warm_start_errors(fitted_pose, fitted_2d):
+    model, data, frames = fitted_pose[0]["left-to-right"], fitted_pose[1], fitted_pose[2]
+    with pytest.raises(ValueError, match="expected a fitted TPHSMM"):
+        TPHSMM(4).fit(data, frames, init="model")
+    with pytest.raises(ValueError, match="not fitted"):
+        TPHSMM(4).fit(data, frames, init=TPHSMM(4))
+    with pytest.raises(ValueError, match="4 components, this one 3"):
+        TPHSMM(3).fit(data, frames, init=model)
+    with pytest.raises(ValueError, match="is on R\\^2"):
+        TPHSMM(4).fit(data, frames, init=fitted_2d[0]["left-to-right"])
+    with pytest.raises(ValueError, match="2 frames, the data 1"):
+        TPHSMM(4).fit(data, [fr[:1] for fr in frames], init=model)
+
+
+def test_forceful_skill_warm_start_option_uses_init_from_the_second_refit():
+    """ForcefulSkill(warm_start=True) starts the refits after the first one warm (off by
+    default, see lfd.skill.ForcefulSkill.fit for the measured reason)."""
+    from lfd.baselines import demo_root
+    from lfd.demo import load_demos
+    from lfd.skill import ForcefulSkill
+
+    path = demo_root() / "pick_shaft"
+    if not path.is_dir():
+        pytest.skip("the shipped demonstrations (data/demos) are missing")
+    demos = load_demos(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cold = ForcefulSkill.for_skill("pick_shaft").fit(demos)
+        warm = ForcefulSkill.for_skill("pick_shaft", warm_start=True).fit(demos)
+        single = ForcefulSkill.for_skill("pick_shaft", warm_start=True,
+                                         attractor_iterations=1).fit(demos)
+    assert not cold.model.warm_started and warm.model.warm_started
+    assert not single.model.warm_started  # the first refit always starts cold
+    assert np.isfinite(warm.K).all() and warm.model.converged
