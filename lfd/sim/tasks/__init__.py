@@ -38,7 +38,8 @@ FORCEFUL_SKILLS: list[str] = [s for s in ("press_pcb", "mount_gear", "insert_sha
 
 
 def make(skill: str, seed: int = 0, **kwargs) -> Task:
-    """A randomised trial of ``skill`` (one of :data:`SKILLS`) drawn from ``seed``."""
+    """A randomised trial of ``skill`` (one of :data:`SKILLS`) drawn from ``seed``; keywords
+    go to the task class (``ft_noise``, ``part_offset=(dx, dy, yaw)``: see :class:`Task`)."""
     try:
         cls = TASKS[skill]
     except KeyError:

@@ -34,6 +34,8 @@ __all__ = [
     "TaskWorld",
     "Task",
     "TrialRandom",
+    "MOVABLE_FIXTURES",
+    "check_part_offset",
     "pose_mul",
     "pose_inv",
     "pose_from",
@@ -217,6 +219,47 @@ _SLIDERS: list[tuple[str, str]] = []
 # ------------------------------------------------------------------------------------------
 # Randomisation
 # ------------------------------------------------------------------------------------------
+#: The fixture body each skill acts on, moved by ``part_offset`` (see :func:`check_part_offset`):
+#: insert_shaft the casing with its hole and the mounted gear, press_pcb the motor base with its
+#: pins and the PCB, slide_peg the casing with the gear and the inserted shaft, mount_gear the
+#: casing with its tunnel and seat latch. Everything built on the body moves with it.
+MOVABLE_FIXTURES: dict[str, str] = {
+    "insert_shaft": "motor_casing",
+    "press_pcb": "motor_base",
+    "slide_peg": "motor_casing",
+    "mount_gear": "motor_casing",
+}
+
+
+def check_part_offset(part_offset, skill: str) -> tuple[float, float, float] | None:
+    """Validate a ``part_offset`` for ``skill``: None, or ``(dx, dy, yaw)`` (m, m, rad) with
+    finite values, ``|(dx, dy)| <= 1 m`` and ``|yaw| <= pi``. An all-zero offset is None (the
+    scene is then exactly the one without it). Raises ValueError naming the problem."""
+    if part_offset is None:
+        return None
+    try:
+        vals = tuple(float(v) for v in part_offset)
+    except (TypeError, ValueError):
+        raise ValueError(f"part_offset must be (dx, dy, yaw) numbers, not {part_offset!r}") \
+            from None
+    if len(vals) != 3:
+        raise ValueError(f"part_offset must be (dx, dy, yaw) [m, m, rad], got {len(vals)} "
+                         f"values: {part_offset!r}")
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"part_offset must be finite, got {vals}")
+    if math.hypot(vals[0], vals[1]) > 1.0:
+        raise ValueError(f"part_offset displacement {math.hypot(vals[0], vals[1]):.3f} m is "
+                         f"beyond 1 m (off the table)")
+    if abs(vals[2]) > math.pi:
+        raise ValueError(f"part_offset yaw {vals[2]:.3f} rad is outside [-pi, pi]")
+    if skill not in MOVABLE_FIXTURES:
+        raise ValueError(f"part_offset: {skill!r} has no movable fixture; skills with one: "
+                         f"{', '.join(MOVABLE_FIXTURES)}")
+    if vals == (0.0, 0.0, 0.0):
+        return None
+    return vals
+
+
 class TrialRandom:
     """The per-trial random draws (``np.random.default_rng(seed)``), each recorded in ``info``."""
 
@@ -287,6 +330,13 @@ class Task(ABC):
     - ``T``: nominal skill duration [s] (DESIGN Table), ``settle``: extra time before checking;
     - ``info``: every random draw of the trial (and derived values), for the trial's record;
     - ``build_time``: wall time of scene construction [s].
+
+    ``part_offset=(dx, dy, yaw)`` (the four forceful skills, :data:`MOVABLE_FIXTURES`) moves the
+    fixture beyond the randomisation: by (dx, dy) [m] in the world and by ``yaw`` [rad] about
+    its own vertical axis, after every draw (the draws, and so the rest of the trial, are those
+    of ``seed``); the robot starts where it does without the offset (``start_pose`` of
+    ``nominal_fixture_pose``). The offset is recorded in ``info`` (``part_offset_*``). None or
+    zero: the scene of ``seed`` exactly. See :mod:`lfd.generalization`.
     """
 
     name: str = ""
@@ -295,8 +345,9 @@ class Task(ABC):
     #: Width of the gripper at the start [m].
     start_width: float = GRIPPER_MAX_WIDTH
 
-    def __init__(self, seed: int = 0, *, ft_noise: bool = True):
+    def __init__(self, seed: int = 0, *, ft_noise: bool = True, part_offset=None):
         t0 = time.perf_counter()
+        offset = check_part_offset(part_offset, self.name)
         self.seed = int(seed)
         self.rand = TrialRandom(self.seed)
         self.info = self.rand.info
@@ -313,6 +364,11 @@ class Task(ABC):
             attach_panda(spec)
         _SLIDERS.clear()
         self.build(spec)
+        #: the fixture pose the trial draws (before ``part_offset``): the robot's start follows it
+        self.nominal_fixture_pose = getattr(self, "fixture_pose", None)
+        self.part_offset = offset
+        if offset is not None:
+            self._offset_fixture(spec, offset)
         for parent, child in _SLIDERS:
             ex = spec.add_exclude()
             ex.bodyname1, ex.bodyname2 = parent, child
@@ -327,7 +383,7 @@ class Task(ABC):
         # initial configuration: jittered TCP pose and null-space posture
         dx, dy, dyaw = self.rand.pose_jitter("start", P.JITTER_START_XY, P.JITTER_START_YAW)
         dz = self.rand.sym("start_dz", P.JITTER_START_XY)
-        nominal = self.start_pose()
+        nominal = self._start_pose_of_trial()
         start = pose_mul(pose_from(nominal[:3] + [dx, dy, dz], quat=quat_yaw(dyaw)),
                          pose_from([0, 0, 0], quat=nominal[3:]))
         posture = Q_HOME + self.rand.rng.uniform(-P.JITTER_POSTURE, P.JITTER_POSTURE, 7)
@@ -371,6 +427,38 @@ class Task(ABC):
 
     def _resolve(self) -> None:
         """Look up ids of the compiled model (after ``build``)."""
+
+    # -- part poses beyond the randomisation (``part_offset``) -------------------------------
+    def _offset_fixture(self, spec: mujoco.MjSpec, offset: tuple[float, float, float]) -> None:
+        """Move the skill's fixture body (:data:`MOVABLE_FIXTURES`, with everything built on
+        it) by ``offset = (dx, dy, yaw)``: translated by (dx, dy) [m] in the world and rotated
+        by ``yaw`` [rad] about its own vertical axis, on top of the trial's drawn pose."""
+        name = MOVABLE_FIXTURES[self.name]
+        body = spec.body(name)
+        F = self.fixture_pose
+        if body is None or not (np.allclose(body.pos, F[:3], atol=1e-12)
+                                and np.allclose(body.quat, F[3:], atol=1e-12)):
+            raise RuntimeError(f"{self.name}: body {name!r} is not the fixture at "
+                               f"fixture_pose; part_offset cannot move it")
+        dx, dy, yaw = offset
+        moved = pose_from(F[:3] + [dx, dy, 0.0], quat=quat_mul(quat_yaw(yaw), F[3:]))
+        body.pos = list(moved[:3])
+        body.quat = list(moved[3:])
+        self.fixture_pose = moved
+        self.info.update({"part_offset_dx": float(dx), "part_offset_dy": float(dy),
+                          "part_offset_yaw": float(yaw), "part_offset_body": name})
+
+    def _start_pose_of_trial(self) -> np.ndarray:
+        """:meth:`start_pose` of the trial's drawn fixture pose: with a ``part_offset`` the
+        robot starts where it starts without it (only the part moves)."""
+        if self.part_offset is None:
+            return self.start_pose()
+        moved = self.fixture_pose
+        self.fixture_pose = self.nominal_fixture_pose
+        try:
+            return self.start_pose()
+        finally:
+            self.fixture_pose = moved
 
     def init_monitors(self) -> None:
         """Initialise per-step monitors (after the reset)."""
