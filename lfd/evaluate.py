@@ -45,7 +45,7 @@ def register(name: str, fn: MethodFn | None = None):
 
 #: Modules that define further methods in a dict ``EVALUATION_METHODS`` (name -> callable),
 #: imported on first use by :func:`load_plugins`.
-PLUGINS: list[str] = ["lfd.baselines", "lfd.methods"]
+PLUGINS: list[str] = ["lfd.baselines", "lfd.methods", "lfd.ablations"]
 
 
 def load_plugins() -> None:
