@@ -613,6 +613,7 @@ def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
     from lfd import evaluate
     from lfd.sim.tasks import make
 
+    evaluate.load_plugins()
     fn = evaluate.METHODS.get(method)
     if fn is None:
         raise ValueError(f"unknown method {method!r}; registered: "

@@ -196,7 +196,7 @@ def map_trials(fn: Callable[[Any], Any], specs: Sequence[Any], *, n_jobs: int = 
     list
         One result per spec, in the order of ``specs``.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # std: no ipywidgets warning in notebook kernels
 
     if on_error not in ("raise", "return"):
         raise ValueError(f"on_error must be 'raise' or 'return', not {on_error!r}")

@@ -37,7 +37,7 @@ from pathlib import Path
 from statistics import NormalDist
 
 __all__ = ["DEFAULT_DIR", "wilson_interval", "summarize", "run_sweep", "load_sweep",
-           "sweep_trial", "sweep_main"]
+           "sweep_trial", "sweep_command", "sweep_main"]
 
 #: Where :func:`run_sweep` writes ``<name>.csv`` and ``<name>.json`` by default.
 DEFAULT_DIR = Path("data/results")
@@ -149,6 +149,15 @@ def _command(name, skills, methods, trials, seed, results_dir) -> str:
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
     return shlex.join(args)
+
+
+def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
+                  seed: int = 0, results_dir: str | Path | None = None) -> str:
+    """The command line (run from the repository root) that :func:`run_sweep` records for these
+    arguments: ``python -m lfd.results --name NAME --skills ... --methods ... --trials N --seed
+    S`` (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
+    return _command(name, list(skills), list(methods), int(trials), int(seed),
+                    DEFAULT_DIR if results_dir is None else results_dir)
 
 
 def _nan_to_none(x):

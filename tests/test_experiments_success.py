@@ -1,0 +1,279 @@
+"""Tests of the success-rate experiments (paper Table II, ``lfd.experiments_success``).
+
+The tables, the comparison and the sweep reading are tested on synthetic per-trial rows and on
+a sweep written by :func:`lfd.results.run_sweep` with a stand-in trial function (no
+simulation); one real trial checks the path through :func:`lfd.evaluate.run_trials`.
+"""
+
+from __future__ import annotations
+
+import json
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+import lfd.evaluate  # noqa: E402
+import lfd.results  # noqa: E402
+from lfd import experiments_success as X  # noqa: E402
+from lfd.results import summarize, wilson_interval  # noqa: E402
+
+#: Successes per (skill, method) of the synthetic sweep below (out of N_FAKE), None = N/A.
+N_FAKE = 20
+FAKE = {("press_pcb", "pose"): 0, ("press_pcb", "replay"): 1, ("press_pcb", "ours"): 19,
+        ("press_pcb", "manual"): None, ("mount_gear", "pose"): 6, ("mount_gear", "replay"): 8,
+        ("mount_gear", "ours"): 20, ("mount_gear", "manual"): None,
+        ("insert_shaft", "pose"): 0, ("insert_shaft", "replay"): 0,
+        ("insert_shaft", "ours"): 16, ("insert_shaft", "manual"): 18,
+        ("slide_peg", "pose"): 2, ("slide_peg", "replay"): 20, ("slide_peg", "ours"): 18,
+        ("slide_peg", "manual"): 18}
+REASON = {"press_pcb": "pins_not_seated", "mount_gear": "not_seated",
+          "insert_shaft": "no_click", "slide_peg": "not_pushed_down"}
+
+
+def fake_trial(spec: dict) -> dict:
+    """Stand-in for :func:`lfd.results.sweep_trial`: the first FAKE[cell] trials succeed."""
+    k = FAKE[(spec["skill"], spec["method"])]
+    applicable = k is not None
+    ok = applicable and spec["trial"] < k
+    key = X.KEY_METRICS[spec["skill"]][0]
+    return {"skill": spec["skill"], "method": spec["method"], "trial": spec["trial"],
+            "seed": spec["seed"], "success": ok,
+            "reason": "success" if ok else REASON[spec["skill"]] if applicable else "n/a",
+            "metrics": json.dumps({key: float(spec["trial"])} if applicable else {}),
+            "applicable": applicable, "error": "", "wall_s": 0.01}
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("results")
+    mp = pytest.MonkeyPatch()
+    mp.setattr(lfd.results, "sweep_trial", fake_trial)
+    try:
+        lfd.results.run_sweep(X.SWEEP_NAME, X.TABLE2_SKILLS, X.TABLE2_METHODS, N_FAKE,
+                              X.SWEEP_SEED, n_jobs=1, progress=False, results_dir=d)
+    finally:
+        mp.undo()
+    return d
+
+
+@pytest.fixture(scope="module")
+def loaded(sweep_dir):
+    return X.load_table2_100(sweep_dir / X.SWEEP_NAME)
+
+
+# --- the paper's numbers ---------------------------------------------------------------------
+def test_paper_table2_is_the_papers():
+    """Typed from the LaTeX (table:results): rows pose, replay, ours, manual; columns Press-PCB,
+    Mount-Gear, Insert-Shaft, Slide-Peg."""
+    assert X.TABLE2_SKILLS == ("press_pcb", "mount_gear", "insert_shaft", "slide_peg")
+    assert X.TABLE2_METHODS == ("pose", "replay", "ours", "manual")
+    rows = {m: tuple(X.PAPER_TABLE2[m][s] for s in X.TABLE2_SKILLS) for m in X.TABLE2_METHODS}
+    assert rows == {"pose": (0, 3, 0, 1), "replay": (0, 4, 0, 2), "ours": (9, 10, 8, 9),
+                    "manual": (None, None, 9, 9)}
+    assert X.PAPER_TRIALS == 10
+    assert [X.METHOD_LABELS[m] for m in X.TABLE2_METHODS] == [
+        "Pose-based", "Demo-replay", "Ours", "Manual"]
+    assert [X.SKILL_LABELS[s] for s in X.TABLE2_SKILLS] == [
+        "Press-PCB", "Mount-Gear", "Insert-Shaft", "Slide-Peg"]
+
+
+def test_seeds_are_not_the_tuning_seeds():
+    for s in (X.TABLE2_SEED, X.SWEEP_SEED):
+        assert s not in (0, 1, 3, 7, 1000, 2000)
+    assert X.TABLE2_SEED != X.SWEEP_SEED
+
+
+def test_methods_are_registered():
+    lfd.evaluate.load_plugins()
+    for m in X.TABLE2_METHODS:
+        assert m in lfd.evaluate.METHODS
+    # manual programs exist for the paper's two skills only (N/A elsewhere)
+    assert set(lfd.evaluate.METHODS["manual"].applies_to) == {"insert_shaft", "slide_peg"}
+
+
+# --- reading the sweep -------------------------------------------------------------------------
+def test_load_round_trip(loaded, sweep_dir):
+    assert len(loaded.trials) == N_FAKE * len(FAKE)
+    s = loaded.summary.set_index(["skill", "method"])
+    for cell, k in FAKE.items():
+        if k is None:
+            assert pd.isna(s.loc[cell, "successes"])
+        else:
+            assert int(s.loc[cell, "successes"]) == k
+            assert int(s.loc[cell, "trials"]) == N_FAKE
+            lo, hi = wilson_interval(k, N_FAKE)
+            assert s.loc[cell, "ci_low"] == pytest.approx(lo)
+            assert s.loc[cell, "ci_high"] == pytest.approx(hi)
+    assert loaded.meta["seed"] == X.SWEEP_SEED
+    assert loaded.meta["source"] == str((sweep_dir / X.SWEEP_NAME).resolve())
+    # the recorded command is the one sweep_command gives for the same arguments
+    assert loaded.meta["command"] == X.sweep_command(trials=N_FAKE, results_dir=sweep_dir)
+    info = X.sweep_info(loaded.meta)
+    assert info["seed"] == X.SWEEP_SEED and info["trials per cell"] == N_FAKE
+    assert "mujoco" in info["versions"] and info["command"].startswith("python -m lfd.results")
+
+
+def test_sweep_command_default():
+    cmd = X.sweep_command()
+    assert cmd == ("python -m lfd.results --name table2_100 --skills "
+                   "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
+                   "pose,replay,ours,manual --trials 100 --seed 3000")
+    assert "--dir" in X.sweep_command(results_dir="/tmp/x")
+
+
+def test_resolve_sweep(tmp_path, monkeypatch):
+    monkeypatch.delenv(X.SWEEP_ENV, raising=False)
+    monkeypatch.chdir(tmp_path)
+    d, name = X.resolve_sweep()
+    assert name == "table2_100" and d == X._repo_root() / "data" / "results"
+    (tmp_path / "data" / "results").mkdir(parents=True)
+    (tmp_path / "data" / "results" / "table2_100.json").write_text("{}")
+    assert X.resolve_sweep() == (X.Path("data/results"), "table2_100")
+    for p in ("/tmp/p/pilot", "/tmp/p/pilot.csv", "/tmp/p/pilot.json"):
+        assert X.resolve_sweep(p) == (X.Path("/tmp/p"), "pilot")
+    assert X.resolve_sweep(tmp_path) == (tmp_path, "table2_100")
+    monkeypatch.setenv(X.SWEEP_ENV, "/somewhere/mine")
+    assert X.resolve_sweep() == (X.Path("/somewhere"), "mine")
+
+
+def test_missing_sweep_names_file_and_command(tmp_path):
+    with pytest.raises(FileNotFoundError) as e:
+        X.load_table2_100(tmp_path / "table2_100")
+    msg = str(e.value)
+    assert str(tmp_path / "table2_100.csv") in msg
+    assert X.sweep_command() in msg and X.SWEEP_ENV in msg
+
+
+def test_incomplete_or_failed_sweep_is_an_error(loaded):
+    df = loaded.trials
+    with pytest.raises(ValueError, match="slide_peg/manual"):
+        X.check_cells(df[~((df["skill"] == "slide_peg") & (df["method"] == "manual"))])
+    bad = df.copy()
+    bad.loc[3, "error"] = "RuntimeError: boom"
+    with pytest.raises(ValueError, match="1 trial.*boom"):
+        X.check_cells(bad)
+
+
+# --- tables ------------------------------------------------------------------------------------
+def test_success_table(loaded):
+    t = X.success_table(loaded.summary)
+    assert list(t.index) == ["Pose-based", "Demo-replay", "Ours", "Manual"]
+    assert list(t.columns.get_level_values(0).unique()) == [
+        "Press-PCB", "Mount-Gear", "Insert-Shaft", "Slide-Peg"]
+    assert t.loc["Ours", ("Press-PCB", "lfd")] == "19/20"
+    assert t.loc["Ours", ("Press-PCB", "paper")] == "9/10"
+    assert t.loc["Manual", ("Mount-Gear", "lfd")] == "N/A"
+    assert t.loc["Manual", ("Mount-Gear", "paper")] == "N/A"
+    assert t.loc["Demo-replay", ("Slide-Peg", "lfd")] == "20/20"
+    plain = X.success_table(loaded.summary, paper=False)
+    assert plain.loc["Manual", "Insert-Shaft"] == "18/20"
+
+
+def test_failure_table(loaded):
+    f = X.failure_table(loaded.summary)
+    assert f.loc["Ours", "Press-PCB"] == "pins_not_seated 1"
+    assert f.loc["Demo-replay", "Slide-Peg"] == "-"
+    assert f.loc["Manual", "Press-PCB"] == "N/A"
+    s = pd.DataFrame({"skill": ["slide_peg"] * 3, "method": ["pose"] * 3,
+                      "success": [False, False, True],
+                      "reason": ["not_attached", "teeth_not_aligned", "success"]})
+    summ = summarize(s)
+    full = pd.concat([loaded.summary[~((loaded.summary["skill"] == "slide_peg")
+                                       & (loaded.summary["method"] == "pose"))], summ])
+    assert X.failure_table(full).loc["Pose-based", "Slide-Peg"] == (
+        "not_attached 1, teeth_not_aligned 1")
+
+
+def test_metric_table(loaded):
+    m = X.metric_table(loaded.trials)
+    col = "Press-PCB: peak press force [N]"
+    assert m.loc["Ours", col] == f"{np.median(np.arange(N_FAKE)):.1f} [0.0, {N_FAKE - 1:.1f}]"
+    assert m.loc["Manual", col] == "N/A"
+    rows = pd.DataFrame([{"skill": "slide_peg", "method": "pose", "success": False,
+                          "metrics": {"washer_travel_mm": -0.0001}, "applicable": True}])
+    other = loaded.trials[~((loaded.trials["skill"] == "slide_peg")
+                            & (loaded.trials["method"] == "pose"))]
+    m2 = X.metric_table(pd.concat([other, rows], ignore_index=True))
+    assert m2.loc["Pose-based", "Slide-Peg: washer travel [mm]"] == "0.0 [0.0, 0.0]"
+
+
+def test_compare_with_paper(loaded):
+    from scipy.stats import fisher_exact
+
+    c = X.compare_with_paper(loaded.summary).set_index(["skill", "method"])
+    assert len(c) == 14  # 16 cells minus the two N/A
+    assert ("press_pcb", "manual") not in c.index
+    r = c.loc[("slide_peg", "replay")]
+    assert r["successes"] == 20 and r["paper"] == 2
+    assert r["p_fisher"] == pytest.approx(fisher_exact([[20, 0], [2, 8]])[1])
+    assert r["verdict"] == "lfd higher" and not r["paper_in_ci"]
+    assert c.loc[("press_pcb", "ours"), "verdict"] == "consistent"
+    assert c.loc[("press_pcb", "ours"), "paper_in_ci"]
+    lo, hi = wilson_interval(9, 10)
+    assert c.loc[("press_pcb", "ours"), "paper_ci_low"] == pytest.approx(lo)
+    assert c.loc[("press_pcb", "ours"), "paper_ci_high"] == pytest.approx(hi)
+
+
+def test_plot_rates(loaded):
+    fig = X.plot_rates(loaded.summary)
+    ax = fig.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == [
+        "Press-PCB", "Mount-Gear", "Insert-Shaft", "Slide-Peg"]
+    assert sum(t.get_text() == "N/A" for t in ax.texts) == 2
+    labels = ax.get_legend_handles_labels()[1]
+    assert "Ours (lfd, n = 20)" in labels and "paper (out of 10)" in labels
+    plt.close(fig)
+
+
+# --- running Table II --------------------------------------------------------------------------
+def test_records_frame_and_errors():
+    recs = [{"skill": "a", "method": "m", "seed": 5, "success": True, "reason": "success",
+             "metrics": {"x": 1}, "build_s": 0.5, "run_s": 1.0},
+            {"skill": "a", "method": "m", "seed": 6, "success": False, "reason": "r"}]
+    df = X.records_frame(recs)
+    assert list(df["trial"]) == [0, 1] and df.loc[0, "wall_s"] == 1.5
+    assert list(df.columns) == lfd.results.TRIAL_COLUMNS
+    with pytest.raises(ValueError, match="lacks reason"):
+        X.records_frame([{"skill": "a", "method": "m", "seed": 1, "success": True}])
+    with pytest.raises(ValueError, match="trials must be"):
+        X.run_table2(trials=0)
+
+
+def test_run_table2_real_trial():
+    """One real trial through lfd.evaluate.run_trials: manual is N/A on mount_gear, and
+    replay gives a verdict from the physical check (about 2 s)."""
+    res = X.run_table2(trials=1, seed=X.TABLE2_SEED, skills=["mount_gear"],
+                       methods=["manual", "replay"], n_jobs=1)
+    s = res.summary.set_index("method")
+    assert pd.isna(s.loc["manual", "successes"]) and s.loc["manual", "failures"] == "N/A"
+    assert int(s.loc["replay", "trials"]) == 1
+    assert res.trials.loc[res.trials["method"] == "replay", "seed"].item() == (
+        lfd.evaluate.trial_seed(X.TABLE2_SEED, 0))
+    assert res.meta["seed"] == X.TABLE2_SEED and res.meta["source"] == "run"
+    assert X.KEY_METRICS["mount_gear"][0] in res.trials.iloc[1]["metrics"]
+
+
+def test_peak_contact():
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, 1.0, 101)
+    z = 0.1 - 0.05 * t  # moving down at 5 cm/s
+    zt = z + 0.002  # set-point 2 mm above: the arm is 2 mm beyond it
+    fz = np.where(np.abs(t - 0.5) < 1e-9, 30.0, 1.0)  # environment pushes up at t = 0.5
+    pose = np.zeros((101, 7))
+    target = np.zeros((101, 7))
+    wrench = np.zeros((101, 6))
+    pose[:, 2], target[:, 2], wrench[:, 2] = z, zt, fz
+    pc = X.peak_contact(SimpleNamespace(t=t, pose=pose, target=target, wrench=wrench))
+    assert pc["t"] == pytest.approx(0.5) and pc["force"] == pytest.approx(30.0)
+    assert pc["beyond_mm"] == pytest.approx(2.0) and pc["sign"] == -1.0
+    assert pc["v"] == pytest.approx(-0.05)
+    with pytest.raises(ValueError, match="fewer than 2"):
+        X.peak_contact(SimpleNamespace(t=t[:1], pose=pose[:1], target=target[:1],
+                                       wrench=wrench[:1]))
