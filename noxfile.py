@@ -1,4 +1,4 @@
-"""Sessions: tests, tests_slow, book, figures, data, screenshots, bench, lint, lock.
+"""Sessions: tests, tests_slow, book, figures, data, sweeps, screenshots, bench, lint, lock.
 
 Every session installs the exact, hashed pins of ``environment.lock`` (``uv pip sync
 --require-hashes``) and then ``lfd`` itself without dependencies, so a run is reproducible.
@@ -67,6 +67,30 @@ def data(session: nox.Session) -> None:
     """Regenerate the demonstrations of all seven skills into data/demos (with the manifest)."""
     _install(session)
     session.run("lfd", "demos", "all", *session.posargs, env=_env())
+
+
+#: The precomputed sweeps the book reads from data/results (each also records its own command).
+SWEEPS = [
+    ["python", "-m", "lfd.results", "--name", "table2_100", "--skills",
+     "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,ours,manual",
+     "--trials", "100", "--seed", "3000", "--jobs", "2"],
+    ["python", "-m", "lfd.generalization", "--trials", "5", "--seed", "0", "--jobs", "2"],
+    ["python", "-m", "lfd.ablations", "--trials", "20", "--seed", "0", "--jobs", "2"],
+    ["python", "-m", "lfd.assembly", "--seed", "0",
+     "--out", "data/results/assembly/assembly_seed0.mp4",
+     "--json", "data/results/assembly/assembly_seed0.json",
+     "--stills", "data/results/assembly/stills_seed0"],
+]  # fmt: skip
+
+
+@nox.session(python=PYTHON)
+def sweeps(session: nox.Session) -> None:
+    """Rerun the heavy sweeps under data/results (100-trial Table II, new part poses,
+    ablations, the whole assembly); ~40 min on 2 cores. Pass ``--scheduler ADDR`` style options
+    by running the commands of SWEEPS by hand."""
+    _install(session)
+    for cmd in SWEEPS:
+        session.run(*cmd, env=_env())
 
 
 @nox.session(python=PYTHON)
