@@ -10,5 +10,16 @@ parts:
       - file: fig1_skills
       - file: fig2_method
       - file: table1_skills
+      - file: fig3_press_pcb
       - file: fig4_workcell
       - file: fig5_stiffness
+      - file: fig6_online
+      - file: fig7_disturbance
+      - file: table2_success
+      - file: fig8_trajectories
+  - caption: Beyond the paper
+    chapters:
+      - file: new_poses
+      - file: many_trials
+      - file: ablations
+      - file: assembly
