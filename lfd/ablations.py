@@ -345,20 +345,17 @@ def learned_ablation(skill: str, name: str, root: str | os.PathLike | None = Non
 def run_ablation(name: str, task, config=None, *, progress: bool = False):
     """Execute variant ``name`` on ``task`` for ``task.T`` seconds, as ``ours`` is executed
     (:func:`lfd.methods.run_skill_method`). Returns ``(summary dict, Trace)``."""
-    from lfd.execution import SkillExecutor
+    from lfd.methods import run_skill_method
 
     skill = learned_ablation(task.name, name)
-    ex = SkillExecutor(skill, task.world, task.frames, task.T, config,
-                       meta={"method": name, "seed": int(task.seed)})
-    trace = ex.run(progress=progress)
-    stats = trace.replan_stats()
+    out, trace = run_skill_method(name, task, config, progress=progress, skill=skill)
     return {
-        "replan_median_ms": stats.get("median_ms"),
-        "replans": stats.get("n"),
-        "transitions": int((trace.replans["d_y"] > 0).sum()),
+        "replan_median_ms": out["replan_median_ms"],
+        "replans": out["replans"],
+        "transitions": out["transitions"],
         "n_components": skill.n_components,
         "n_demos": len(skill.demo_lengths),
-        "learn_total_s": skill.learn_times.total,
+        "learn_total_s": out["learn_total_s"],
     }, trace
 
 
@@ -549,11 +546,11 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
     from lfd.parallel import TrialError, TrialsFailed, map_trials
     from lfd.results import (
         DEFAULT_DIR,
-        TRIAL_COLUMNS,
         _nan_to_none,
         _versions,
         _write_atomic,
         summarize,
+        trial_frame,
     )
 
     if on_error not in ("raise", "keep"):
@@ -601,14 +598,7 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
                      progress=progress, desc=name, on_error="return")
     wall = time.perf_counter() - t0
     failures = [r for r in out if isinstance(r, TrialError)]
-    rows = [r if not isinstance(r, TrialError) else
-            {**r.spec, "success": False, "reason": "error", "metrics": "{}", "applicable": True,
-             "error": f"{r.exc_type}: {r.message}", "wall_s": float("nan")} for r in out]
-    df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)
-    order = {c: k for k, c in enumerate(cells)}
-    df = (df.assign(_k=[order[(s, m)] for s, m in zip(df["skill"], df["method"], strict=True)])
-            .sort_values(["_k", "trial"], kind="stable").drop(columns="_k")
-            .reset_index(drop=True))
+    df = trial_frame(out, cells)
     summary = summarize(df)
     backend = (f"dask:{getattr(scheduler, 'scheduler_address', scheduler)}"
                if scheduler is not None else f"joblib:n_jobs={n_jobs}" if n_jobs != 1

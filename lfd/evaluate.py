@@ -148,6 +148,23 @@ def _job_spec(spec: dict) -> list[dict]:
     return _job(spec["skill"], spec["methods"], spec["seed"])
 
 
+def resolve_names(skills: Sequence[str], methods: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Validated ``(skills, methods)`` lists: ``["all"]`` or ``[]`` means every skill; an unknown
+    skill or method (after :func:`load_plugins`) is a ``ValueError`` naming the known ones."""
+    from lfd.sim.tasks import SKILLS
+
+    load_plugins()
+    skills = list(SKILLS) if list(skills) in (["all"], []) else list(skills)
+    methods = list(methods)
+    for s in skills:
+        if s not in SKILLS:
+            raise ValueError(f"unknown skill {s!r}; known: {', '.join(SKILLS)}")
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
+    return skills, methods
+
+
 def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed: int = 0,
                out_csv: str | None = None, n_jobs: int = 1, progress: bool = True,
                scheduler=None):
@@ -164,16 +181,7 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
     """
     import pandas as pd
 
-    from lfd.sim.tasks import SKILLS
-
-    load_plugins()
-    skills = list(SKILLS) if list(skills) in (["all"], []) else list(skills)
-    for s in skills:
-        if s not in SKILLS:
-            raise ValueError(f"unknown skill {s!r}; known: {', '.join(SKILLS)}")
-    for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
+    skills, methods = resolve_names(skills, methods)
     import lfd.evaluate as _self  # picklable by reference even when run as __main__
     from lfd.parallel import map_trials
 

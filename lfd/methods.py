@@ -84,13 +84,17 @@ def clear_cache() -> None:
 
 
 def run_skill_method(method: str, task, config: ExecutionConfig | None = None, *,
-                     progress: bool = False) -> tuple[dict, Trace]:
+                     progress: bool = False,
+                     skill: ForcefulSkill | None = None) -> tuple[dict, Trace]:
     """Execute ``method`` (``ours`` or ``pose``) on ``task`` for ``task.T`` seconds.
 
+    ``skill``: an already learned skill to execute under the name ``method`` (e.g. an
+    ablation variant, :mod:`lfd.ablations`); default: :func:`learned_skill` of ``method``.
     Returns ``(summary, trace)``: the summary holds the re-plan timing statistics, the
     learning times and the number of transitions; the :class:`~lfd.execution.Trace` the run.
     """
-    skill = learned_skill(task.name, method)
+    if skill is None:
+        skill = learned_skill(task.name, method)
     ex = SkillExecutor(skill, task.world, task.frames, task.T, config,
                        meta={"method": method, "seed": int(task.seed)})
     trace = ex.run(progress=progress)

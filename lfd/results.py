@@ -37,6 +37,7 @@ from pathlib import Path
 from statistics import NormalDist
 
 __all__ = ["DEFAULT_DIR", "wilson_interval", "summarize", "run_sweep", "load_sweep",
+           "trial_frame",
            "sweep_trial", "sweep_command", "sweep_main"]
 
 #: Where :func:`run_sweep` writes ``<name>.csv`` and ``<name>.json`` by default.
@@ -168,6 +169,26 @@ def _nan_to_none(x):
     return x.item() if hasattr(x, "item") else x
 
 
+def trial_frame(out: Sequence, cells: Sequence[tuple[str, str]]):
+    """Per-trial DataFrame (:data:`TRIAL_COLUMNS`) of the records ``out`` of
+    :func:`lfd.parallel.map_trials` (``on_error="return"``): a
+    :class:`~lfd.parallel.TrialError` becomes a failed row with reason ``error`` and the error
+    text; rows in the order of ``cells`` ((skill, method) pairs), then trial, whatever order the
+    jobs were laid out in."""
+    import pandas as pd
+
+    from lfd.parallel import TrialError
+
+    rows = [r if not isinstance(r, TrialError) else
+            {**r.spec, "success": False, "reason": "error", "metrics": "{}", "applicable": True,
+             "error": f"{r.exc_type}: {r.message}", "wall_s": float("nan")} for r in out]
+    df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)
+    order = {c: k for k, c in enumerate(cells)}
+    return (df.assign(_k=[order[(s, m)] for s, m in zip(df["skill"], df["method"], strict=True)])
+              .sort_values(["_k", "trial"], kind="stable").drop(columns="_k")
+              .reset_index(drop=True))
+
+
 def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
               seed: int = 0, *, n_jobs: int = -1, scheduler=None, progress: bool = True,
               results_dir: str | Path | None = None, on_error: str = "raise"):
@@ -197,23 +218,13 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
     (summary, trials_df)
         :func:`summarize` of the per-trial DataFrame, and that DataFrame.
     """
-    import pandas as pd
 
-    from lfd.evaluate import METHODS, load_plugins, trial_seed
+    from lfd.evaluate import resolve_names, trial_seed
     from lfd.parallel import TrialError, TrialsFailed, map_trials
-    from lfd.sim.tasks import SKILLS
 
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
-    load_plugins()
-    skills = list(SKILLS) if list(skills) in (["all"], []) else list(skills)
-    methods = list(methods)
-    for s in skills:
-        if s not in SKILLS:
-            raise ValueError(f"unknown skill {s!r}; known: {', '.join(SKILLS)}")
-    for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
+    skills, methods = resolve_names(skills, methods)
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
     specs = [{"skill": s, "method": m, "trial": i, "seed": trial_seed(seed, i)}
              for s in skills for i in range(int(trials)) for m in methods]
@@ -224,15 +235,7 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
                      progress=progress, desc=name, on_error="return")
     wall = time.perf_counter() - t0
     failures = [r for r in out if isinstance(r, TrialError)]
-    rows = [r if not isinstance(r, TrialError) else
-            {**r.spec, "success": False, "reason": "error", "metrics": "{}", "applicable": True,
-             "error": f"{r.exc_type}: {r.message}", "wall_s": float("nan")} for r in out]
-    df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)
-    # (skill, method, trial) order, whatever order the jobs were laid out in
-    order = {(s, m): k for k, (s, m) in enumerate((s, m) for s in skills for m in methods)}
-    df = (df.assign(_k=[order[(s, m)] for s, m in zip(df["skill"], df["method"])])
-            .sort_values(["_k", "trial"], kind="stable").drop(columns="_k")
-            .reset_index(drop=True))
+    df = trial_frame(out, [(s, m) for s in skills for m in methods])
     summary = summarize(df)
     backend = (f"dask:{getattr(scheduler, 'scheduler_address', scheduler)}"
                if scheduler is not None else f"joblib:n_jobs={n_jobs}" if n_jobs != 1
