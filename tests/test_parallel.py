@@ -8,6 +8,7 @@ import math
 import sys
 import time
 
+import cloudpickle  # pinned in environment.lock: a missing one is a failure, not a skip
 import numpy as np
 import pandas as pd
 import pytest
@@ -15,7 +16,6 @@ import pytest
 from lfd.parallel import TrialError, TrialsFailed, describe_spec, map_trials
 from lfd.results import load_sweep, run_sweep, summarize, wilson_interval
 
-cloudpickle = pytest.importorskip("cloudpickle")
 # the cheap trial functions below travel to worker processes by value, so the workers need
 # not import this test module
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -46,7 +46,8 @@ def _flaky(spec: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def cluster():
-    distributed = pytest.importorskip("dask.distributed")
+    import dask.distributed as distributed
+
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as c:
         yield c

@@ -172,10 +172,9 @@ def test_evaluate_csv(tmp_path):
 
 
 def test_render_still():
-    render = pytest.importorskip("lfd.sim.render")
+    # the book renders its figures offscreen, so a missing renderer (EGL) is a failure here
+    from lfd.sim import render
+
     task = make("press_pcb", 0)
-    try:
-        img = render.still(task.world, "closeup", 160, 120)
-    except Exception as e:  # pragma: no cover - no EGL on this machine
-        pytest.skip(f"offscreen rendering unavailable: {e}")
+    img = render.still(task.world, "closeup", 160, 120)
     assert img.shape == (120, 160, 3) and img.std() > 1.0

@@ -740,8 +740,7 @@ def test_forceful_skill_warm_start_option_uses_init_from_the_second_refit():
     from lfd.skill import ForcefulSkill
 
     path = demo_root() / "pick_shaft"
-    if not path.is_dir():
-        pytest.skip("the shipped demonstrations (data/demos) are missing")
+    assert path.is_dir(), f"the shipped demonstrations are missing: {path} (nox -s data)"
     demos = load_demos(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
