@@ -103,7 +103,16 @@ The control law (eq. 8) and its deviations from the paper
   102 N). At a switch the compliance (and ``g``) is blended from its value at the switch to the
   new component's by the reference's progress from its pose at the switch towards the new
   component's mean (at most ``blend_max`` = 0.5 s), which keeps ``K (y* - x)`` continuous
-  (``stiffness_blend``).
+  (``stiffness_blend``). ``force_blend`` instead blends the spring **forces** the two
+  components' models predict, ``(1 - beta) K_a (mu_a - x) + beta K_b (mu_b - x)`` (eq. 8 with
+  the stiffness-weighted attractor), ``beta`` the reference's progress from ``mu_a`` to
+  ``mu_b``, and already before the switch (towards the plan's next component): the LQT leaves
+  a component's mean before ``s*`` switches. With the MAP stiffness prior (:mod:`lfd.skill`)
+  press_pcb's stiff press onsets (2200-3000 N/m) are followed by a soft hold (~500 N/m) whose
+  attractor lies 60 mm below the board: blending only after the switch, the stiff gain acts
+  on the way down (104-111 N on the board, limit 65); with ``force_blend`` the commanded force
+  stays between the components' (measured 32-38 N), and coupled blocks (``K_xz``: the
+  attractor 10 mm off laterally, consistent only with its own ``K``) stay consistent.
 * **Gripper.** The component's learned opening (:mod:`lfd.skill`): "move", or "grasp" = opening
   minus ``grasp_margin`` with ``grasp_force``; a change is sent once requested for
   ``gripper_debounce`` (30 ms): re-plans may move a boundary back and forth across the
@@ -436,6 +445,9 @@ class ExecutionConfig:
         a component moves freely when eq. 5's motion term exceeds this times the wrench term
         (:attr:`lfd.skill.ForcefulSkill.motion_term`, ``force_term``).
     stiffness_blend, blend_max : force-continuous stiffness switching, at most ``blend_max`` [s].
+    force_blend : blend the components' **spring forces** ``K_k (mu_k - x)`` instead of the
+        compliance (the stiffness-weighted attractor, before and after a switch; see the module
+        docstring, "Stiffness switching"). Off by default.
     lqt_r : control weight of the LQT. The default 1 (instead of :func:`lfd.lqt.default_r` =
         0.01) gives a bandwidth of 32 rad/s for a 1 mm component and 10 rad/s for 1 cm: at
         0.01 the reference jumped to the first component 1 cm ahead with 53 m/s^2 (the
@@ -467,6 +479,7 @@ class ExecutionConfig:
     free_motion_ratio: float = FREE_MOTION_RATIO
     stiffness_blend: bool = True
     blend_max: float = 0.5
+    force_blend: bool = False
     lqt_tol: float = 1e-8
     lqt_max_iter: int = 50
     grasp_margin: float = 0.012
@@ -675,6 +688,18 @@ def _terminal_component(skill: ForcefulSkill) -> int:
     return int(np.argmax(ends))
 
 
+def _next_components(seq: np.ndarray) -> np.ndarray:
+    """Per step of a state sequence, the next different component (-1 in the last segment)."""
+    seq = np.asarray(seq, dtype=np.int64)
+    out = np.full(len(seq), -1, dtype=np.int64)
+    nxt = -1
+    for i in range(len(seq) - 2, -1, -1):
+        if seq[i + 1] != seq[i]:
+            nxt = int(seq[i + 1])
+        out[i] = nxt
+    return out
+
+
 def _default_inertia(world) -> Callable[[np.ndarray], np.ndarray] | None:
     """Task-space inertia ``Lambda(q) = (J M^-1 J^T)^-1`` from the controller's model."""
     kin = getattr(world, "kinematics", None)
@@ -807,11 +832,14 @@ class SkillExecutor:
         k = self._cmd_k
         S_k = self._S_model[k]
         g_k = float(self._ff_model[k])
+        if self.cfg.force_blend:
+            self._blend_forces()
+            return
         if not self.cfg.stiffness_blend or self._blend is None:
             self._ff_cmd = g_k
             self._set_stiffness(S_k)
             return
-        S0, y0, t0, g0 = self._blend
+        S0, y0, t0, g0, _ = self._blend
         d = R3S3.log(y0, self.means[k])
         e = R3S3.log(y0, self._ref[:7])
         w = np.array([1.0, 1.0, 1.0, self.cfg.rotation_length ** 2, self.cfg.rotation_length ** 2,
@@ -824,6 +852,67 @@ class SkillExecutor:
             self._blend = None
         self._ff_cmd = (1.0 - alpha) * g0 + alpha * g_k
         self._set_stiffness((1.0 - alpha) * S0 + alpha * S_k)
+
+    def _progress(self, y0: np.ndarray, y1: np.ndarray) -> float:
+        """The reference's progress from ``y0`` towards ``y1``, in [0, 1]: its projection on the
+        geodesic ``Log_{y0}(y1)`` (rotations weighted by ``rotation_length``)."""
+        d = R3S3.log(y0, y1)
+        e = R3S3.log(y0, self._ref[:7])
+        w = self._progress_w
+        dd = float(d @ (w * d))
+        return 1.0 if dd < 1e-6 else float(np.clip((e @ (w * d)) / dd, 0.0, 1.0))
+
+    def _blend_forces(self) -> None:
+        """``force_blend``: eq. 8's spring force between two components ``a -> b`` is the blend
+        of the forces each component's model predicts, ``(1 - beta) K_a (mu_a - x) + beta K_b
+        (mu_b - x)``, with ``beta`` the reference's progress from ``mu_a`` towards ``mu_b``.
+
+        ``a, b`` = (the component before the last switch, the active one) while the reference
+        is still on its way from ``mu_a`` (at most ``blend_max`` after the switch), else (the
+        active one, the plan's next one): the LQT leaves ``mu_a`` before ``s*`` switches, and a
+        stiff ``K_a`` must not act on the way to an attractor ``mu_b`` learned with a softer
+        ``K_b`` (press_pcb with the stiffness prior: 2200 N/m towards a hold 60 mm below the
+        board). Both pairs give the same ``beta`` at the switch, so the command is continuous.
+        It is the command ``K = K_beta = (1 - beta) K_a + beta K_b`` at ``y*`` shifted by
+        ``o = K_beta^-1 ((1 - beta) K_a d_a + beta K_b d_b) - ((1 - beta) d_a + beta d_b)``,
+        ``d_k = Log_{y*}(mu_k)`` (the stiffness-weighted attractor minus the blended one, zero
+        at ``beta`` = 0 or 1 and for equal stiffnesses); then ``K (y* + o - x) = K_beta (y* -
+        ybar) + sum_k w_k K_k (mu_k - x)``: the model's force plus the spring on the LQT's
+        deviation from the segment. Coupled blocks (``K_xz``) stay consistent with their means,
+        which blending the compliance alone does not do. ``g`` follows ``beta`` too."""
+        k = self._cmd_k
+        a = b = k
+        beta = 0.0
+        if self._blend is not None:
+            S0, y0, t0, g0, prev = self._blend
+            if prev != k and prev >= 0:
+                a, b = prev, k
+                beta = self._progress(self.means[a], self.means[b])
+                if self.cfg.blend_max > 0:
+                    beta = max(beta, min(1.0, (self._tau - t0) / self.cfg.blend_max))
+            if a == b or beta >= 1.0:
+                self._blend = None
+                a = b = k
+        if a == b:
+            n = self._look_k
+            if n >= 0 and n != k:
+                a, b = k, n
+                beta = self._progress(self.means[a], self.means[b])
+        if a == b or beta <= 0.0 or beta >= 1.0:
+            c = b if beta >= 1.0 else a
+            self._offset = None
+            self._ff_cmd = float(self._ff_model[c])
+            self._set_stiffness(self._S_model[c])
+            return
+        Ka, Kb = self.skill.K[a], self.skill.K[b]
+        y = self._ref[:7]
+        da, db = R3S3.log(y, self.means[a]), R3S3.log(y, self.means[b])
+        Kbeta = (1.0 - beta) * Ka + beta * Kb
+        Kbeta = 0.5 * (Kbeta + Kbeta.T)
+        o = np.linalg.solve(Kbeta, (1.0 - beta) * Ka @ da + beta * Kb @ db)
+        self._offset = o - ((1.0 - beta) * da + beta * db)
+        self._ff_cmd = (1.0 - beta) * float(self._ff_model[a]) + beta * float(self._ff_model[b])
+        self._set_stiffness(np.linalg.inv(Kbeta))
 
     # ------------------------------------------------------------------------------------
     def _observe_sample(self, ell: int) -> None:
@@ -849,6 +938,8 @@ class SkillExecutor:
             y = R3S3.exp(x, np.linalg.solve(K, u))
         else:  # eq. 8's closed loop under tracking (x' = y*', x'' = y*''): K (y - x) = -f
             y = R3S3.exp(x, np.linalg.solve(K, -f))
+        if self._offset_cmd is not None:  # force_blend: the spring's anchor was y* + o
+            y = R3S3.exp(y, -self._offset_cmd)
         y[3:] /= np.linalg.norm(y[3:])
         self._obs_y.append(y)
         self._y_last, self._x_last, self._v_last = y, x, v
@@ -929,6 +1020,7 @@ class SkillExecutor:
         self._lqt_warnings += sum(issubclass(w.category, LQTConvergenceWarning) for w in caught)
         self._plan = (tau, np.ascontiguousarray(res.pose), np.ascontiguousarray(res.vel),
                       np.ascontiguousarray(res.acc), seq)
+        self._plan_next = _next_components(seq)
         ms = 1e3 * (time.perf_counter() - t0)
         r = self.trace.replans
         r["replan_time"].append(tau)
@@ -958,17 +1050,21 @@ class SkillExecutor:
             h = max(0.0, (x - i) * DT)
             _reference_at(pose, vel, acc, i, h, self._ref)
         k = int(seq[i])
+        self._look_k = int(self._plan_next[i])
         ref = self._ref
         # eq. 8 with the reference's derivatives scaled by the feed-forward gain (1: tracking;
         # 0: the attractor as the anchor of the spring, damping w.r.t. the world, eq. 5's model)
         g = self._ff_cmd
-        self._cmd[:7] = ref[:7]
         self._cmd[7:19] = g * ref[7:19] if g > 0.0 else 0.0
-        ref = self._cmd
         if k != self._cmd_k:
-            self._blend = (self._S_cmd.copy(), self._ref[:7].copy(), tau, self._ff_cmd)
+            self._blend = (self._S_cmd.copy(), self._ref[:7].copy(), tau, self._ff_cmd,
+                           self._cmd_k)
             self._cmd_k = k
             self._blend_stiffness()
+        # force_blend: the anchor is y* shifted by the stiffness-weighted attractor's offset
+        self._offset_cmd = self._offset
+        self._cmd[:7] = ref[:7] if self._offset is None else R3S3.exp(ref[:7], self._offset)
+        ref = self._cmd
         self._gripper(k, tau)
         if self._stiffness_dirty:
             self.world.command(ref[:7], ref[7:13], ref[13:19], self._K_cmd, self._D_cmd)
@@ -1034,6 +1130,9 @@ class SkillExecutor:
                           else free.astype(float))
         self._ff_cmd = 0.0
         self._blend = None
+        self._look_k = -1
+        self._offset = self._offset_cmd = None
+        self._progress_w = np.array([1.0] * 3 + [self.cfg.rotation_length ** 2] * 3)
         self._tau = 0.0
         self._ref = np.zeros(19)
         self._ref[:7] = self.start_pose
