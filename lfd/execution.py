@@ -447,7 +447,7 @@ class ExecutionConfig:
     stiffness_blend, blend_max : force-continuous stiffness switching, at most ``blend_max`` [s].
     force_blend : blend the components' **spring forces** ``K_k (mu_k - x)`` instead of the
         compliance (the stiffness-weighted attractor, before and after a switch; see the module
-        docstring, "Stiffness switching"). Off by default.
+        docstring, "Stiffness switching"). On (branch exp/force-blend, with the stiffness prior).
     lqt_r : control weight of the LQT. The default 1 (instead of :func:`lfd.lqt.default_r` =
         0.01) gives a bandwidth of 32 rad/s for a 1 mm component and 10 rad/s for 1 cm: at
         0.01 the reference jumped to the first component 1 cm ahead with 53 m/s^2 (the
@@ -479,7 +479,7 @@ class ExecutionConfig:
     free_motion_ratio: float = FREE_MOTION_RATIO
     stiffness_blend: bool = True
     blend_max: float = 0.5
-    force_blend: bool = False
+    force_blend: bool = True
     lqt_tol: float = 1e-8
     lqt_max_iter: int = 50
     grasp_margin: float = 0.012

@@ -174,9 +174,12 @@ POSE_BASELINE_STIFFNESS.setflags(write=False)
 #: Default stiffness bounds of a skill: from the robot's default Cartesian stiffness (400 N/m,
 #: 40 Nm/rad, the pose baseline's) up to the Franka's maximum (3000 N/m, 300 Nm/rad).
 DEFAULT_BOUNDS = StiffnessBounds(trans_min=400.0, trans_max=3000.0, rot_min=40.0, rot_max=300.0)
-#: Default MAP prior of the stiffness model: none (module docstring, "The MAP prior": with
-#: ``StiffnessPrior(var_trans=3, var_rot=3)`` Fig. 5's pattern emerges, but press_pcb fails).
-DEFAULT_PRIOR: StiffnessPrior | None = None
+#: Default MAP prior of the stiffness model (experiment, branch exp/force-blend): towards
+#: 1000 N/m and 40 Nm/rad, ``var = 3`` N^2 / Nm^2; executed with ``ExecutionConfig(force_blend=
+#: True)`` (towards 400 N/m, press_pcb's transfer sags 8 mm below the reference and touches the
+#: board).
+DEFAULT_PRIOR: StiffnessPrior | None = StiffnessPrior(K_trans=1000.0, K_rot=40.0, var_trans=3.0,
+                                                      var_rot=3.0)
 #: Choices of the TP-HSMM's manifold.
 MANIFOLDS = ("riemannian", "euclidean")
 #: Choices of the component mean in the residual of eq. 6 (see ForcefulSkill).
