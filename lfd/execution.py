@@ -160,6 +160,11 @@ __all__ = [
 #: Where the reference's velocity and acceleration are fed forward in eq. 8 (see ExecutionConfig).
 FEEDFORWARD = ("free-motion", "always", "never")
 
+#: force_blend: when a re-plan changes the blended pair, the command moves from its last value to
+#: the new one within this time [s] (a 10 mm anchor step becomes 0.2 m/s; longer holds keep a
+#: stale command against the re-timed plan: press_pcb 5/10 at 0.5 s, missed pins).
+REPLAN_BLEND = 0.05
+
 TRACE_KIND = "lfd.trace"
 TRACE_VERSION = 1
 
@@ -879,7 +884,10 @@ class SkillExecutor:
         at ``beta`` = 0 or 1 and for equal stiffnesses); then ``K (y* + o - x) = K_beta (y* -
         ybar) + sum_k w_k K_k (mu_k - x)``: the model's force plus the spring on the LQT's
         deviation from the segment. Coupled blocks (``K_xz``) stay consistent with their means,
-        which blending the compliance alone does not do. ``g`` follows ``beta`` too."""
+        which blending the compliance alone does not do. ``g`` follows ``beta`` too. Evaluated
+        at every control step while a blend is active; when a re-plan changes the pair (the
+        plan's next component), the command moves from its last value to the new one within
+        :data:`REPLAN_BLEND`."""
         k = self._cmd_k
         a = b = k
         beta = 0.0
@@ -898,21 +906,37 @@ class SkillExecutor:
             if n >= 0 and n != k:
                 a, b = k, n
                 beta = self._progress(self.means[a], self.means[b])
+        pair = (a, b) if a != b else None
+        if pair != self._fb_pair:
+            # a re-plan changed the pair during a blend (e.g. the next component): move from the
+            # last command within REPLAN_BLEND so that the anchor does not jump
+            if self._offset is not None and self.cfg.blend_max > 0:
+                self._fb_from = (self._offset, self._S_cmd.copy(), self._ff_cmd, self._tau)
+            self._fb_pair = pair
         if a == b or beta <= 0.0 or beta >= 1.0:
             c = b if beta >= 1.0 else a
-            self._offset = None
-            self._ff_cmd = float(self._ff_model[c])
-            self._set_stiffness(self._S_model[c])
-            return
-        Ka, Kb = self.skill.K[a], self.skill.K[b]
-        y = self._ref[:7]
-        da, db = R3S3.log(y, self.means[a]), R3S3.log(y, self.means[b])
-        Kbeta = (1.0 - beta) * Ka + beta * Kb
-        Kbeta = 0.5 * (Kbeta + Kbeta.T)
-        o = np.linalg.solve(Kbeta, (1.0 - beta) * Ka @ da + beta * Kb @ db)
-        self._offset = o - ((1.0 - beta) * da + beta * db)
-        self._ff_cmd = (1.0 - beta) * float(self._ff_model[a]) + beta * float(self._ff_model[b])
-        self._set_stiffness(np.linalg.inv(Kbeta))
+            off, g, S = None, float(self._ff_model[c]), self._S_model[c]
+        else:
+            Ka, Kb = self.skill.K[a], self.skill.K[b]
+            y = self._ref[:7]
+            da, db = R3S3.log(y, self.means[a]), R3S3.log(y, self.means[b])
+            Kbeta = (1.0 - beta) * Ka + beta * Kb
+            Kbeta = 0.5 * (Kbeta + Kbeta.T)
+            o = np.linalg.solve(Kbeta, (1.0 - beta) * Ka @ da + beta * Kb @ db)
+            off = o - ((1.0 - beta) * da + beta * db)
+            g = (1.0 - beta) * float(self._ff_model[a]) + beta * float(self._ff_model[b])
+            S = np.linalg.inv(Kbeta)
+        if self._fb_from is not None:
+            o0, S0, g0, t0 = self._fb_from
+            gam = min(1.0, (self._tau - t0) / min(self.cfg.blend_max, REPLAN_BLEND))
+            if gam >= 1.0:
+                self._fb_from = None
+            else:
+                off = (1.0 - gam) * o0 + gam * (np.zeros(6) if off is None else off)
+                S, g = (1.0 - gam) * S0 + gam * S, (1.0 - gam) * g0 + gam * g
+        self._offset = off
+        self._ff_cmd = g
+        self._set_stiffness(S)
 
     # ------------------------------------------------------------------------------------
     def _observe_sample(self, ell: int) -> None:
@@ -1061,6 +1085,9 @@ class SkillExecutor:
                            self._cmd_k)
             self._cmd_k = k
             self._blend_stiffness()
+        elif self.cfg.force_blend and (self._offset is not None or self._look_k >= 0
+                                       or self._fb_from is not None):
+            self._blend_forces()  # every control step: the offset follows the reference
         # force_blend: the anchor is y* shifted by the stiffness-weighted attractor's offset
         self._offset_cmd = self._offset
         self._cmd[:7] = ref[:7] if self._offset is None else R3S3.exp(ref[:7], self._offset)
@@ -1132,6 +1159,7 @@ class SkillExecutor:
         self._blend = None
         self._look_k = -1
         self._offset = self._offset_cmd = None
+        self._fb_pair = self._fb_from = None
         self._progress_w = np.array([1.0] * 3 + [self.cfg.rotation_length ** 2] * 3)
         self._tau = 0.0
         self._ref = np.zeros(19)

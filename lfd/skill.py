@@ -42,8 +42,8 @@ the data hardly constrain ``K`` (DESIGN.md Sec. 6) and a softer ``K`` makes the 
 the motion by ``K_d K^-1 x'`` (at 218 N/m, a component of press_pcb: 2 cm, the fingers hit the
 board); :class:`lfd.stiffness.StiffnessBounds()` restores lfd.stiffness's wider defaults.
 
-The MAP prior (``stiffness_prior``, default none)
--------------------------------------------------
+The MAP prior (``stiffness_prior``; default :data:`DEFAULT_PRIOR` on branch exp/force-blend)
+----------------------------------------------------------------------------------------------
 ``stiffness_prior=StiffnessPrior(...)`` (:mod:`lfd.stiffness`) adds ``lambda ||S_k - S0||_F^2``
 to the residual of eq. 6, so that directions the data do not excite take the prior's
 stiffness instead of a bound. Measured (``book/fig5_stiffness.md``; towards 400 N/m and
@@ -57,6 +57,21 @@ of a press (2200-3000 N/m, where the force rises against the rigid board) are fo
 softer hold (~500 N/m, whose attractor lies 60 mm below the board), and while the
 reference descends towards the deep attractor the stiff gain is still active. mount_gear,
 insert_shaft and slide_peg stayed 10/10 with the prior.
+
+On this branch (exp/force-blend) the prior is the default, towards **1000 N/m** and 40 Nm/rad
+(``var = 3``), executed with :attr:`lfd.execution.ExecutionConfig.force_blend` (eq. 8 with the
+blend of the components' predicted forces ``K_k (mu_k - x)``, also before a switch). Measured
+on press_pcb, 10 trials, seed 0 (the seeds of :func:`lfd.evaluate.trial_seed`): prior
+400 N/m without / with ``force_blend`` 0/10 (peak 98-113 N) / 0/10 (68-84 N: the soft free
+motion sags 8 mm below the reference in the transfer between the sites and the fingers touch
+the board); prior 1000 N/m without / with it 3/10 (56-67 N, missed pins: the coupled
+``K_xz`` blended as compliance drags the fingers sideways) / 10/10 (34-46 N; no prior: 35-52
+N). ``lfd evaluate --skills press_pcb,mount_gear,insert_shaft,slide_peg --methods ours`` 10/10
+each (``--trials 10 --seed 0``) and 20/20 each (``--trials 20 --seed 2000``). Fig. 5's pattern
+stays (insert_shaft's push ~3000 N/m along z against ~1000-1800; slide_peg's twist ~290
+Nm/rad). The price: free directions at ~1000 N/m instead of the 3000 bound make the recovery
+from Fig. 7's 25 N push slower (1.9 mm from the reference 0.1 s after it, 0.66 mm without the
+prior).
 
 Covariance shrinkage (``shrinkage``, default 0.8)
 -------------------------------------------------
