@@ -14,7 +14,7 @@ import math
 
 import numba
 
-__all__ = ["qmul", "qlog", "qexp"]
+__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp"]
 
 
 @numba.njit(inline="always")
@@ -51,3 +51,32 @@ def qexp(x, y, z):  # pragma: no cover - compiled
     else:
         k = math.sin(0.5 * th) / th
     return math.cos(0.5 * th), k * x, k * y, k * z
+
+
+@numba.njit(inline="always")
+def pose_log(x, y, out):  # pragma: no cover - compiled
+    """``out[:6] = Log_x(y)`` on R^3 x S^3 (as lfd.manifolds.R3S3.log: ``y - x`` and the
+    rotation vector of ``q_y q_x^-1``) for 7-vectors ``x``, ``y``."""
+    out[0] = y[0] - x[0]
+    out[1] = y[1] - x[1]
+    out[2] = y[2] - x[2]
+    q = qmul(y[3], y[4], y[5], y[6], x[3], -x[4], -x[5], -x[6])
+    r = qlog(q[0], q[1], q[2], q[3])
+    out[3] = r[0]
+    out[4] = r[1]
+    out[5] = r[2]
+
+
+@numba.njit(inline="always")
+def pose_exp(x, v, out):  # pragma: no cover - compiled
+    """``out[:7] = Exp_x(v)`` on R^3 x S^3 (as lfd.manifolds.R3S3.exp: ``x + v`` and
+    ``exp(v_rot) q_x``, not renormalised)."""
+    out[0] = x[0] + v[0]
+    out[1] = x[1] + v[1]
+    out[2] = x[2] + v[2]
+    e = qexp(v[3], v[4], v[5])
+    q = qmul(e[0], e[1], e[2], e[3], x[3], x[4], x[5], x[6])
+    out[3] = q[0]
+    out[4] = q[1]
+    out[5] = q[2]
+    out[6] = q[3]

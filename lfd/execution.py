@@ -140,6 +140,7 @@ import numba
 import numpy as np
 import scipy.linalg
 
+from lfd._qkernels import pose_log
 from lfd.io import load_archive, save_archive
 from lfd.lqt import LQTConvergenceWarning, lqt_gains, lqt_pose
 from lfd.manifolds import R3S3
@@ -518,12 +519,65 @@ def critical_damping_inertia(K: np.ndarray, Lam: np.ndarray, zeta: float = 1.0) 
 
     With the generalised eigenvectors ``K V = Lambda V diag(w)``, ``V^T Lambda V = I``:
     ``D = 2 zeta Lambda V diag(sqrt w) V^T Lambda``, so every mode of ``Lambda e'' + D e' + K e``
-    has damping ratio ``zeta`` (critical for 1).
+    has damping ratio ``zeta`` (critical for 1). Compiled (it runs at every stiffness change of
+    the 1 kHz loop); ``tests/test_execution.py`` compares it with ``scipy.linalg.eigh(K, Lam)``.
     """
-    w, V = scipy.linalg.eigh(K, Lam)
-    LV = Lam @ V
-    D = 2.0 * zeta * (LV * np.sqrt(np.clip(w, 0.0, None))) @ LV.T
+    K = np.ascontiguousarray(K, dtype=float)
+    Lam = np.ascontiguousarray(Lam, dtype=float)
+    if K.shape != Lam.shape or K.ndim != 2 or K.shape[0] != K.shape[1]:
+        raise ValueError(f"K and Lam must be square and of the same shape, got {K.shape}, "
+                         f"{Lam.shape}")
+    return _critical_damping(K, Lam, float(zeta))
+
+
+@numba.njit(cache=True)
+def _critical_damping(K, Lam, zeta):  # pragma: no cover - compiled
+    # generalised symmetric eigenproblem by Cholesky: Lam = L L^T, A = L^-1 K L^-T = U w U^T,
+    # V = L^-T U (V^T Lam V = I), Lam V = L U
+    L = np.linalg.cholesky(0.5 * (Lam + Lam.T))
+    Li = np.linalg.inv(L)
+    A = Li @ K @ Li.T
+    w, U = np.linalg.eigh(0.5 * (A + A.T))
+    LV = L @ U
+    n = K.shape[0]
+    for j in range(n):
+        r = math.sqrt(w[j]) if w[j] > 0.0 else 0.0
+        for i in range(n):
+            LV[i, j] *= math.sqrt(2.0 * zeta * r) if zeta > 0.0 else 0.0
+    D = LV @ LV.T
     return 0.5 * (D + D.T)
+
+
+@numba.njit(cache=True)
+def _progress_kernel(y0, y1, ref, w):  # pragma: no cover - compiled
+    """Projection of ``Log_{y0}(ref)`` on ``Log_{y0}(y1)`` (weights ``w``), clipped to [0, 1]."""
+    d = np.empty(6)
+    e = np.empty(6)
+    pose_log(y0, y1, d)
+    pose_log(y0, ref, e)
+    dd = 0.0
+    ed = 0.0
+    for i in range(6):
+        dd += w[i] * d[i] * d[i]
+        ed += w[i] * e[i] * d[i]
+    if dd < 1e-6:
+        return 1.0
+    return min(1.0, max(0.0, ed / dd))
+
+
+@numba.njit(cache=True)
+def _force_blend_kernel(y, mu_a, mu_b, Ka, Kb, beta):  # pragma: no cover - compiled
+    """(offset ``o``, ``K_beta``, ``K_beta^-1``) of the force blend (SkillExecutor._blend_forces)."""
+    da = np.empty(6)
+    db = np.empty(6)
+    pose_log(y, mu_a, da)
+    pose_log(y, mu_b, db)
+    Kbeta = (1.0 - beta) * Ka + beta * Kb
+    Kbeta = 0.5 * (Kbeta + Kbeta.T)
+    S = np.linalg.inv(Kbeta)
+    rhs = (1.0 - beta) * (Ka @ da) + beta * (Kb @ db)
+    off = S @ rhs - ((1.0 - beta) * da + beta * db)
+    return off, Kbeta, 0.5 * (S + S.T)
 
 
 _TRACE_SAMPLE_FIELDS = {
@@ -820,14 +874,21 @@ class SkillExecutor:
             poses["robot"] = self.start_pose
         return poses
 
-    def _set_stiffness(self, S: np.ndarray) -> None:
-        """Command the compliance ``S`` (6x6): ``K = S^-1`` and its damping for ``Lambda``."""
-        K = np.linalg.inv(S)
-        K = 0.5 * (K + K.T)
-        Lam = np.eye(6) if self.Lam is None else self.Lam
+    def _set_stiffness(self, S: np.ndarray, K: np.ndarray | None = None) -> None:
+        """Command the compliance ``S`` (6x6): ``K = S^-1`` (or the given ``K``) and its damping
+        for ``Lambda``. Nothing to do when ``S`` is the commanded array and ``Lambda`` has not
+        changed since (the 1 kHz force blend calls it at every step)."""
+        Lam = self._eye6 if self.Lam is None else self.Lam
+        if S is self._S_cmd and Lam is self._Lam_cmd:
+            return
+        if K is None:
+            K = np.linalg.inv(S)
+            K = 0.5 * (K + K.T)
         self._K_cmd = K
-        self._D_cmd = critical_damping_inertia(K, Lam, self.cfg.damping_ratio)
+        self._D_cmd = _critical_damping(np.ascontiguousarray(K), np.ascontiguousarray(Lam),
+                                        float(self.cfg.damping_ratio))
         self._S_cmd = S
+        self._Lam_cmd = Lam
         self._stiffness_dirty = True
 
     def _blend_stiffness(self) -> None:
@@ -842,15 +903,10 @@ class SkillExecutor:
             return
         if not self.cfg.stiffness_blend or self._blend is None:
             self._ff_cmd = g_k
-            self._set_stiffness(S_k)
+            self._set_stiffness(S_k, self._K_model[k])
             return
         S0, y0, t0, g0, _ = self._blend
-        d = R3S3.log(y0, self.means[k])
-        e = R3S3.log(y0, self._ref[:7])
-        w = np.array([1.0, 1.0, 1.0, self.cfg.rotation_length ** 2, self.cfg.rotation_length ** 2,
-                      self.cfg.rotation_length ** 2])
-        dd = float(d @ (w * d))
-        alpha = 1.0 if dd < 1e-6 else float(np.clip((e @ (w * d)) / dd, 0.0, 1.0))
+        alpha = self._progress(y0, self.means[k])
         if self.cfg.blend_max > 0:
             alpha = max(alpha, min(1.0, (self._tau - t0) / self.cfg.blend_max))
         if alpha >= 1.0:
@@ -861,11 +917,7 @@ class SkillExecutor:
     def _progress(self, y0: np.ndarray, y1: np.ndarray) -> float:
         """The reference's progress from ``y0`` towards ``y1``, in [0, 1]: its projection on the
         geodesic ``Log_{y0}(y1)`` (rotations weighted by ``rotation_length``)."""
-        d = R3S3.log(y0, y1)
-        e = R3S3.log(y0, self._ref[:7])
-        w = self._progress_w
-        dd = float(d @ (w * d))
-        return 1.0 if dd < 1e-6 else float(np.clip((e @ (w * d)) / dd, 0.0, 1.0))
+        return float(_progress_kernel(y0, y1, self._ref[:7], self._progress_w))
 
     def _blend_forces(self) -> None:
         """``force_blend``: eq. 8's spring force between two components ``a -> b`` is the blend
@@ -915,17 +967,11 @@ class SkillExecutor:
             self._fb_pair = pair
         if a == b or beta <= 0.0 or beta >= 1.0:
             c = b if beta >= 1.0 else a
-            off, g, S = None, float(self._ff_model[c]), self._S_model[c]
+            off, g, S, Kbeta = None, float(self._ff_model[c]), self._S_model[c], self._K_model[c]
         else:
-            Ka, Kb = self.skill.K[a], self.skill.K[b]
-            y = self._ref[:7]
-            da, db = R3S3.log(y, self.means[a]), R3S3.log(y, self.means[b])
-            Kbeta = (1.0 - beta) * Ka + beta * Kb
-            Kbeta = 0.5 * (Kbeta + Kbeta.T)
-            o = np.linalg.solve(Kbeta, (1.0 - beta) * Ka @ da + beta * Kb @ db)
-            off = o - ((1.0 - beta) * da + beta * db)
+            off, Kbeta, S = _force_blend_kernel(self._ref[:7], self.means[a], self.means[b],
+                                                self._K_model[a], self._K_model[b], beta)
             g = (1.0 - beta) * float(self._ff_model[a]) + beta * float(self._ff_model[b])
-            S = np.linalg.inv(Kbeta)
         if self._fb_from is not None:
             o0, S0, g0, t0 = self._fb_from
             gam = min(1.0, (self._tau - t0) / min(self.cfg.blend_max, REPLAN_BLEND))
@@ -934,9 +980,10 @@ class SkillExecutor:
             else:
                 off = (1.0 - gam) * o0 + gam * (np.zeros(6) if off is None else off)
                 S, g = (1.0 - gam) * S0 + gam * S, (1.0 - gam) * g0 + gam * g
+                Kbeta = None
         self._offset = off
         self._ff_cmd = g
-        self._set_stiffness(S)
+        self._set_stiffness(S, Kbeta)
 
     # ------------------------------------------------------------------------------------
     def _observe_sample(self, ell: int) -> None:
@@ -1149,7 +1196,13 @@ class SkillExecutor:
         self._grip_pending = None
         self._outside = 0
         self.Lam = None if self.inertia is None else self.inertia(o.q)
-        self._S_model = np.linalg.inv(self.skill.K)
+        # per component: compliance and stiffness (K = sym(inv(S)), as _set_stiffness computes
+        # it), one array each, so that re-commanding a component is recognised as no change
+        self._S_model = [np.ascontiguousarray(S) for S in np.linalg.inv(self.skill.K)]
+        self._K_model = [np.ascontiguousarray(0.5 * (K + K.T))
+                         for K in np.linalg.inv(np.array(self._S_model))]
+        self._S_cmd = self._Lam_cmd = None
+        self._eye6 = np.eye(6)
         ff = self.cfg.feedforward
         N = self.skill.n_components
         free = self.skill.motion_term > self.cfg.free_motion_ratio * self.skill.force_term
@@ -1169,7 +1222,7 @@ class SkillExecutor:
         self._rv_prev = np.zeros(6)
         self._cmd_k = int(self.skill.initial_component[0])
         self._ff_cmd = float(self._ff_model[self._cmd_k])
-        self._set_stiffness(self._S_model[self._cmd_k])
+        self._set_stiffness(self._S_model[self._cmd_k], self._K_model[self._cmd_k])
         # initial synthesis: frames, GMM, the observation of step 1, Viterbi, LQT
         self._R_lqt = np.zeros((6, 6))
         self._update_gmm(self._perceived())

@@ -150,6 +150,7 @@ from lfd.stiffness import (
     StiffnessBounds,
     StiffnessPrior,
     StiffnessResult,
+    karcher_means,
     optimize_stiffness,
 )
 from lfd.tphsmm import DEFAULT_REG, TPHSMM
@@ -361,17 +362,8 @@ def _consistent_stiffness(x_list, u_list, resp_list, objective, bounds,
     (``centre_inputs=True``, the means ``xbar_{k,m}`` as ``mu_list``; one Clarabel solve),
     with the MAP ``prior`` (:class:`lfd.stiffness.StiffnessPrior`) if given.
     """
-    from lfd.gaussians import weighted_mean
-
-    K = resp_list[0].shape[1]
-    mus = []
-    for x, r in zip(x_list, resp_list, strict=True):
-        mu = np.empty((K, x.shape[1]))
-        for k in range(K):
-            w = r[:, k]
-            # a component without weight in this demonstration: any pose (its terms vanish)
-            mu[k] = weighted_mean(R3S3, x, w) if w.sum() > 1e-9 else x[0]
-        mus.append(mu)
+    # a component without weight in a demonstration: any pose (its terms vanish)
+    mus = [karcher_means(x, r, min_weight=1e-9) for x, r in zip(x_list, resp_list, strict=True)]
     return optimize_stiffness(x_list, u_list, resp_list, mus, objective=objective,
                               bounds=bounds, prior=prior, centre_inputs=True)
 

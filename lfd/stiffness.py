@@ -92,6 +92,7 @@ with ``solver=cp.CLARABEL`` as described under "Solving".
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import warnings
@@ -99,8 +100,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cvxpy as cp
+import numba
 import numpy as np
 
+from lfd._qkernels import pose_exp, pose_log
 from lfd.attractor import control_input
 from lfd.manifolds import R3S3, Euclidean, Manifold
 
@@ -112,6 +115,7 @@ __all__ = [
     "optimize_stiffness",
     "control_input",
     "sufficient_statistics",
+    "karcher_means",
     "OBJECTIVES",
 ]
 
@@ -407,6 +411,72 @@ def sufficient_statistics(
 
 
 def _statistics(manifold, data, centre=False):
+    if manifold is R3S3:
+        return _statistics_r3s3(data, centre)
+    return _statistics_numpy(manifold, data, centre)
+
+
+@numba.njit(cache=True)
+def _input_means(u, p, centre):  # pragma: no cover - compiled
+    """``ubar_{k,m}`` (K, d) of :func:`_component_inputs` (zeros without ``centre`` or weight)."""
+    T, K = p.shape
+    d = u.shape[1]
+    ub = np.zeros((K, d))
+    if not centre:
+        return ub
+    for k in range(K):
+        w = 0.0
+        for t in range(T):
+            w += p[t, k]
+        if w > 0.0:
+            for t in range(T):
+                for i in range(d):
+                    ub[k, i] += p[t, k] * u[t, i]
+            for i in range(d):
+                ub[k, i] /= w
+    return ub
+
+
+@numba.njit(cache=True)
+def _stats_kernel(x, u, p, mu, centre, C, B, c, E, U, W):  # pragma: no cover - compiled
+    """Adds one demonstration's statistics (see :func:`sufficient_statistics`) on R^3 x S^3,
+    one pass over (t, k) without (T, K, 6) temporaries. Terms with ``p_tk = 0`` add exactly 0."""
+    T, K = p.shape
+    ub = _input_means(u, p, centre)
+    e = np.empty(6)
+    uk = np.empty(6)
+    for t in range(T):
+        for k in range(K):
+            w = p[t, k]
+            W[k] += w
+            if w == 0.0:
+                continue
+            pose_log(x[t], mu[k], e)
+            for i in range(6):
+                uk[i] = u[t, i] - ub[k, i]
+            for i in range(6):
+                we = w * e[i]
+                wu = w * uk[i]
+                E[k, i] += we
+                U[k, i] += wu
+                c[k, i] += we * e[i]
+                for j in range(6):
+                    C[k, i, j] += wu * uk[j]
+                    B[k, i, j] += we * uk[j]
+
+
+def _statistics_r3s3(data, centre):
+    K = data[0][2].shape[1]
+    C, B = np.zeros((K, 6, 6)), np.zeros((K, 6, 6))
+    c, E, U, W = np.zeros((K, 6)), np.zeros((K, 6)), np.zeros((K, 6)), np.zeros(K)
+    for x, u, p, mu in data:
+        _stats_kernel(np.ascontiguousarray(x), np.ascontiguousarray(u), np.ascontiguousarray(p),
+                      np.ascontiguousarray(mu), bool(centre), C, B, c, E, U, W)
+    return {"C": C, "B": B, "U": U, "c": c, "E": E, "weight": W}
+
+
+def _statistics_numpy(manifold, data, centre=False):
+    """:func:`_statistics` with numpy arrays (any manifold; the reference for the kernel)."""
     stats = None
     for x, u, p, mu in data:
         T, K = p.shape
@@ -453,6 +523,63 @@ def _add_prior(stats, prior: StiffnessPrior, slices, kinds):
         out["B"][:, sl, sl] += (lam[:, b] / k0)[:, None, None] * eye
         out["c"][:, sl] += (lam[:, b] / k0**2)[:, None]
     return out, lam
+
+
+@numba.njit(cache=True)
+def _karcher_means_kernel(x, p, min_weight, max_iter, tol):  # pragma: no cover - compiled
+    """Per column ``k`` of ``p``: the weighted Karcher mean of the poses ``x`` (T, 7), as
+    :func:`lfd.gaussians.weighted_mean` (start at the heaviest sample, Exp of the weighted
+    mean Log until its norm is below ``tol``); ``x[0]`` for a column of weight <= min_weight."""
+    T, K = p.shape
+    out = np.empty((K, 7))
+    lg = np.empty(6)
+    delta = np.empty(6)
+    mu = np.empty(7)
+    nxt = np.empty(7)
+    for k in range(K):
+        sw = 0.0
+        best = 0
+        for t in range(T):
+            sw += p[t, k]
+            if p[t, k] > p[best, k]:
+                best = t
+        if not sw > min_weight:
+            out[k] = x[0]
+            continue
+        for i in range(7):
+            mu[i] = x[best, i]
+        for _ in range(max_iter):
+            for i in range(6):
+                delta[i] = 0.0
+            for t in range(T):
+                w = p[t, k] / sw
+                pose_log(mu, x[t], lg)
+                for i in range(6):
+                    delta[i] += w * lg[i]
+            pose_exp(mu, delta, nxt)
+            for i in range(7):
+                mu[i] = nxt[i]
+            nrm = 0.0
+            for i in range(6):
+                nrm += delta[i] * delta[i]
+            if math.sqrt(nrm) < tol:
+                break
+        out[k] = mu
+    return out
+
+
+def karcher_means(x: np.ndarray, resp: np.ndarray, *, min_weight: float = 1e-9,
+                  max_iter: int = 50, tol: float = 1e-12) -> np.ndarray:
+    """Responsibility-weighted Karcher means (K, 7) of one demonstration's poses ``x`` (T, 7) on
+    R^3 x S^3, one per column of ``resp`` (T, K): :func:`lfd.gaussians.weighted_mean` for all
+    components in one compiled call; a column of total weight <= ``min_weight`` gives ``x[0]``
+    (its terms in eq. 6 vanish)."""
+    x = np.ascontiguousarray(x, dtype=float)
+    p = np.ascontiguousarray(resp, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 7 or p.ndim != 2 or p.shape[0] != x.shape[0]:
+        raise ValueError(f"karcher_means: expected x (T, 7) and resp (T, K), got {x.shape}, "
+                         f"{p.shape}")
+    return _karcher_means_kernel(x, p, float(min_weight), int(max_iter), float(tol))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -838,7 +965,47 @@ def _into_bounds(Sb, lo, hi, k, kind, status):
 
 
 def _evaluate(manifold, data, S, slices, weight, centre=False):
-    """Exact objective values at the solution (no cancellation from the statistics)."""
+    """Exact objective values at the solution (no cancellation from the statistics):
+    wls value per component, the paper's ``||sum eps||`` per component, rms residual per block."""
+    if manifold is not R3S3:
+        return _evaluate_numpy(manifold, data, S, slices, weight, centre)
+    n_comp = S.shape[0]
+    wls_blocks = np.zeros((n_comp, 2))
+    eps_sum = np.zeros((n_comp, 6))
+    S = np.ascontiguousarray(S)
+    for x, u, p, mu in data:
+        _evaluate_kernel(np.ascontiguousarray(x), np.ascontiguousarray(u),
+                         np.ascontiguousarray(p), np.ascontiguousarray(mu), bool(centre), S,
+                         wls_blocks, eps_sum)
+    rms = np.sqrt(wls_blocks / weight[:, None])
+    return wls_blocks.sum(axis=1), np.linalg.norm(eps_sum, axis=1), rms
+
+
+@numba.njit(cache=True)
+def _evaluate_kernel(x, u, p, mu, centre, S, wls_blocks, eps_sum):  # pragma: no cover
+    """Adds one demonstration's residuals of eq. 6 (R^3 x S^3, blocks 0:3 and 3:6)."""
+    T, K = p.shape
+    ub = _input_means(u, p, centre)
+    e = np.empty(6)
+    uk = np.empty(6)
+    for t in range(T):
+        for k in range(K):
+            w = p[t, k]
+            if w == 0.0:
+                continue
+            pose_log(x[t], mu[k], e)
+            for i in range(6):
+                uk[i] = u[t, i] - ub[k, i]
+            for i in range(6):
+                r = e[i]
+                for j in range(6):
+                    r -= S[k, i, j] * uk[j]
+                eps_sum[k, i] += w * r
+                wls_blocks[k, 0 if i < 3 else 1] += w * r * r
+
+
+def _evaluate_numpy(manifold, data, S, slices, weight, centre=False):
+    """:func:`_evaluate` with numpy arrays (any manifold; the reference for the kernel)."""
     n_comp = S.shape[0]
     wls_blocks = np.zeros((n_comp, len(slices)))
     eps_sum = np.zeros((n_comp, manifold.tdim))

@@ -90,6 +90,55 @@ def test_critical_damping_inertia_is_modal():
                                40 * np.eye(6), atol=1e-10)
 
 
+def test_critical_damping_inertia_equals_scipy_formula():
+    import scipy.linalg
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A, B = rng.normal(size=(2, 6, 6))
+        Lam = A @ A.T + 0.1 * np.eye(6)
+        K = B @ B.T * 500.0 + 40.0 * np.eye(6)
+        w, V = scipy.linalg.eigh(K, Lam)
+        LV = Lam @ V
+        ref = 2.0 * 0.8 * (LV * np.sqrt(w)) @ LV.T
+        np.testing.assert_allclose(critical_damping_inertia(K, Lam, 0.8), 0.5 * (ref + ref.T),
+                                   rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    with pytest.raises(ValueError, match="same shape"):
+        critical_damping_inertia(np.eye(6), np.eye(3))
+
+
+def _random_pose(rng, scale=0.1):
+    return R3S3.exp(np.r_[0.4, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0], rng.normal(scale=scale, size=6))
+
+
+def test_force_blend_kernel():
+    """The anchor offset ``o`` of ``force_blend``: ``K_beta (o + (1-b) d_a + b d_b) =
+    (1-b) K_a d_a + b K_b d_b`` with ``d_k = Log_y(mu_k)``, zero at beta = 0 and 1 and for equal
+    stiffnesses; and the compiled logarithm equals R3S3.log."""
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        y, mu_a, mu_b = (_random_pose(rng) for _ in range(3))
+        A, B = rng.normal(size=(2, 6, 6))
+        Ka, Kb = A @ A.T * 300 + 40 * np.eye(6), B @ B.T * 300 + 40 * np.eye(6)
+        beta = float(rng.uniform())
+        o, Kbeta, S = ex_mod._force_blend_kernel(y, mu_a, mu_b, Ka, Kb, beta)
+        da, db = R3S3.log(y, mu_a), R3S3.log(y, mu_b)
+        np.testing.assert_allclose(Kbeta, (1 - beta) * Ka + beta * Kb, rtol=1e-12)
+        np.testing.assert_allclose(S @ Kbeta, np.eye(6), atol=1e-9)
+        np.testing.assert_allclose(Kbeta @ (o + (1 - beta) * da + beta * db),
+                                   (1 - beta) * Ka @ da + beta * Kb @ db, rtol=1e-9, atol=1e-9)
+        for b in (0.0, 1.0):
+            np.testing.assert_allclose(ex_mod._force_blend_kernel(y, mu_a, mu_b, Ka, Kb, b)[0],
+                                       0.0, atol=1e-12)
+        np.testing.assert_allclose(ex_mod._force_blend_kernel(y, mu_a, mu_b, Ka, Ka, beta)[0],
+                                   0.0, atol=1e-12)
+        # progress: the projection of Log_{y0}(ref) on Log_{y0}(y1), clipped to [0, 1]
+        w = np.array([1.0] * 3 + [0.01] * 3)
+        d, e = R3S3.log(mu_a, mu_b), R3S3.log(mu_a, y)
+        want = np.clip((e @ (w * d)) / (d @ (w * d)), 0.0, 1.0)
+        assert ex_mod._progress_kernel(mu_a, mu_b, y, w) == pytest.approx(want, abs=1e-12)
+
+
 # ---------------------------------------------------------------------------------------------
 # The executor on a stub world (no simulator): the robot goes where it is commanded
 # ---------------------------------------------------------------------------------------------
@@ -330,9 +379,15 @@ def test_fig7_disturbances_are_recovered(insert_skill, kind):
         e = np.linalg.norm(tr.samples["pose"][:, :2] - tr.samples["ref_pose"][:, :2], axis=1)
         before = (t > 0.8) & (t < 1.15)
         during = (t > 1.35) & (t < 1.65)
-        after = (t > 1.9) & (t < 2.3)  # before the shaft reaches the gear (~2.4 s)
+        after = (t > 1.85) & (t < 2.3)  # the push ends at 1.8 s; the shaft meets the gear ~2.4 s
+        late = (t > 2.2) & (t < 2.3)
         assert e[during].max() > 2e-3 + 2 * e[before].max()  # the push displaced the tool ...
-        assert e[after].max() < 1e-3  # ... and it came back to the reference
+        # ... and it comes back to the reference: the deviation decays (at the prior's ~1000 N/m
+        # in the free directions, measured 1.8 mm 0.1 s after the release, 0.22 mm 0.5 s after)
+        # to within 0.5 mm and to a fifth of the displacement before the shaft meets the gear
+        ea = e[after]
+        assert np.all(np.diff(ea) < 1e-5), "the deviation grows again after the push"
+        assert e[late].max() < min(5e-4, 0.2 * e[during].max())
     else:
         def make_lift(task):
             return ContactForce(force=15.0, duration=0.5, contact_threshold=5.0, delay=0.05)

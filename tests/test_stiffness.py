@@ -515,3 +515,52 @@ def test_prior_validation(small):
         StiffnessPrior(var_rot=-1.0)
     with pytest.raises(ValueError, match="var_trans"):
         StiffnessPrior(var_trans=float("nan"))
+
+
+# --- the compiled statistics, residuals and Karcher means equal the numpy reference ------------
+def _random_case(rng, T=60, K=4, zero_col=True):
+    x = R3S3.exp(np.r_[0.3, -0.1, 0.4, 1.0, 0.0, 0.0, 0.0], rng.normal(scale=0.2, size=(T, 6)))
+    u = rng.normal(scale=5.0, size=(T, 6))
+    p = rng.dirichlet(np.full(K, 0.4), size=T)
+    if zero_col:
+        p[:, 1] = 0.0  # a component without weight in this demonstration
+    mu = R3S3.exp(x[:K], rng.normal(scale=0.05, size=(K, 6)))
+    return x, u, p, mu
+
+
+@pytest.mark.parametrize("centre", [False, True])
+@pytest.mark.parametrize("seed", range(5))
+def test_compiled_statistics_and_residuals_equal_numpy(seed, centre):
+    import lfd.stiffness as st
+
+    rng = np.random.default_rng(seed)
+    data = [_random_case(rng, T=40 + 10 * m) for m in range(3)]
+    a = st._statistics_r3s3(data, centre)
+    b = st._statistics_numpy(R3S3, data, centre)
+    for key in b:
+        # (centred: U is a sum of round-off around 0, hence the absolute tolerance)
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-12, atol=1e-10)
+    S = np.stack([np.diag(1.0 / rng.uniform(100, 3000, size=6)) for _ in range(4)])
+    slices = [slice(0, 3), slice(3, 6)]
+    w = np.where(b["weight"] > 0, b["weight"], 1.0)
+    for va, vb in zip(st._evaluate(R3S3, data, S, slices, w, centre),
+                      st._evaluate_numpy(R3S3, data, S, slices, w, centre), strict=True):
+        np.testing.assert_allclose(va, vb, rtol=1e-11, atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_karcher_means_equal_weighted_mean(seed):
+    from lfd.gaussians import weighted_mean
+    from lfd.stiffness import karcher_means
+
+    rng = np.random.default_rng(seed)
+    x, _, p, _ = _random_case(rng, T=80, K=5)
+    got = karcher_means(x, p, min_weight=1e-9)
+    for k in range(p.shape[1]):
+        want = weighted_mean(R3S3, x, p[:, k]) if p[:, k].sum() > 1e-9 else x[0]
+        np.testing.assert_allclose(got[k], want, atol=1e-12)
+    # the mean is a stationary point: the weighted Log maps sum to zero
+    k = 0
+    np.testing.assert_allclose(p[:, k] @ R3S3.log(got[k][None], x), 0.0, atol=1e-10)
+    with pytest.raises(ValueError, match="expected x"):
+        karcher_means(x[:, :3], p)

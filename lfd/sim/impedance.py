@@ -104,9 +104,12 @@ def _mat6(x, name: str) -> np.ndarray:
         a = np.diag(a)
     if a.shape != (6, 6):
         raise ValueError(f"{name} must be a 6x6 matrix or a 6-vector (diagonal), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} contains NaN or inf")
-    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-9 * max(1.0, float(np.abs(a).max()))):
+    # np.allclose(a, a.T, rtol=1e-9, atol=1e-9 max(1, max|a|)), without its overhead (this runs
+    # at every gain change of the 1 kHz loop)
+    absa = np.abs(a)
+    if not (np.abs(a - a.T) <= 1e-9 * max(1.0, float(absa.max())) + 1e-9 * absa.T).all():
         raise ValueError(f"{name} must be symmetric")
     return 0.5 * (a + a.T)
 
