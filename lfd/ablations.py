@@ -7,6 +7,9 @@ defaults (so the variants stay valid when the defaults change) and is executed e
 
 ``ours``
     the reference: the lfd defaults (:mod:`lfd.methods`).
+``ours-noprior``
+    ``stiffness_prior=None``: no MAP prior on the compliance (:mod:`lfd.skill`, "The MAP
+    prior"); the directions the data do not excite go to a bound (mostly the upper ones).
 ``ours-fixedK``
     ``optimize_stiffness=False``: no stiffness model (no eqs. 6-7); the attractors of eq. 5 are
     executed at the initial gain ``K_p`` (paper Sec. VI-B.1: 400 N/m and 400 Nm/rad). Tests
@@ -149,7 +152,10 @@ class Ablation:
 #: The fixed variants by name (``ours-N<n>``, ``ours-M<m>`` are parsed by :func:`ablation`).
 ABLATIONS: dict[str, Ablation] = {a.name: a for a in (
     Ablation("ours", "reference", "lfd defaults (wls objective, self-consistent stiffness, "
-             "R^3 x S^3, Table I's N and M)"),
+             "MAP prior towards 1000 N/m and 40 Nm/rad, force-blended execution, R^3 x S^3, "
+             "Table I's N and M)"),
+    Ablation("ours-noprior", "stiffness", "no MAP prior: the directions the data do not "
+             "excite go to a bound", {"stiffness_prior": None}),
     Ablation("ours-fixedK", "stiffness", "no stiffness optimisation: attractors executed at "
              "the initial K_p (400 N/m, 400 Nm/rad)", {"optimize_stiffness": False}),
     Ablation("ours-paperobj", "objective", "eq. 7 literally: min ||sum eps|| instead of the "

@@ -103,7 +103,8 @@ The control law (eq. 8) and its deviations from the paper
   102 N). At a switch the compliance (and ``g``) is blended from its value at the switch to the
   new component's by the reference's progress from its pose at the switch towards the new
   component's mean (at most ``blend_max`` = 0.5 s), which keeps ``K (y* - x)`` continuous
-  (``stiffness_blend``). ``force_blend`` instead blends the spring **forces** the two
+  (``stiffness_blend``, used when ``force_blend`` is off). ``force_blend`` (default) instead
+  blends the spring **forces** the two
   components' models predict, ``(1 - beta) K_a (mu_a - x) + beta K_b (mu_b - x)`` (eq. 8 with
   the stiffness-weighted attractor), ``beta`` the reference's progress from ``mu_a`` to
   ``mu_b``, and already before the switch (towards the plan's next component): the LQT leaves
@@ -453,7 +454,9 @@ class ExecutionConfig:
     stiffness_blend, blend_max : force-continuous stiffness switching, at most ``blend_max`` [s].
     force_blend : blend the components' **spring forces** ``K_k (mu_k - x)`` instead of the
         compliance (the stiffness-weighted attractor, before and after a switch; see the module
-        docstring, "Stiffness switching"). On (branch exp/force-blend, with the stiffness prior).
+        docstring, "Stiffness switching"). Default on: needed by the default stiffness prior of
+        :mod:`lfd.skill` (press_pcb 10/10 with it, 3/10 without). ``stiffness_blend`` is then
+        unused.
     lqt_r : control weight of the LQT. The default 1 (instead of :func:`lfd.lqt.default_r` =
         0.01) gives a bandwidth of 32 rad/s for a 1 mm component and 10 rad/s for 1 cm: at
         0.01 the reference jumped to the first component 1 cm ahead with 53 m/s^2 (the

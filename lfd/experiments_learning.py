@@ -67,7 +67,7 @@ import numpy as np
 from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
 from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul
-from lfd.skill import DT, TABLE_I, ForcefulSkill, resample_demo, stiffness_report
+from lfd.skill import DEFAULT_PRIOR, DT, TABLE_I, ForcefulSkill, resample_demo, stiffness_report
 from lfd.stiffness import StiffnessBounds, StiffnessPrior
 
 __all__ = [
@@ -573,10 +573,10 @@ ANALYSIS_BOUNDS = StiffnessBounds()
 PAPER_PROCEDURE: dict = {"stiffness_mean": "model", "attractor_iterations": 0,
                          "objective": "wls", "bounds": ANALYSIS_BOUNDS, "stiffness_prior": None}
 
-#: The MAP prior of the stiffness shown in Fig. 5 (:class:`lfd.stiffness.StiffnessPrior`):
-#: towards the robot's default 400 N/m and 40 Nm/rad, as strong as inputs varying by
-#: sqrt(3) N (Nm) RMS.
-FIG5_PRIOR = StiffnessPrior(K_trans=400.0, K_rot=40.0, var_trans=3.0, var_rot=3.0)
+#: The MAP prior of the stiffness shown in Fig. 5 (:class:`lfd.stiffness.StiffnessPrior`): the
+#: skills' default, :data:`lfd.skill.DEFAULT_PRIOR` (towards 1000 N/m and 40 Nm/rad, as strong
+#: as inputs varying by sqrt(3) N (Nm) RMS).
+FIG5_PRIOR: StiffnessPrior = DEFAULT_PRIOR
 
 
 def _skill_options() -> set[str]:
@@ -602,6 +602,7 @@ def _variants() -> dict[str, dict]:
     P = paper_procedure()
     return {
         "lfd default": {},
+        "lfd without the prior": {"stiffness_prior": None},
         "paper: model mean, 1 pass": dict(P),
         "paper objective ||sum eps|| (eq. 7 literally)": {**P, "objective": "paper"},
         "model mean, 1 attractor iteration": {**P, "attractor_iterations": 1},

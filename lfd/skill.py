@@ -42,36 +42,30 @@ the data hardly constrain ``K`` (DESIGN.md Sec. 6) and a softer ``K`` makes the 
 the motion by ``K_d K^-1 x'`` (at 218 N/m, a component of press_pcb: 2 cm, the fingers hit the
 board); :class:`lfd.stiffness.StiffnessBounds()` restores lfd.stiffness's wider defaults.
 
-The MAP prior (``stiffness_prior``; default :data:`DEFAULT_PRIOR` on branch exp/force-blend)
-----------------------------------------------------------------------------------------------
+The MAP prior (``stiffness_prior``, default :data:`DEFAULT_PRIOR`)
+-----------------------------------------------------------------
 ``stiffness_prior=StiffnessPrior(...)`` (:mod:`lfd.stiffness`) adds ``lambda ||S_k - S0||_F^2``
 to the residual of eq. 6, so that directions the data do not excite take the prior's
-stiffness instead of a bound. Measured (``book/fig5_stiffness.md``; towards 400 N/m and
-40 Nm/rad, ``var = 3`` N^2 and Nm^2): the paper's Fig. 5 pattern appears from the data alone
-(insert_shaft's push ~1160 N/m along z against <= 480 N/m in the other stages; slide_peg's
-twist ~180 Nm/rad, the other stages <= 85), where without it nearly every stage sits at the
-upper bounds. It is **not** the default because execution then fails press_pcb
-(``lfd evaluate --skills press_pcb --methods ours --trials 10 --seed 0``: 0/10 at ``var = 3``,
-0/5 at ``var = 1``, all "board_damaged", peak 104-107 N): the stiff components at the onset
-of a press (2200-3000 N/m, where the force rises against the rigid board) are followed by a
-softer hold (~500 N/m, whose attractor lies 60 mm below the board), and while the
-reference descends towards the deep attractor the stiff gain is still active. mount_gear,
-insert_shaft and slide_peg stayed 10/10 with the prior.
+stiffness instead of a bound. The default is towards **1000 N/m** and 40 Nm/rad with
+``var = 3`` N^2 and Nm^2 (the prior counts as much as inputs of that variance along every
+direction). Without a prior (``stiffness_prior=None``) nearly every stage sits at the upper
+bounds and the executed skills do not show the paper's Fig. 5 pattern; with it the pattern
+emerges from the data alone (``book/fig5_stiffness.md``: insert_shaft's push, where the force
+along z varies, is the stiffest translational stage; slide_peg's twist the stiffest
+rotational one).
 
-On this branch (exp/force-blend) the prior is the default, towards **1000 N/m** and 40 Nm/rad
-(``var = 3``), executed with :attr:`lfd.execution.ExecutionConfig.force_blend` (eq. 8 with the
-blend of the components' predicted forces ``K_k (mu_k - x)``, also before a switch). Measured
-on press_pcb, 10 trials, seed 0 (the seeds of :func:`lfd.evaluate.trial_seed`): prior
-400 N/m without / with ``force_blend`` 0/10 (peak 98-113 N) / 0/10 (68-84 N: the soft free
-motion sags 8 mm below the reference in the transfer between the sites and the fingers touch
-the board); prior 1000 N/m without / with it 3/10 (56-67 N, missed pins: the coupled
-``K_xz`` blended as compliance drags the fingers sideways) / 10/10 (34-46 N; no prior: 35-52
-N). ``lfd evaluate --skills press_pcb,mount_gear,insert_shaft,slide_peg --methods ours`` 10/10
-each (``--trials 10 --seed 0``) and 20/20 each (``--trials 20 --seed 2000``). Fig. 5's pattern
-stays (insert_shaft's push ~3000 N/m along z against ~1000-1800; slide_peg's twist ~290
-Nm/rad). The price: free directions at ~1000 N/m instead of the 3000 bound make the recovery
-from Fig. 7's 25 N push slower (1.9 mm from the reference 0.1 s after it, 0.66 mm without the
-prior).
+The prior needs :attr:`lfd.execution.ExecutionConfig.force_blend` (default on): press_pcb's
+stiff press onsets (2200-3000 N/m, where the force rises against the rigid board) are
+followed by a softer hold whose attractor lies 60 mm below the board, and blending the
+compliance after the switch keeps the stiff gain on while the reference descends towards the
+deep attractor. Measured on press_pcb (``lfd evaluate --skills press_pcb --methods ours
+--trials 10 --seed 0``): prior 400 N/m without / with ``force_blend`` 0/10 (board_damaged,
+peak 98-113 N) / 0/10 (68-84 N: the soft free motion sags 8 mm below the reference in the
+transfer between the sites and the fingers touch the board); prior 1000 N/m without / with it
+3/10 (56-67 N, missed pins: the coupled ``K_xz`` blended as compliance drags the fingers
+sideways) / 10/10 (34-46 N; no prior: 35-52 N). The price of free directions at ~1000 N/m
+instead of the 3000 bound is a slower recovery from Fig. 7's 25 N push (1.8 mm from the
+reference 0.1 s after its end, 0.2 mm 0.5 s after; 0.66 mm 0.1 s after without the prior).
 
 Covariance shrinkage (``shrinkage``, default 0.8)
 -------------------------------------------------
@@ -190,7 +184,7 @@ POSE_BASELINE_STIFFNESS.setflags(write=False)
 #: Default stiffness bounds of a skill: from the robot's default Cartesian stiffness (400 N/m,
 #: 40 Nm/rad, the pose baseline's) up to the Franka's maximum (3000 N/m, 300 Nm/rad).
 DEFAULT_BOUNDS = StiffnessBounds(trans_min=400.0, trans_max=3000.0, rot_min=40.0, rot_max=300.0)
-#: Default MAP prior of the stiffness model (experiment, branch exp/force-blend): towards
+#: Default MAP prior of the stiffness model (module docstring, "The MAP prior"): towards
 #: 1000 N/m and 40 Nm/rad, ``var = 3`` N^2 / Nm^2; executed with ``ExecutionConfig(force_blend=
 #: True)`` (towards 400 N/m, press_pcb's transfer sags 8 mm below the reference and touches the
 #: board).

@@ -26,12 +26,14 @@ def _attrs(skill: ForcefulSkill) -> dict:
             "objective": skill.objective, "manifold": skill.manifold,
             "attractor_iterations": skill.attractor_iterations,
             "stiffness_mean": skill.stiffness_mean, "shrinkage": skill.shrinkage,
-            "n_components": skill.n_components, "frames": skill.frame_names}
+            "n_components": skill.n_components, "frames": skill.frame_names,
+            "stiffness_prior": skill.stiffness_prior}
 
 
 # --- names and options ----------------------------------------------------------------------
 @pytest.mark.parametrize("name,changed", [
     ("ours-fixedK", {"optimize_stiffness": False}),
+    ("ours-noprior", {"stiffness_prior": None}),
     ("ours-paperobj", {"objective": "paper"}),
     ("ours-euclid", {"manifold": "euclidean"}),
     ("ours-singlepass", {"stiffness_mean": "model", "attractor_iterations": 0}),
@@ -43,7 +45,9 @@ def test_variant_changes_only_its_option(name, changed):
     ref = _attrs(ForcefulSkill.for_skill("insert_shaft"))
     var = _attrs(ForcefulSkill.for_skill("insert_shaft", **ab.options))
     diff = {k for k in ref if ref[k] != var[k]}
-    assert diff == set(changed)
+    # the MAP prior is defined for the wls objective only: the paper objective implies none
+    implied = {"stiffness_prior"} if changed.get("objective") == "paper" else set()
+    assert diff == set(changed) | implied
     for k, v in changed.items():
         assert var[k] == v
         if k != "n_components":  # a real change of a default (N's default is Table I's)
@@ -76,7 +80,7 @@ def test_registry_names_and_plugin():
     import lfd.evaluate as E
     import lfd.methods as M
 
-    expected = ({"ours-fixedK", "ours-paperobj", "ours-singlepass", "ours-euclid"}
+    expected = ({"ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid"}
                 | {f"ours-N{n}" for n in A.N_GRID} | {f"ours-M{m}" for m in A.M_GRID})
     assert set(A.EVALUATION_METHODS) == expected
     assert "lfd.ablations" in E.PLUGINS
