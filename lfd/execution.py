@@ -168,7 +168,7 @@ FEEDFORWARD = ("free-motion", "always", "never")
 REPLAN_BLEND = 0.05
 
 TRACE_KIND = "lfd.trace"
-TRACE_VERSION = 1
+TRACE_VERSION = 2  # 2: + anchor_pose (version 1 archives load with anchor_pose = ref_pose)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -587,6 +587,7 @@ _TRACE_SAMPLE_FIELDS = {
     "time": (), "ref_pose": (7,), "ref_twist": (6,), "ref_accel": (6,), "stiffness": (6, 6),
     "damping": (6, 6), "component": (), "pose": (7,), "twist": (6,), "wrench": (6,),
     "observation": (7,), "gripper_width": (), "gripper_command": (),
+    "anchor_pose": (7,),
 }
 _TRACE_REPLAN_FIELDS = {
     "replan_time": (), "replan_ms": (), "d_y": (), "log_prob": (), "lqt_iterations": (),
@@ -602,7 +603,9 @@ class Trace:
     ``ref_accel`` commanded (``y*, y*', y*''``), the commanded ``stiffness`` and ``damping``,
     the active ``component`` ``s*_t``, the measured ``pose``, ``twist``, ``wrench``, the virtual
     attractor ``observation`` ``y_t``, the measured gripper opening and the last gripper command
-    (NaN: none). Per re-plan: ``replan_time``, its wall time ``replan_ms``, ``d_y``, the
+    (NaN: none), and ``anchor_pose``, the pose the spring of eq. 8 pulled towards: ``y*``, or
+    during a ``force_blend`` ``y*`` shifted by the blend's offset (so that the commanded spring
+    force is ``stiffness @ Log_pose(anchor_pose)``). Per re-plan: ``replan_time``, its wall time ``replan_ms``, ``d_y``, the
     Viterbi ``log_prob``, the LQT iterations, whether the Riccati gains were reused and
     whether the frames had moved. ``initial_*``: the initial synthesis (sequence, ``Y*``,
     ``Y*'``, ``Y*''`` on the 10 ms grid from t = 0). ``meta``: skill, method, configuration.
@@ -644,7 +647,7 @@ class Trace:
                 "p90_ms": float(np.percentile(ms, 90)), "max_ms": float(ms.max())}
 
     def save(self, path) -> None:
-        """Write an ``lfd.trace`` v1 archive (:mod:`lfd.io`)."""
+        """Write an ``lfd.trace`` archive of :data:`TRACE_VERSION` (:mod:`lfd.io`)."""
         self.finish()
         arrays = {f"sample:{k}": v for k, v in self.samples.items()}
         arrays.update({f"replan:{k}": v for k, v in self.replans.items()})
@@ -657,9 +660,11 @@ class Trace:
 
     @classmethod
     def load(cls, path) -> Trace:
-        arrays, meta = load_archive(path, TRACE_KIND, (TRACE_VERSION,))
+        arrays, meta = load_archive(path, TRACE_KIND, (1, TRACE_VERSION))
         tr = cls()
         tr.samples = {k.split(":", 1)[1]: v for k, v in arrays.items() if k.startswith("sample:")}
+        if "anchor_pose" not in tr.samples and "ref_pose" in tr.samples:  # version 1
+            tr.samples["anchor_pose"] = np.array(tr.samples["ref_pose"], copy=True)
         tr.replans = {k.split(":", 1)[1]: v for k, v in arrays.items() if k.startswith("replan:")}
         for k in ("initial_sequence", "initial_pose", "initial_twist", "initial_accel",
                   "global_means", "global_covs"):
@@ -1025,6 +1030,7 @@ class SkillExecutor:
         s = self.trace.samples
         s["time"].append(ell * DT)
         s["ref_pose"].append(ref[:7].copy())
+        s["anchor_pose"].append(cmd[:7].copy())
         s["ref_twist"].append(ref[7:13].copy())
         s["ref_accel"].append(ref[13:19].copy())
         s["stiffness"].append(K.copy())
@@ -1221,6 +1227,7 @@ class SkillExecutor:
         self._ref = np.zeros(19)
         self._ref[:7] = self.start_pose
         self._cmd = np.zeros(19)  # the command when the reference's derivatives are not fed
+        self._cmd[:7] = self.start_pose
         self._v_prev = np.zeros(6)
         self._rv_prev = np.zeros(6)
         self._cmd_k = int(self.skill.initial_component[0])

@@ -394,3 +394,30 @@ def test_fig7_disturbances_are_recovered(insert_skill, kind):
         task, tr = _run(insert_skill, 78, make_lift)
     ok, reason, metrics = task.check()
     assert ok, (kind, reason, metrics)
+
+
+@pytest.mark.sim
+def test_press_pcb_force_blend_keeps_the_board_force_in_the_window():
+    """press_pcb with the default skill (MAP stiffness prior): its stiff press onsets are
+    followed by soft holds whose attractors lie deep under the board. With the force blend
+    (default) the commanded spring force changes smoothly and the board force stays below the
+    65 N damage limit (measured 41-46 N on three scenes; on this one the commanded z force
+    changes by at most 5.4 N per 10 ms, the anchor is up to 34 mm off y*); switching the
+    compliance at the component boundary instead (``force_blend=False``) gives 63-67 N and
+    20 N steps (board_damaged here, a missed pin on one of the two other scenes)."""
+    from lfd.evaluate import trial_seed
+    from lfd.methods import learned_skill, run_skill_method
+    from lfd.sim.tasks import make
+
+    skill = learned_skill("press_pcb", "ours")
+    task = make("press_pcb", trial_seed(0, 0))
+    _, tr = run_skill_method("ours", task, skill=skill)
+    ok, reason, metrics = task.check()
+    assert ok, (reason, metrics)
+    assert metrics["peak_force"] < 55.0
+    s = tr.samples
+    F = np.einsum("tij,tj->ti", s["stiffness"], R3S3.log(s["pose"], s["anchor_pose"]))
+    assert np.abs(np.diff(F[:, 2])).max() < 12.0
+    # the anchor differs from y* only by the blend's offset (centimetres at most)
+    off = np.linalg.norm(s["anchor_pose"][:, :3] - s["ref_pose"][:, :3], axis=1)
+    assert 1e-4 < off.max() < 0.08
