@@ -759,11 +759,12 @@ def _next_components(seq: np.ndarray) -> np.ndarray:
     """Per step of a state sequence, the next different component (-1 in the last segment)."""
     seq = np.asarray(seq, dtype=np.int64)
     out = np.full(len(seq), -1, dtype=np.int64)
-    nxt = -1
-    for i in range(len(seq) - 2, -1, -1):
-        if seq[i + 1] != seq[i]:
-            nxt = int(seq[i + 1])
-        out[i] = nxt
+    if len(seq) < 2:
+        return out
+    change = np.flatnonzero(seq[1:] != seq[:-1])  # steps i with seq[i + 1] != seq[i]
+    j = np.searchsorted(change, np.arange(len(seq)), side="left")  # first change at or after i
+    ok = j < len(change)
+    out[ok] = seq[change[j[ok]] + 1]
     return out
 
 

@@ -421,3 +421,15 @@ def test_press_pcb_force_blend_keeps_the_board_force_in_the_window():
     # the anchor differs from y* only by the blend's offset (centimetres at most)
     off = np.linalg.norm(s["anchor_pose"][:, :3] - s["ref_pose"][:, :3], axis=1)
     assert 1e-4 < off.max() < 0.08
+
+
+def test_next_components_equals_a_loop():
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 2, 7, 50):
+        seq = np.repeat(rng.integers(0, 4, size=n), rng.integers(1, 4, size=n))
+        want = np.full(len(seq), -1)
+        for i in range(len(seq)):
+            # the component after the first change at or after step i
+            nxt = next((k for k in range(i, len(seq) - 1) if seq[k + 1] != seq[k]), None)
+            want[i] = -1 if nxt is None else seq[nxt + 1]
+        np.testing.assert_array_equal(ex_mod._next_components(seq), want)
