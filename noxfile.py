@@ -86,7 +86,7 @@ SWEEPS = [
 @nox.session(python=PYTHON)
 def sweeps(session: nox.Session) -> None:
     """Rerun the heavy sweeps under data/results (100-trial Table II, new part poses,
-    ablations, the whole assembly); ~40 min on 2 cores. Pass ``--scheduler ADDR`` style options
+    ablations, the whole assembly); ~45 min on 2 cores. Pass ``--scheduler ADDR`` style options
     by running the commands of SWEEPS by hand."""
     _install(session)
     for cmd in SWEEPS:
