@@ -111,7 +111,8 @@ def learn_main(argv: Sequence[str] | None = None) -> int:
     print(f"{a.skill}: M = {len(demos)} demonstrations, N = {skill.n_components}, frames "
           f"{', '.join(skill.frame_names)}, objective {skill.objective}")
     print(f"learning time: attractor model {lt.attractor:.3f} s, stiffness {lt.stiffness:.3f} s, "
-          f"total {lt.total:.3f} s")
+          f"total {lt.total:.3f} s (the first fit of a process; it includes compiling the "
+          f"convex program and loading the compiled kernels once: `lfd bench` times warm fits)")
     if report:
         print("stiffness per teacher stage (eigenvalues; translation N/m, rotation Nm/rad):")
         for r in report:
