@@ -558,21 +558,15 @@ def run_fig8(seeds: Sequence[int], skills: Sequence[str] | None = None,
     """Every method on every skill's scene of every seed (Fig. 8), through
     :func:`lfd.parallel.map_trials` (``n_jobs=1``: in this process; ``J > 1``: joblib); the
     runs in the order skill, method, seed."""
-    from lfd.evaluate import METHODS, load_plugins
+    from lfd.evaluate import METHODS, resolve_names
     from lfd.parallel import map_trials
-    from lfd.sim.tasks import SKILLS
 
     skills = list(FIG8_PLANES) if skills is None else list(skills)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("run_fig8: give at least one seed")
-    load_plugins()
-    for s in skills:
-        if s not in SKILLS:
-            raise ValueError(f"unknown skill {s!r}; known: {', '.join(SKILLS)}")
+    resolve_names(skills, methods)  # unknown skills or methods (the lists stay as given)
     for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
         applies = getattr(METHODS[m], "applies_to", None)
         bad = [s for s in skills if applies is not None and s not in applies]
         if bad:

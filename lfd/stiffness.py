@@ -439,6 +439,14 @@ def _input_means(u, p, centre):  # pragma: no cover - compiled
     return ub
 
 
+@numba.njit(inline="always")
+def _residual_inputs(x, mu, u, ub, e, uk):  # pragma: no cover - compiled
+    """The terms of eq. 6 at one (t, k): ``e = Log_{x_t}(mu_k)``, ``uk = u_t - ubar_k``."""
+    pose_log(x, mu, e)
+    for i in range(6):
+        uk[i] = u[i] - ub[i]
+
+
 @numba.njit(cache=True)
 def _stats_kernel(x, u, p, mu, centre, C, B, c, E, U, W):  # pragma: no cover - compiled
     """Adds one demonstration's statistics (see :func:`sufficient_statistics`) on R^3 x S^3,
@@ -453,9 +461,7 @@ def _stats_kernel(x, u, p, mu, centre, C, B, c, E, U, W):  # pragma: no cover - 
             W[k] += w
             if w == 0.0:
                 continue
-            pose_log(x[t], mu[k], e)
-            for i in range(6):
-                uk[i] = u[t, i] - ub[k, i]
+            _residual_inputs(x[t], mu[k], u[t], ub[k], e, uk)
             for i in range(6):
                 we = w * e[i]
                 wu = w * uk[i]
@@ -995,9 +1001,7 @@ def _evaluate_kernel(x, u, p, mu, centre, S, wls_blocks, eps_sum):  # pragma: no
             w = p[t, k]
             if w == 0.0:
                 continue
-            pose_log(x[t], mu[k], e)
-            for i in range(6):
-                uk[i] = u[t, i] - ub[k, i]
+            _residual_inputs(x[t], mu[k], u[t], ub[k], e, uk)
             for i in range(6):
                 r = e[i]
                 for j in range(6):
