@@ -47,7 +47,6 @@ dataset files; no global random state is used.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +55,7 @@ import numpy as np
 
 from lfd.demo import Demo
 from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.paths import data_dir
 from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
 from lfd.sim.robot import GRASP_FORCE_MAX
 from lfd.sim.tasks import params as P
@@ -365,13 +365,7 @@ _DEMO_CACHE: dict[tuple[str, str], list[tuple[str, Demo]]] = {}
 def demo_root() -> Path:
     """Root of the demonstration dataset: ``$LFD_DEMO_ROOT`` if set, else ``data/demos`` of the
     working directory if it exists, else ``data/demos`` of the repository holding ``lfd``."""
-    env = os.environ.get(DEMO_ROOT_ENV)
-    if env:
-        return Path(env)
-    cwd = Path("data/demos")
-    if cwd.is_dir():
-        return cwd
-    return Path(__file__).resolve().parents[1] / "data" / "demos"
+    return data_dir("demos", DEMO_ROOT_ENV)
 
 
 def load_skill_demos(skill: str, root: str | Path | None = None) -> list[tuple[str, Demo]]:

@@ -139,7 +139,6 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-import scipy.linalg
 
 from lfd._qkernels import pose_log
 from lfd.io import load_archive, save_archive
@@ -570,7 +569,8 @@ def _progress_kernel(y0, y1, ref, w):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _force_blend_kernel(y, mu_a, mu_b, Ka, Kb, beta):  # pragma: no cover - compiled
-    """(offset ``o``, ``K_beta``, ``K_beta^-1``) of the force blend (SkillExecutor._blend_forces)."""
+    """(offset ``o``, ``K_beta``, ``K_beta^-1``) of the force blend
+    (:meth:`SkillExecutor._blend_forces`)."""
     da = np.empty(6)
     db = np.empty(6)
     pose_log(y, mu_a, da)
@@ -605,10 +605,10 @@ class Trace:
     attractor ``observation`` ``y_t``, the measured gripper opening and the last gripper command
     (NaN: none), and ``anchor_pose``, the pose the spring of eq. 8 pulled towards: ``y*``, or
     during a ``force_blend`` ``y*`` shifted by the blend's offset (so that the commanded spring
-    force is ``stiffness @ Log_pose(anchor_pose)``). Per re-plan: ``replan_time``, its wall time ``replan_ms``, ``d_y``, the
-    Viterbi ``log_prob``, the LQT iterations, whether the Riccati gains were reused and
-    whether the frames had moved. ``initial_*``: the initial synthesis (sequence, ``Y*``,
-    ``Y*'``, ``Y*''`` on the 10 ms grid from t = 0). ``meta``: skill, method, configuration.
+    force is ``stiffness @ Log_pose(anchor_pose)``). Per re-plan: ``replan_time``, its wall
+    time ``replan_ms``, ``d_y``, the Viterbi ``log_prob``, the LQT iterations, whether the
+    Riccati gains were reused and whether the frames had moved. ``initial_*``: the initial
+    synthesis (sequence, ``Y*``, ``Y*'``, ``Y*''`` on the 10 ms grid from t = 0). ``meta``: skill, method, configuration.
     """
 
     samples: dict = field(default_factory=lambda: {k: [] for k in _TRACE_SAMPLE_FIELDS})

@@ -56,7 +56,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shlex
 import sys
 import time
@@ -66,6 +65,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+
+from lfd.paths import data_dir
 
 __all__ = [
     "NAME",
@@ -504,13 +505,7 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
 def results_dir() -> Path:
     """Where the sweep is read from: ``$LFD_RESULTS_DIR`` if set, else ``data/results`` of the
     working directory if it exists, else ``data/results`` of the repository holding ``lfd``."""
-    env = os.environ.get("LFD_RESULTS_DIR")
-    if env:
-        return Path(env)
-    cwd = Path("data/results")
-    if cwd.is_dir():
-        return cwd
-    return Path(__file__).resolve().parents[1] / "data" / "results"
+    return data_dir("results", "LFD_RESULTS_DIR")
 
 
 def load_new_poses(out_dir: str | Path | None = None, name: str = NAME):

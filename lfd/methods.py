@@ -28,6 +28,7 @@ import threading
 from pathlib import Path
 
 from lfd.execution import ExecutionConfig, SkillExecutor, Trace
+from lfd.paths import data_dir
 from lfd.skill import ForcefulSkill
 
 __all__ = ["VARIANTS", "EVALUATION_METHODS", "demo_root", "learned_skill", "run_skill_method",
@@ -47,13 +48,7 @@ def demo_root() -> Path:
     """Directory holding ``<skill>/demo_*.npz``: ``$LFD_DEMO_ROOT`` if set, else ``data/demos``
     of the working directory if it exists, else ``data/demos`` of the repository holding
     ``lfd`` (the same rule as :func:`lfd.baselines.demo_root`)."""
-    env = os.environ.get("LFD_DEMO_ROOT")
-    if env:
-        return Path(env)
-    cwd = Path("data/demos")
-    if cwd.is_dir():
-        return cwd
-    return Path(__file__).resolve().parents[1] / "data" / "demos"
+    return data_dir("demos", "LFD_DEMO_ROOT")
 
 
 def learned_skill(skill: str, variant: str = "ours", root: str | os.PathLike | None = None,
