@@ -608,7 +608,8 @@ class Trace:
     force is ``stiffness @ Log_pose(anchor_pose)``). Per re-plan: ``replan_time``, its wall
     time ``replan_ms``, ``d_y``, the Viterbi ``log_prob``, the LQT iterations, whether the
     Riccati gains were reused and whether the frames had moved. ``initial_*``: the initial
-    synthesis (sequence, ``Y*``, ``Y*'``, ``Y*''`` on the 10 ms grid from t = 0). ``meta``: skill, method, configuration.
+    synthesis (sequence, ``Y*``, ``Y*'``, ``Y*''`` on the 10 ms grid from t = 0). ``meta``:
+    skill, method, configuration.
     """
 
     samples: dict = field(default_factory=lambda: {k: [] for k in _TRACE_SAMPLE_FIELDS})
