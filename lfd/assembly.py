@@ -97,6 +97,7 @@ from lfd.sim.tasks.common import (
     add_ring,
     add_slider,
     fixture_body,
+    jittered_start,
     pose_from,
     pose_inv,
     pose_mul,
@@ -373,12 +374,7 @@ class AssemblyScene:
         self.world.post_hooks.append(self._guard)
         # the start: grasp_gear's start pose with the start jitter of a Task
         first = self.views[CHAIN[0]]
-        dx, dy, dyaw = self.rand.pose_jitter("start", P.JITTER_START_XY, P.JITTER_START_YAW)
-        dz = self.rand.sym("start_dz", P.JITTER_START_XY)
-        nominal = first.start_pose()
-        start = pose_mul(pose_from(nominal[:3] + [dx, dy, dz], quat=quat_yaw(dyaw)),
-                         pose_from([0, 0, 0], quat=nominal[3:]))
-        posture = Q_HOME + self.rand.rng.uniform(-P.JITTER_POSTURE, P.JITTER_POSTURE, 7)
+        start, posture = jittered_start(self.rand, first.start_pose())
         q0 = Task._ik(first, start, posture)
         self.world.set_nullspace(q_null=q0)
         self.world.reset(q0=q0, gripper_width=first.start_width)

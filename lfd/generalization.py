@@ -233,20 +233,12 @@ def _start_contacts(task) -> list[tuple[str, str]]:
     """Contacts between the robot (with the held part) and the fixture in the start state."""
     import mujoco
 
-    from lfd.sim.tasks.common import MOVABLE_FIXTURES
+    from lfd.sim.tasks.common import MOVABLE_FIXTURES, subtree_mask
 
     m, d = task.model, task.data
     mujoco.mj_forward(m, d)
     robot = task.robot_body_mask()
-    fx = m.body(MOVABLE_FIXTURES[task.name]).id
-    fixture = np.zeros(m.nbody, dtype=bool)
-    for b in range(m.nbody):  # the fixture and its sliders (children)
-        k = b
-        while k > 0:
-            if k == fx:
-                fixture[b] = True
-                break
-            k = m.body_parentid[k]
+    fixture = subtree_mask(m, m.body(MOVABLE_FIXTURES[task.name]).id)  # with its sliders
     out = []
     for i in range(d.ncon):
         b1, b2 = m.geom_bodyid[d.contact.geom[i]]

@@ -36,6 +36,8 @@ __all__ = [
     "TrialRandom",
     "MOVABLE_FIXTURES",
     "check_part_offset",
+    "jittered_start",
+    "subtree_mask",
     "pose_mul",
     "pose_inv",
     "pose_from",
@@ -231,6 +233,30 @@ MOVABLE_FIXTURES: dict[str, str] = {
 }
 
 
+def subtree_mask(model: mujoco.MjModel, root: int) -> np.ndarray:
+    """Mask over ``model``'s bodies: the body ``root`` and all its descendants."""
+    mask = np.zeros(model.nbody, dtype=bool)
+    for b in range(model.nbody):
+        k = b
+        while k > 0:
+            if k == root:
+                mask[b] = True
+                break
+            k = model.body_parentid[k]
+    return mask
+
+
+def jittered_start(rand: TrialRandom, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A trial's start: the TCP pose ``nominal`` moved by the start jitter (x, y, z, yaw) and
+    the null-space posture ``Q_HOME`` plus its jitter, drawn from ``rand`` in this order."""
+    dx, dy, dyaw = rand.pose_jitter("start", P.JITTER_START_XY, P.JITTER_START_YAW)
+    dz = rand.sym("start_dz", P.JITTER_START_XY)
+    start = pose_mul(pose_from(nominal[:3] + [dx, dy, dz], quat=quat_yaw(dyaw)),
+                     pose_from([0, 0, 0], quat=nominal[3:]))
+    posture = Q_HOME + rand.rng.uniform(-P.JITTER_POSTURE, P.JITTER_POSTURE, 7)
+    return start, posture
+
+
 def check_part_offset(part_offset, skill: str) -> tuple[float, float, float] | None:
     """Validate a ``part_offset`` for ``skill``: None, or ``(dx, dy, yaw)`` (m, m, rad) with
     finite values, ``|(dx, dy)| <= 1 m`` and ``|yaw| <= pi``. An all-zero offset is None (the
@@ -381,12 +407,7 @@ class Task(ABC):
         self.data = self.world.data
         self._resolve()
         # initial configuration: jittered TCP pose and null-space posture
-        dx, dy, dyaw = self.rand.pose_jitter("start", P.JITTER_START_XY, P.JITTER_START_YAW)
-        dz = self.rand.sym("start_dz", P.JITTER_START_XY)
-        nominal = self._start_pose_of_trial()
-        start = pose_mul(pose_from(nominal[:3] + [dx, dy, dz], quat=quat_yaw(dyaw)),
-                         pose_from([0, 0, 0], quat=nominal[3:]))
-        posture = Q_HOME + self.rand.rng.uniform(-P.JITTER_POSTURE, P.JITTER_POSTURE, 7)
+        start, posture = jittered_start(self.rand, self._start_pose_of_trial())
         self.info["posture_jitter"] = [float(v) for v in posture - Q_HOME]
         q0 = self._ik(start, posture)
         self.world.set_nullspace(q_null=q0)
@@ -573,17 +594,7 @@ class Task(ABC):
 
     def robot_body_mask(self) -> np.ndarray:
         """Mask of the robot's bodies (the subtree of ``panda_link0``, incl. held parts)."""
-        m = self.model
-        root = m.body("panda_link0").id
-        mask = np.zeros(m.nbody, dtype=bool)
-        for b in range(m.nbody):
-            k = b
-            while k > 0:
-                if k == root:
-                    mask[b] = True
-                    break
-                k = m.body_parentid[k]
-        return mask
+        return subtree_mask(self.model, self.model.body("panda_link0").id)
 
     def hand_attach(self, spec: mujoco.MjSpec, name: str, pose_in_tcp: np.ndarray):
         """A part body rigidly held in the hand (child of the TCP body, gravity compensated)."""
