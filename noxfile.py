@@ -71,12 +71,12 @@ def data(session: nox.Session) -> None:
 
 #: The precomputed sweeps the book reads from data/results (each also records its own command).
 SWEEPS = [
-    ["python", "-m", "lfd.results", "--name", "table2_100", "--skills",
+    ["python", "-m", "lfd.eval.sweeps", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,ours,manual",
      "--trials", "100", "--seed", "3000", "--jobs", "2"],
-    ["python", "-m", "lfd.generalization", "--trials", "5", "--seed", "0", "--jobs", "2"],
-    ["python", "-m", "lfd.ablations", "--trials", "20", "--seed", "0", "--jobs", "2"],
-    ["python", "-m", "lfd.assembly", "--seed", "0",
+    ["python", "-m", "lfd.eval.new_poses", "--trials", "5", "--seed", "0", "--jobs", "2"],
+    ["python", "-m", "lfd.eval.ablations", "--trials", "20", "--seed", "0", "--jobs", "2"],
+    ["python", "-m", "lfd.eval.assembly", "--seed", "0",
      "--out", "data/results/assembly/assembly_seed0.mp4",
      "--json", "data/results/assembly/assembly_seed0.json",
      "--stills", "data/results/assembly/stills_seed0"],
@@ -97,7 +97,7 @@ def sweeps(session: nox.Session) -> None:
 def screenshots(session: nox.Session) -> None:
     """Headless-Chromium screenshots of the built book's pages (needs Debian's chromium)."""
     _install(session)
-    session.run("python", "-m", "lfd.book_check", "book/_build/html", "--out",
+    session.run("python", "-m", "lfd.cli.book_check", "book/_build/html", "--out",
                 "book/_build/screenshots", *session.posargs, env=_env())
 
 

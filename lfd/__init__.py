@@ -5,7 +5,7 @@ Manipulation Skills from Multi-modal Human Demonstrations", IROS 2021.
 
 Layers (dependencies point downwards only):
 
-- ``lfd.skill``, ``lfd.execution``, ``lfd.baselines``: the paper's method and its baselines
+- ``lfd.skill``, ``lfd.execution``, ``lfd.eval.baselines``: the paper's method and its baselines
 - ``lfd.attractor``, ``lfd.stiffness``: Sec. V-A of the paper
 - ``lfd.tphsmm``, ``lfd.viterbi``, ``lfd.lqt``: Sec. III and trajectory retrieval
 - ``lfd.manifolds``, ``lfd.gaussians``, ``lfd.frames``: the math floor

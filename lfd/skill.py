@@ -99,7 +99,7 @@ Variants (constructor options) for the ablations and baselines
 --------------------------------------------------------------
 * ``use_force=False``: the **pose-based** baseline (Rozo et al. 2020): the TP-HSMM on the poses
   ``x_t`` (the wrench is ignored), executed at :data:`POSE_BASELINE_STIFFNESS` (400 N/m,
-  40 Nm/rad, as the ``pose-oracle`` baseline of :mod:`lfd.evaluate`);
+  40 Nm/rad, as the ``pose-oracle`` baseline of :mod:`lfd.eval.trials`);
 * ``optimize_stiffness=False``: attractors as above, executed at ``K_p``;
 * ``manifold="euclidean"``: the TP-HSMM on 7-vectors (quaternion as a 4-vector, frames by left
   quaternion multiplication, pbdlib-style); quaternion signs are made consistent first (the
@@ -195,7 +195,7 @@ MANIFOLDS = ("riemannian", "euclidean")
 #: Choices of the component mean in the residual of eq. 6 (see ForcefulSkill).
 STIFFNESS_MEANS = ("model", "consistent")
 
-#: Paper Table I: task frames and number of components per skill (M is in lfd.datasets).
+#: Paper Table I: task frames and number of components per skill (M is in lfd.sim.datasets).
 TABLE_I: dict[str, tuple[tuple[str, ...], int]] = {
     "grasp_gear": (("robot", "object"), 8),
     "mount_gear": (("robot", "global"), 18),

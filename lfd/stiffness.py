@@ -68,7 +68,7 @@ of variance ``var_b`` (N^2, Nm^2) along every direction, so that along a directi
 vary by ``v`` (:attr:`StiffnessResult.excitation`) the compliance is the average
 ``(v c_data + var_b c0) / (v + var_b)``. The term is folded into the statistics
 (``C += lambda I``, ``B += lambda S0``), so the program is the same convex SDP. Measured on the
-dataset (``lfd.experiments_learning``, ``book/fig5_stiffness.md``): with ``var = 3`` the
+dataset (``lfd.paper.learning``, ``book/fig5_stiffness.md``): with ``var = 3`` the
 paper's Fig. 5 pattern appears without stage labels (towards 400 N/m: insert_shaft's push
 ~1160 N/m along z against ~450 N/m elsewhere, slide_peg's twist ~180 Nm/rad against 75-85;
 towards 1000 N/m, the skills' default :data:`lfd.skill.DEFAULT_PRIOR`: the push's largest

@@ -1,4 +1,4 @@
-"""Tests of lfd.ablations: variant names and options, registry, demo selection, the sweep's files
+"""Tests of lfd.eval.ablations: variant names and options, registry, demo selection, the sweep's files
 and the summaries the book reads (no simulation: trials are replaced by a fake where needed)."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import lfd.ablations as A
+import lfd.eval.ablations as A
 from lfd.demo import load_demos
-from lfd.methods import demo_root
+from lfd.eval.methods import demo_root
 from lfd.skill import TABLE_I, ForcefulSkill
 
 _OPTIONS = {n: p.default for n, p in inspect.signature(ForcefulSkill.__init__).parameters.items()
@@ -77,13 +77,13 @@ def test_non_string_name():
 
 # --- registry -------------------------------------------------------------------------------
 def test_registry_names_and_plugin():
-    import lfd.evaluate as E
-    import lfd.methods as M
+    import lfd.eval.trials as E
+    import lfd.eval.methods as M
 
     expected = ({"ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid"}
                 | {f"ours-N{n}" for n in A.N_GRID} | {f"ours-M{m}" for m in A.M_GRID})
     assert set(A.EVALUATION_METHODS) == expected
-    assert "lfd.ablations" in E.PLUGINS
+    assert "lfd.eval.ablations" in E.PLUGINS
     E.load_plugins()
     for name in expected:
         assert E.METHODS[name] is A.EVALUATION_METHODS[name]
@@ -91,7 +91,7 @@ def test_registry_names_and_plugin():
 
 
 def test_register_ablation():
-    import lfd.evaluate as E
+    import lfd.eval.trials as E
 
     assert A.register_ablation("ours-N41") == "ours-N41"
     assert "ours-N41" in E.METHODS
@@ -104,7 +104,7 @@ def test_register_ablation():
 
 # --- cells ----------------------------------------------------------------------------------
 def test_sweep_cells_leave_out_table_one():
-    from lfd.datasets import TABLE_I_M
+    from lfd.sim.datasets import TABLE_I_M
 
     cells = A.sweep_cells()
     assert len(cells) == len(set(cells))
@@ -223,12 +223,12 @@ def test_run_ablations_files(tmp_path, monkeypatch):
     assert meta["learning_errors"] == 1
     assert list(learn2["converged"]) == [True, True, True, False]
     assert meta["trials"] == 3 and meta["seed"] == 5 and meta["cells"] == [list(c) for c in cells]
-    assert meta["command"].startswith("python -m lfd.ablations --name pilot --trials 3 --seed 5")
+    assert meta["command"].startswith("python -m lfd.eval.ablations --name pilot --trials 3 --seed 5")
     assert "--dir" in meta["command"]
     assert meta["ablations"]["ours-paperobj"]["options"] == {"objective": "paper"}
     assert meta["defaults"]["objective"] == _OPTIONS["objective"]
     assert {"versions", "wall_s", "learn_wall_s", "created", "errors"} <= set(meta)
-    from lfd.evaluate import trial_seed
+    from lfd.eval.trials import trial_seed
 
     assert list(trials["seed"][:3]) == [trial_seed(5, i) for i in range(3)]
     json.dumps(meta)  # plain JSON
@@ -244,7 +244,7 @@ def test_run_ablations_bad_input(tmp_path):
 
 
 def test_load_missing_sweep(tmp_path):
-    with pytest.raises(FileNotFoundError, match="python -m lfd.ablations"):
+    with pytest.raises(FileNotFoundError, match="python -m lfd.eval.ablations"):
         A.load_ablations("ablations", tmp_path)
 
 

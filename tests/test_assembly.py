@@ -1,4 +1,4 @@
-"""The whole-assembly chain (lfd.assembly): the combined scene and the chain's bookkeeping.
+"""The whole-assembly chain (lfd.eval.assembly): the combined scene and the chain's bookkeeping.
 
 Fast tests build the scene and check its parts, fixtures, welds and views; the full chain (all
 seven learned skills, ~1 min of CPU) is marked slow.
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from lfd import assembly as A
+from lfd.eval import assembly as A
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import pose_inv, pose_mul

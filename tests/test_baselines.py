@@ -1,4 +1,4 @@
-"""Baselines of paper Sec. VI-C (lfd.baselines): manual programs, demo-replay, traces (fast)."""
+"""Baselines of paper Sec. VI-C (lfd.eval.baselines): manual programs, demo-replay, traces (fast)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lfd import baselines as B
-from lfd import evaluate
+from lfd.eval import baselines as B
+from lfd.eval import trials
 from lfd.demo import Demo
 from lfd.manifolds import quat_conj, quat_log, quat_mul
 from lfd.sim.tasks import make

@@ -1,4 +1,4 @@
-"""lfd.bench: the benchmark figures of issue 5 (learn_s, replan_exec_ms), targets and errors.
+"""lfd.cli.bench: the benchmark figures of issue 5 (learn_s, replan_exec_ms), targets and errors.
 
 Fast: the slow parts (learning the largest skill, executing scenes) are monkeypatched or run on
 the smallest skill; the timings themselves are never asserted (DESIGN.md section 8).
@@ -11,8 +11,8 @@ import json
 import numpy as np
 import pytest
 
-import lfd.bench as bench
-from lfd.baselines import demo_root
+import lfd.cli.bench as bench
+from lfd.eval.baselines import demo_root
 from lfd.execution import Trace
 
 pytestmark = pytest.mark.skipif(not (demo_root() / "pick_shaft").is_dir(),
@@ -74,12 +74,12 @@ def _fake_run(times):
 
 
 def test_replan_exec_pools_the_runs_and_excludes_the_initial_synthesis(monkeypatch):
-    import lfd.methods
+    import lfd.eval.methods
     import lfd.sim.tasks
 
     times = {"insert_shaft": [100.0, 0.4, 0.5, 0.6], "slide_peg": [50.0, 0.7, 2.0]}
     monkeypatch.setattr(lfd.sim.tasks, "make", _FakeTask)
-    monkeypatch.setattr(lfd.methods, "run_skill_method", _fake_run(times))
+    monkeypatch.setattr(lfd.eval.methods, "run_skill_method", _fake_run(times))
     res = bench.benchmark_replan_exec(["insert_shaft", "slide_peg"], seed=9)
     assert res["replan_exec_n"] == 5
     assert res["replan_exec_ms"] == pytest.approx(0.6)  # median of 0.4 0.5 0.6 0.7 2.0
@@ -92,7 +92,7 @@ def test_replan_exec_pools_the_runs_and_excludes_the_initial_synthesis(monkeypat
 
 
 def test_replan_exec_errors(monkeypatch):
-    import lfd.methods
+    import lfd.eval.methods
     import lfd.sim.tasks
 
     with pytest.raises(ValueError, match="unknown skill"):
@@ -102,7 +102,7 @@ def test_replan_exec_errors(monkeypatch):
     with pytest.raises(ValueError, match="no skills"):
         bench.benchmark_replan_exec([])
     monkeypatch.setattr(lfd.sim.tasks, "make", _FakeTask)
-    monkeypatch.setattr(lfd.methods, "run_skill_method", _fake_run({"slide_peg": [3.0]}))
+    monkeypatch.setattr(lfd.eval.methods, "run_skill_method", _fake_run({"slide_peg": [3.0]}))
     with pytest.raises(RuntimeError, match="made no re-plan"):
         bench.benchmark_replan_exec(["slide_peg"])
 

@@ -7,7 +7,7 @@ import urllib.request
 
 import pytest
 
-from lfd import book_check as B
+from lfd.cli import book_check as B
 
 CLEAN = """<html><body><h1>Fig. 9</h1>
 <div class="cell docutils container"><div class="cell_output docutils container">

@@ -405,8 +405,8 @@ def test_press_pcb_force_blend_keeps_the_board_force_in_the_window():
     changes by at most 5.4 N per 10 ms, the anchor is up to 34 mm off y*); switching the
     compliance at the component boundary instead (``force_blend=False``) gives 63-67 N and
     20 N steps (board_damaged here, a missed pin on one of the two other scenes)."""
-    from lfd.evaluate import trial_seed
-    from lfd.methods import learned_skill, run_skill_method
+    from lfd.eval.trials import trial_seed
+    from lfd.eval.methods import learned_skill, run_skill_method
     from lfd.sim.tasks import make
 
     skill = learned_skill("press_pcb", "ours")

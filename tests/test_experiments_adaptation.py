@@ -1,4 +1,4 @@
-"""Tests of lfd.experiments_adaptation (paper Fig. 6 and Fig. 7): metrics on synthetic data,
+"""Tests of lfd.paper.adaptation (paper Fig. 6 and Fig. 7): metrics on synthetic data,
 disturbance bookkeeping, and the recording executor on a real insert_shaft execution."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from lfd import experiments_adaptation as A
+from lfd.paper import adaptation as A
 from lfd.sim.disturbances import ContactForce, Push
 from lfd.skill import DT
 
@@ -86,7 +86,7 @@ def test_make_disturbances_names():
 
 def test_demo_push_force():
     from lfd.demo import load_demos
-    from lfd.methods import demo_root
+    from lfd.eval.methods import demo_root
 
     demos = load_demos(demo_root() / "insert_shaft")
     f = A.demo_push_force(demos)
@@ -117,7 +117,7 @@ def test_unsensed_push_is_not_measured():
 # ---------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def skill():
-    from lfd.methods import learned_skill
+    from lfd.eval.methods import learned_skill
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -180,7 +180,7 @@ def test_fig7_push_run_and_table(skill):
     import matplotlib
 
     from lfd.demo import load_demos
-    from lfd.methods import demo_root
+    from lfd.eval.methods import demo_root
 
     matplotlib.use("Agg")
     none = A.run_adaptation("insert_shaft", "ours", 34, (), skill_model=skill)

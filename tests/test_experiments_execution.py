@@ -1,4 +1,4 @@
-"""Tests of the execution experiments (paper Fig. 3 and Fig. 8, ``lfd.experiments_execution``).
+"""Tests of the execution experiments (paper Fig. 3 and Fig. 8, ``lfd.paper.execution``).
 
 Fast: the geometry, the press segmentation, the metrics and the figures are tested on synthetic
 records and on monkeypatched runs; one real trial (manual on slide_peg, ~2-4 s) checks that a
@@ -16,8 +16,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from lfd import experiments_execution as E  # noqa: E402
-from lfd.baselines import Trace as BTrace  # noqa: E402
+from lfd.paper import execution as E  # noqa: E402
+from lfd.eval.baselines import Trace as BTrace  # noqa: E402
 from lfd.manifolds import quat_to_matrix  # noqa: E402
 from lfd.sim.tasks import params as P  # noqa: E402
 from lfd.sim.tasks.common import pose_from, pose_mul, quat_yaw  # noqa: E402
@@ -89,7 +89,7 @@ def test_press_intervals_errors():
 
 
 def test_scene_seeds_are_the_evaluators():
-    from lfd.evaluate import trial_seed
+    from lfd.eval.trials import trial_seed
 
     assert E.scene_seeds(7, 3) == [trial_seed(7, i) for i in range(3)]
     for bad in (0, -1, 1.5, True):

@@ -1,4 +1,4 @@
-"""Tests of the skill-learning experiments (paper Table I and Fig. 5, ``lfd.experiments_learning``).
+"""Tests of the skill-learning experiments (paper Table I and Fig. 5, ``lfd.paper.learning``).
 
 They run on the committed dataset (``data/demos``), learning the real skills (a fit takes ~0.1-0.5
 s); no timing is asserted (DESIGN.md section 8). The analyses are tested on the paper's procedure
@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from lfd import experiments_learning as X  # noqa: E402
+from lfd.paper import learning as X  # noqa: E402
 from lfd.attractor import control_input  # noqa: E402
 from lfd.demo import Demo  # noqa: E402
 from lfd.manifolds import R3S3  # noqa: E402

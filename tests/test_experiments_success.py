@@ -1,8 +1,8 @@
-"""Tests of the success-rate experiments (paper Table II, ``lfd.experiments_success``).
+"""Tests of the success-rate experiments (paper Table II, ``lfd.paper.success``).
 
 The tables, the comparison and the sweep reading are tested on synthetic per-trial rows and on
-a sweep written by :func:`lfd.results.run_sweep` with a stand-in trial function (no
-simulation); one real trial checks the path through :func:`lfd.evaluate.run_trials`.
+a sweep written by :func:`lfd.eval.sweeps.run_sweep` with a stand-in trial function (no
+simulation); one real trial checks the path through :func:`lfd.eval.trials.run_trials`.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
-import lfd.evaluate  # noqa: E402
-import lfd.results  # noqa: E402
-from lfd import experiments_success as X  # noqa: E402
-from lfd.results import summarize, wilson_interval  # noqa: E402
+import lfd.eval.trials  # noqa: E402
+import lfd.eval.sweeps  # noqa: E402
+from lfd.paper import success as X  # noqa: E402
+from lfd.eval.sweeps import summarize, wilson_interval  # noqa: E402
 
 #: Successes per (skill, method) of the synthetic sweep below (out of N_FAKE), None = N/A.
 N_FAKE = 20
@@ -37,7 +37,7 @@ REASON = {"press_pcb": "pins_not_seated", "mount_gear": "not_seated",
 
 
 def fake_trial(spec: dict) -> dict:
-    """Stand-in for :func:`lfd.results.sweep_trial`: the first FAKE[cell] trials succeed."""
+    """Stand-in for :func:`lfd.eval.sweeps.sweep_trial`: the first FAKE[cell] trials succeed."""
     k = FAKE[(spec["skill"], spec["method"])]
     applicable = k is not None
     ok = applicable and spec["trial"] < k
@@ -53,9 +53,9 @@ def fake_trial(spec: dict) -> dict:
 def sweep_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("results")
     mp = pytest.MonkeyPatch()
-    mp.setattr(lfd.results, "sweep_trial", fake_trial)
+    mp.setattr(lfd.eval.sweeps, "sweep_trial", fake_trial)
     try:
-        lfd.results.run_sweep(X.SWEEP_NAME, X.TABLE2_SKILLS, X.TABLE2_METHODS, N_FAKE,
+        lfd.eval.sweeps.run_sweep(X.SWEEP_NAME, X.TABLE2_SKILLS, X.TABLE2_METHODS, N_FAKE,
                               X.SWEEP_SEED, n_jobs=1, progress=False, results_dir=d)
     finally:
         mp.undo()
@@ -90,11 +90,11 @@ def test_seeds_are_not_the_tuning_seeds():
 
 
 def test_methods_are_registered():
-    lfd.evaluate.load_plugins()
+    lfd.eval.trials.load_plugins()
     for m in X.TABLE2_METHODS:
-        assert m in lfd.evaluate.METHODS
+        assert m in lfd.eval.trials.METHODS
     # manual programs exist for the paper's two skills only (N/A elsewhere)
-    assert set(lfd.evaluate.METHODS["manual"].applies_to) == {"insert_shaft", "slide_peg"}
+    assert set(lfd.eval.trials.METHODS["manual"].applies_to) == {"insert_shaft", "slide_peg"}
 
 
 # --- reading the sweep -------------------------------------------------------------------------
@@ -116,12 +116,12 @@ def test_load_round_trip(loaded, sweep_dir):
     assert loaded.meta["command"] == X.sweep_command(trials=N_FAKE, results_dir=sweep_dir)
     info = X.sweep_info(loaded.meta)
     assert info["seed"] == X.SWEEP_SEED and info["trials per cell"] == N_FAKE
-    assert "mujoco" in info["versions"] and info["command"].startswith("python -m lfd.results")
+    assert "mujoco" in info["versions"] and info["command"].startswith("python -m lfd.eval.sweeps")
 
 
 def test_sweep_command_default():
     cmd = X.sweep_command()
-    assert cmd == ("python -m lfd.results --name table2_100 --skills "
+    assert cmd == ("python -m lfd.eval.sweeps --name table2_100 --skills "
                    "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
                    "pose,replay,ours,manual --trials 100 --seed 3000")
     assert "--dir" in X.sweep_command(results_dir="/tmp/x")
@@ -238,7 +238,7 @@ def test_records_frame_and_errors():
             {"skill": "a", "method": "m", "seed": 6, "success": False, "reason": "r"}]
     df = X.records_frame(recs)
     assert list(df["trial"]) == [0, 1] and df.loc[0, "wall_s"] == 1.5
-    assert list(df.columns) == lfd.results.TRIAL_COLUMNS
+    assert list(df.columns) == lfd.eval.sweeps.TRIAL_COLUMNS
     with pytest.raises(ValueError, match="lacks reason"):
         X.records_frame([{"skill": "a", "method": "m", "seed": 1, "success": True}])
     with pytest.raises(ValueError, match="trials must be"):
@@ -246,7 +246,7 @@ def test_records_frame_and_errors():
 
 
 def test_run_table2_real_trial():
-    """One real trial through lfd.evaluate.run_trials: manual is N/A on mount_gear, and
+    """One real trial through lfd.eval.trials.run_trials: manual is N/A on mount_gear, and
     replay gives a verdict from the physical check (about 2 s)."""
     res = X.run_table2(trials=1, seed=X.TABLE2_SEED, skills=["mount_gear"],
                        methods=["manual", "replay"], n_jobs=1)
@@ -254,7 +254,7 @@ def test_run_table2_real_trial():
     assert pd.isna(s.loc["manual", "successes"]) and s.loc["manual", "failures"] == "N/A"
     assert int(s.loc["replay", "trials"]) == 1
     assert res.trials.loc[res.trials["method"] == "replay", "seed"].item() == (
-        lfd.evaluate.trial_seed(X.TABLE2_SEED, 0))
+        lfd.eval.trials.trial_seed(X.TABLE2_SEED, 0))
     assert res.meta["seed"] == X.TABLE2_SEED and res.meta["source"] == "run"
     assert X.KEY_METRICS["mount_gear"][0] in res.trials.iloc[1]["metrics"]
 

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lfd import figures_sim as F
+from lfd.paper import scenes as F
 from lfd.sim.oracle import plan
 from lfd.sim.tasks import SKILLS, make
 

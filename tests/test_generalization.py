@@ -1,4 +1,4 @@
-"""New part poses (lfd.generalization and Task's part_offset): fast checks, no skill execution."""
+"""New part poses (lfd.eval.new_poses and Task's part_offset): fast checks, no skill execution."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lfd import generalization as G
+from lfd.eval import new_poses as G
 from lfd.manifolds import quat_to_matrix
 from lfd.sim.tasks import make
 from lfd.sim.tasks.common import MOVABLE_FIXTURES, pose_inv, pose_mul, yaw_of
@@ -135,7 +135,7 @@ def test_bad_inputs_are_errors(tmp_path):
         G.run_new_poses(1, skills=["pick_shaft"], methods=["ours"], out_dir=tmp_path)
     with pytest.raises(ValueError, match="trials"):
         G.run_new_poses(0, out_dir=tmp_path)
-    with pytest.raises(FileNotFoundError, match="lfd.generalization"):
+    with pytest.raises(FileNotFoundError, match="lfd.eval.new_poses"):
         G.load_new_poses(tmp_path)
 
 
@@ -156,7 +156,7 @@ def test_feasibility_names_the_failure(offset, reason):
 
 
 def test_sweep_writes_results_with_named_failures(tmp_path):
-    from lfd.evaluate import METHODS
+    from lfd.eval.trials import METHODS
 
     calls = []
 
@@ -181,7 +181,7 @@ def test_sweep_writes_results_with_named_failures(tmp_path):
     assert (df.loc[df["shift_m"] == 0.3, "dx"] == 0.3).all()
     back, meta = G.load_new_poses(tmp_path, "np_test")
     assert list(back.columns) == G.TRIAL_COLUMNS and len(back) == len(df)
-    assert meta["command"].startswith("python -m lfd.generalization --trials 2 --seed 3")
+    assert meta["command"].startswith("python -m lfd.eval.new_poses --trials 2 --seed 3")
     assert "--dir" in meta["command"] and meta["errors"] == 0
     assert meta["shifts_m"] == [0.0, 0.3] and meta["direction_deg"] == 0.0
     assert len(meta["trial_seeds"]) == 2 and meta["versions"]["mujoco"]

@@ -1,5 +1,5 @@
-"""lfd.parallel (in-process, joblib, Dask give the same results; failures keep their spec) and
-lfd.results (Wilson intervals, summaries, sweeps that write their files)."""
+"""lfd.eval.parallel (in-process, joblib, Dask give the same results; failures keep their spec) and
+lfd.eval.sweeps (Wilson intervals, summaries, sweeps that write their files)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lfd.parallel import TrialError, TrialsFailed, describe_spec, map_trials
-from lfd.results import load_sweep, run_sweep, summarize, wilson_interval
+from lfd.eval.parallel import TrialError, TrialsFailed, describe_spec, map_trials
+from lfd.eval.sweeps import load_sweep, run_sweep, summarize, wilson_interval
 
 # the cheap trial functions below travel to worker processes by value, so the workers need
 # not import this test module
@@ -73,7 +73,7 @@ def test_dask_matches_in_process(cluster):
 
 
 def test_run_trials_on_dask_matches_in_process(cluster):
-    from lfd.evaluate import run_trials
+    from lfd.eval.trials import run_trials
 
     df1, rec1 = run_trials(["pick_shaft"], ["oracle"], 1, seed=5, n_jobs=1, progress=False)
     df2, rec2 = run_trials(["pick_shaft"], ["oracle"], 1, seed=5, progress=False,
@@ -159,7 +159,7 @@ def test_summarize_counts_intervals_na_and_errors():
 
 
 def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
-    from lfd import evaluate
+    from lfd.eval import trials
 
     def boom(task, seed):
         raise RuntimeError("no such controller")
@@ -179,7 +179,7 @@ def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
     assert back.loc[0, "metrics"] == json.loads(ok.metrics) and back.loc[0, "seed"] == seed0
     assert meta["seed"] == 11 and meta["errors"] == 1 and meta["trials"] == 1
     assert set(meta["versions"]) >= {"lfd", "mujoco", "numpy"}
-    assert meta["command"].startswith("python -m lfd.results --name unit --skills pick_shaft")
+    assert meta["command"].startswith("python -m lfd.eval.sweeps --name unit --skills pick_shaft")
     assert "--seed 11" in meta["command"] and meta["wall_s"] > 0
     rows = {r["method"]: r for r in meta["summary"]}
     assert rows["oracle"]["successes"] == 1 and rows["boom"]["errors"] == 1

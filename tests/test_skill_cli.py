@@ -1,4 +1,4 @@
-"""Tests of the command lines ``lfd learn`` and ``lfd run`` (lfd.skill_cli, wired in lfd.cli)."""
+"""Tests of the command lines ``lfd learn`` and ``lfd run`` (lfd.cli.skill, wired in lfd.cli)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from lfd.execution import Trace
 from lfd.skill import ForcefulSkill
-from lfd.skill_cli import DISTURBANCES, learn_main, make_disturbance, run_main
+from lfd.cli.skill import DISTURBANCES, learn_main, make_disturbance, run_main
 
 
 def _last_json(capsys) -> tuple[str, dict]:

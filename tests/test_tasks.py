@@ -131,7 +131,7 @@ def test_oracle_succeeds(skill):
 @pytest.mark.parametrize("skill, reason", [("insert_shaft", "no_click"),
                                            ("press_pcb", "pins_not_seated")])
 def test_pose_oracle_fails_for_the_physical_reason(skill, reason):
-    from lfd.evaluate import run_trial
+    from lfd.eval.trials import run_trial
 
     r = run_trial(skill, "pose-oracle", 11)
     assert not r["success"] and r["reason"] == reason, r["metrics"]
@@ -159,7 +159,7 @@ def test_push_moves_the_robot_and_is_sensed():
 def test_evaluate_csv(tmp_path):
     import pandas as pd
 
-    from lfd.evaluate import run_trials, trial_seed
+    from lfd.eval.trials import run_trials, trial_seed
 
     assert trial_seed(0, 1) == trial_seed(0, 1) != trial_seed(0, 2)
     out = tmp_path / "e.csv"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lfd.evaluate import trial_seed
+from lfd.eval.trials import trial_seed
 from lfd.sim import oracle
 from lfd.sim.disturbances import random_disturbance
 from lfd.sim.robot import ROBOT_CONTYPE

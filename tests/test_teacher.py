@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from lfd.datasets import (
+from lfd.sim.datasets import (
     DEFAULT_ROOT,
     MANIFEST_NAME,
     TABLE_I_M,
@@ -35,7 +35,7 @@ pytestmark = pytest.mark.sim
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / DEFAULT_ROOT
 LEARNING = ("lfd.tphsmm", "lfd.attractor", "lfd.stiffness", "lfd.viterbi", "lfd.lqt",
-            "lfd.gaussians", "lfd.skill", "lfd.execution", "lfd.baselines", "lfd.synthetic",
+            "lfd.gaussians", "lfd.skill", "lfd.execution", "lfd.eval.baselines", "lfd.synthetic",
             "lfd.frames")
 
 needs_data = pytest.mark.skipif(not (DATA / MANIFEST_NAME).exists(),
@@ -64,7 +64,7 @@ def _band(v: np.ndarray, fs: float = 100.0) -> tuple[float, float, float]:
 # The teacher knows nothing of learning
 # --------------------------------------------------------------------------------------------
 def test_teacher_imports_no_learning_code():
-    code = ("import sys, lfd.sim.teacher, lfd.datasets; "
+    code = ("import sys, lfd.sim.teacher, lfd.sim.datasets; "
             "print(' '.join(m for m in sys.modules if m.startswith('lfd')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=REPO).stdout.split()

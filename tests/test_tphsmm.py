@@ -735,7 +735,7 @@ def test_warm_start_errors(fitted_pose, fitted_2d):
 def test_forceful_skill_warm_start_option_uses_init_from_the_second_refit():
     """ForcefulSkill(warm_start=True) starts the refits after the first one warm (off by
     default, see lfd.skill.ForcefulSkill.fit for the measured reason)."""
-    from lfd.baselines import demo_root
+    from lfd.eval.baselines import demo_root
     from lfd.demo import load_demos
     from lfd.skill import ForcefulSkill
 

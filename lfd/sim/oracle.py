@@ -9,7 +9,7 @@ reference *beyond* the contact: ``x_d = x_contact - F / K`` along the push direc
 (:mod:`lfd.sim.impedance`) tracks the reference through :meth:`lfd.sim.world.World.command`.
 
 The oracle is the upper bound of what any method can do in a scene; it is also the source of the
-``pose-oracle`` baseline of :mod:`lfd.evaluate`: replay, at the default stiffness, of the poses
+``pose-oracle`` baseline of :mod:`lfd.eval.trials`: replay, at the default stiffness, of the poses
 the oracle's own run went through (:func:`replay_poses`).
 
 Every plan fits in the skill's nominal duration ``task.T`` (DESIGN Sec. 6).

@@ -362,7 +362,7 @@ class Task(ABC):
     its own vertical axis, after every draw (the draws, and so the rest of the trial, are those
     of ``seed``); the robot starts where it does without the offset (``start_pose`` of
     ``nominal_fixture_pose``). The offset is recorded in ``info`` (``part_offset_*``). None or
-    zero: the scene of ``seed`` exactly. See :mod:`lfd.generalization`.
+    zero: the scene of ``seed`` exactly. See :mod:`lfd.eval.new_poses`.
     """
 
     name: str = ""

@@ -10,7 +10,7 @@
 
 Command line (the ``book`` nox session runs it after the build)::
 
-    python -m lfd.book_check book/_build/html --out /tmp/shots [--pages fig1_skills fig4_workcell]
+    python -m lfd.cli.book_check book/_build/html --out /tmp/shots [--pages fig1_skills fig4_workcell]
 
 prints one line per problem and per screenshot; exit status 1 if a page has a problem or a
 screenshot failed.
@@ -273,7 +273,7 @@ def check_pages(html_dir: str | os.PathLike, pages: Sequence[str] | None = None)
 # Command line
 # ------------------------------------------------------------------------------------------
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lfd.book_check", description=__doc__.split(
+    ap = argparse.ArgumentParser(prog="python -m lfd.cli.book_check", description=__doc__.split(
         "\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("html_dir", help="the built HTML, e.g. book/_build/html")
     ap.add_argument("--out", default=None,

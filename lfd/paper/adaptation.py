@@ -28,7 +28,7 @@ Fig. 6 (:func:`fig6_run`, :func:`draw_fig6_scheme`, :func:`draw_fig6_timeline`)
 
 Fig. 7 (:func:`fig7_runs`, :func:`fig7_table`, :func:`draw_fig7`, :func:`draw_fig7_forces`)
     insert_shaft under the named disturbances of ``lfd run --disturb``
-    (:data:`lfd.skill_cli.DISTURBANCES`: ``push-x``, a 20 N push along x for 0.5 s at 30 % of
+    (:data:`lfd.cli.skill.DISTURBANCES`: ``push-x``, a 20 N push along x for 0.5 s at 30 % of
     the skill; ``force-z`` / ``force-z-down``, a 15 N lift / push-down for 0.5 s once the
     sensed force exceeds 5 N, i.e. when the shaft first touches the gear) and, since the paper
     disturbs the force "during insertion" and reads the pushing force, the same 15 N lift and
@@ -135,8 +135,8 @@ FIG7_CONDITIONS: dict[str, tuple[str, ...]] = {
 
 def make_disturbances(names: Sequence[str], task) -> list:
     """Pre-step hooks of the named disturbances for ``task``: the names of
-    :data:`lfd.skill_cli.DISTURBANCES` and of :data:`EXTRA_DISTURBANCES`."""
-    from lfd.skill_cli import DISTURBANCES, make_disturbance
+    :data:`lfd.cli.skill.DISTURBANCES` and of :data:`EXTRA_DISTURBANCES`."""
+    from lfd.cli.skill import DISTURBANCES, make_disturbance
 
     if isinstance(names, str):
         raise TypeError("names must be a sequence of disturbance names, not a string")
@@ -318,12 +318,12 @@ def run_adaptation(skill: str = "insert_shaft", method: str = "ours", seed: int 
                    disturbances: Sequence[str] = (), config: ExecutionConfig | None = None, *,
                    snapshot_at: Sequence[float] = (), transitions: bool = True,
                    skill_model: ForcefulSkill | None = None) -> AdaptationRun:
-    """Execute ``method`` (``"ours"`` or ``"pose"``, :func:`lfd.methods.learned_skill`) on
+    """Execute ``method`` (``"ours"`` or ``"pose"``, :func:`lfd.eval.methods.learned_skill`) on
     ``make(skill, seed)`` under the named ``disturbances`` (:func:`make_disturbances`; at most
     one of the contact-triggered kinds, and their forces must not overlap in time: the world
     holds one external wrench), with :class:`RecordingExecutor`; settle and check the scene.
     ``skill_model`` overrides the learned skill."""
-    from lfd.methods import VARIANTS, learned_skill
+    from lfd.eval.methods import VARIANTS, learned_skill
     from lfd.sim.tasks import make
 
     if method not in VARIANTS:

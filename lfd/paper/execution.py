@@ -9,7 +9,7 @@ Fig. 3 (:func:`fig3_data`, :func:`press_table`, :func:`fig3`)
     Paper: "Top: trajectories in z-axis for the press-PCB skill: one demonstration, the learned
     attractor, and one execution. Bottom: the recorded force in z-axis during demonstration and
     one execution." The skill is learned from ``data/demos/press_pcb`` as every later chapter
-    executes it (``lfd.methods.learned_skill("press_pcb", "ours")``, Table I's frames and N) and
+    executes it (``lfd.eval.methods.learned_skill("press_pcb", "ours")``, Table I's frames and N) and
     executed with online adaptation (Alg. 1, :mod:`lfd.execution`) on new scenes
     (``lfd.sim.tasks.make("press_pcb", seed)``); the physical check of the scene then says
     whether the pins were seated and the board survived. Heights are the **fingertip height
@@ -19,7 +19,7 @@ Fig. 3 (:func:`fig3_data`, :func:`press_table`, :func:`fig3`)
     and an attractor below 0 encodes a push into the board (eq. 5: ``y = x - K^-1 f`` at rest).
     Three attractors are distinguished: eq. 5 with the paper's initial gain ``K_p = 400 N/m``
     (the paper's first pass, :func:`paper_attractors`), the attractors the TP-HSMM was finally
-    fitted to (learned compliance, :func:`lfd.experiments_learning.model_attractors`), and the
+    fitted to (learned compliance, :func:`lfd.paper.learning.model_attractors`), and the
     reference ``y*`` that the execution re-planned from the model for the new scene (LQT through
     the Viterbi sequence, fed to eq. 8). Presses are found in the force, the way the scene's
     check finds them (:func:`press_intervals`: ``f_z > PCB_PRESS_DETECT``, gaps shorter than
@@ -33,11 +33,11 @@ Fig. 8 (:func:`run_fig8`, :func:`fig8_table`, :func:`fig8`)
     Paper: "Comparison of executed trajectories via demo-replay, manual tuning and our method,
     for the Insert-Shaft skill (left) projected on y-z plane and Slide-Peg skill (right)
     projected on x-z plane." Each method (:data:`FIG8_METHODS`, registered in
-    :data:`lfd.evaluate.METHODS`) runs on the same seeded scenes
-    (:func:`lfd.baselines.record_trace`: the executed TCP at 100 Hz through the evaluator's
+    :data:`lfd.eval.trials.METHODS`) runs on the same seeded scenes
+    (:func:`lfd.eval.baselines.record_trace`: the executed TCP at 100 Hz through the evaluator's
     settling time, and the check's outcome). The trials' scenes differ (fixture and part
     jitter), so the trajectories are drawn in the skill's task frame of each trial
-    (:func:`lfd.baselines.task_frame_name`: insert_shaft's ``global`` frame = the casing, origin
+    (:func:`lfd.eval.baselines.task_frame_name`: insert_shaft's ``global`` frame = the casing, origin
     on the hole axis at the table; slide_peg's ``object`` frame = the shaft's top, x along a
     tooth gap), and the demonstrations in the same frame of their own scene. Beside the
     check's outcome and its physical metrics, :func:`trajectory_metrics` measures the
@@ -50,7 +50,7 @@ Fig. 8 (:func:`run_fig8`, :func:`fig8_table`, :func:`fig8`)
 
 Seeds: every run is identified by its scene seed, an integer given to
 :func:`lfd.sim.tasks.make` (``lfd run SKILL --seed S`` builds the same scene);
-:func:`scene_seeds` derives seeds from a base seed with :func:`lfd.evaluate.trial_seed`, as
+:func:`scene_seeds` derives seeds from a base seed with :func:`lfd.eval.trials.trial_seed`, as
 ``lfd evaluate`` does. The pages use seeds that no method was tuned on (the tuning used the
 trials of base seed 0) and print them.
 """
@@ -64,7 +64,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lfd.demo import Demo, load_demos
-from lfd.experiments_learning import SkillFit, component_stages, model_attractors
+from lfd.paper.learning import SkillFit, component_stages, model_attractors
 from lfd.manifolds import quat_to_matrix
 from lfd.sim.tasks import params as P
 
@@ -105,7 +105,7 @@ FIG3_SKILL = "press_pcb"
 #: The skills of the paper's Fig. 8 and their projection planes (paper: "Insert-Shaft ...
 #: projected on y-z plane and Slide-Peg ... on x-z plane").
 FIG8_PLANES: dict[str, str] = {"insert_shaft": "yz", "slide_peg": "xz"}
-#: The methods of the paper's Fig. 8, in its order (evaluation names of lfd.evaluate).
+#: The methods of the paper's Fig. 8, in its order (evaluation names of lfd.eval.trials).
 FIG8_METHODS: tuple[str, ...] = ("replay", "manual", "ours")
 #: The paper's names of the methods.
 METHOD_LABELS: dict[str, str] = {"replay": "demo-replay", "manual": "manual", "ours": "ours",
@@ -129,8 +129,8 @@ _COLORS = {"replay": "tab:orange", "manual": "tab:purple", "ours": "tab:blue",
 # ==========================================================================================
 def scene_seeds(base: int, n: int) -> list[int]:
     """The scene seeds of trials ``0 .. n-1`` of base seed ``base``
-    (:func:`lfd.evaluate.trial_seed`, the seeds ``lfd evaluate --seed base`` uses)."""
-    from lfd.evaluate import trial_seed
+    (:func:`lfd.eval.trials.trial_seed`, the seeds ``lfd evaluate --seed base`` uses)."""
+    from lfd.eval.trials import trial_seed
 
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ValueError(f"need a positive number of seeds, got {n!r}")
@@ -138,11 +138,11 @@ def scene_seeds(base: int, n: int) -> list[int]:
 
 
 def skill_fit(skill: str, method: str = "ours", **options) -> SkillFit:
-    """The skill exactly as the evaluation executes it (:func:`lfd.methods.learned_skill`,
+    """The skill exactly as the evaluation executes it (:func:`lfd.eval.methods.learned_skill`,
     cached per process; ``options`` change the :class:`~lfd.skill.ForcefulSkill` options, e.g.
     the paper's single pass) with the resampled demonstrations it was learned from, as a
-    :class:`lfd.experiments_learning.SkillFit` (so that its analyses apply)."""
-    from lfd.methods import demo_root, learned_skill
+    :class:`lfd.paper.learning.SkillFit` (so that its analyses apply)."""
+    from lfd.eval.methods import demo_root, learned_skill
     from lfd.skill import DT, resample_demo
 
     model = learned_skill(skill, method, **options)
@@ -150,7 +150,7 @@ def skill_fit(skill: str, method: str = "ours", **options) -> SkillFit:
     if len(demos) != len(model.demo_lengths) or any(
             d.T != n for d, n in zip(demos, model.demo_lengths, strict=True)):
         raise RuntimeError(f"{skill}: the demonstrations on disk are not those the cached skill "
-                           f"was learned from (call lfd.methods.clear_cache())")
+                           f"was learned from (call lfd.eval.methods.clear_cache())")
     return SkillFit(skill, model, demos, {"method": method, **options})
 
 
@@ -237,7 +237,7 @@ class PressExecution:
     of this scene; ``board_t``, ``board_force``: the contact force of the robot on the board
     [N], 20 ms moving average (the quantity the damage check judges), sampled at 100 Hz
     through the settling time; ``stage``: per trace sample, the teacher's stage that the active
-    component belongs to (:func:`lfd.experiments_learning.component_stages`, for display)."""
+    component belongs to (:func:`lfd.paper.learning.component_stages`, for display)."""
 
     seed: int
     trace: object
@@ -256,7 +256,7 @@ def execute_press_pcb(seed: int, fit: SkillFit | None = None, config=None) -> Pr
     """Execute press_pcb with the paper's method on the scene of ``seed``: the skill of ``fit``
     (default :func:`skill_fit`, the evaluation's ``ours``) by :func:`lfd.execution.execute_skill`
     (Alg. 1 with the default :class:`lfd.execution.ExecutionConfig` or ``config``), as
-    :func:`lfd.methods.run_skill_method` does; then settle as the evaluator does and check.
+    :func:`lfd.eval.methods.run_skill_method` does; then settle as the evaluator does and check.
     Records the force at the board."""
     from lfd.execution import execute_skill
     from lfd.sim.tasks import make
@@ -408,7 +408,7 @@ def press_table(data: Fig3Data):
 
 
 def _stage_strip(ax, t, stage, names, y, h, label):
-    from lfd.plots_demos import STAGE_COLORS
+    from lfd.paper.demos import STAGE_COLORS
 
     t = np.asarray(t, dtype=float)
     stage = np.asarray(stage, dtype=int)
@@ -509,7 +509,7 @@ def fig3(data: Fig3Data, seed: int | None = None, ax=None):
 # ==========================================================================================
 @dataclass
 class TrajectoryRun:
-    """One trial of Fig. 8: the :class:`lfd.baselines.Trace` of ``method`` on ``skill``'s scene
+    """One trial of Fig. 8: the :class:`lfd.eval.baselines.Trace` of ``method`` on ``skill``'s scene
     of ``seed`` (executed TCP ``pose``, set-point ``target``, 100 Hz, outcome) and the pose of
     the skill's task frame in that scene (``frame_name``, ``frame``)."""
 
@@ -538,12 +538,12 @@ class TrajectoryRun:
 
 def trajectory_job(spec: dict) -> TrajectoryRun:
     """One Fig. 8 trial from ``spec`` (``skill``, ``method``, ``seed``): module level and
-    picklable, for :func:`lfd.parallel.map_trials`."""
-    from lfd.baselines import record_trace, task_frame_name
-    from lfd.evaluate import load_plugins
+    picklable, for :func:`lfd.eval.parallel.map_trials`."""
+    from lfd.eval.baselines import record_trace, task_frame_name
+    from lfd.eval.trials import load_plugins
     from lfd.sim.tasks import make
 
-    load_plugins()  # lfd.baselines.record_trace looks methods up in the registry
+    load_plugins()  # lfd.eval.baselines.record_trace looks methods up in the registry
     skill, method, seed = spec["skill"], spec["method"], int(spec["seed"])
     task = make(skill, seed)  # the same scene record_trace builds: its task frame
     name = task_frame_name(task)
@@ -556,10 +556,10 @@ def run_fig8(seeds: Sequence[int], skills: Sequence[str] | None = None,
              methods: Sequence[str] = FIG8_METHODS, *, n_jobs: int = 1,
              progress: bool = False) -> list[TrajectoryRun]:
     """Every method on every skill's scene of every seed (Fig. 8), through
-    :func:`lfd.parallel.map_trials` (``n_jobs=1``: in this process; ``J > 1``: joblib); the
+    :func:`lfd.eval.parallel.map_trials` (``n_jobs=1``: in this process; ``J > 1``: joblib); the
     runs in the order skill, method, seed."""
-    from lfd.evaluate import METHODS, resolve_names
-    from lfd.parallel import map_trials
+    from lfd.eval.trials import METHODS, resolve_names
+    from lfd.eval.parallel import map_trials
 
     skills = list(FIG8_PLANES) if skills is None else list(skills)
     seeds = [int(s) for s in seeds]
@@ -580,9 +580,9 @@ def run_fig8(seeds: Sequence[int], skills: Sequence[str] | None = None,
 
 def demo_trajectories(skill: str, root=None) -> list[np.ndarray]:
     """The demonstrations' TCP positions (T, 3), each in the skill's task frame
-    (:func:`lfd.baselines.task_frame_name`'s frame: ``global`` or ``object``) of its own scene
+    (:func:`lfd.eval.baselines.task_frame_name`'s frame: ``global`` or ``object``) of its own scene
     (the frame's pose at the demonstration's first sample)."""
-    from lfd.baselines import load_skill_demos
+    from lfd.eval.baselines import load_skill_demos
     from lfd.skill import TABLE_I
 
     frames = [f for f in TABLE_I[skill][0] if f != "robot"]

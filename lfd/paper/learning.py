@@ -143,7 +143,7 @@ def demo_root(root: str | os.PathLike | None = None) -> Path:
     book executes its pages in ``book/``)."""
     if root is not None:
         return Path(root)
-    candidates = [Path(__file__).resolve().parent.parent / "data" / "demos",
+    candidates = [Path(__file__).resolve().parents[2] / "data" / "demos",
                   Path("data/demos"), Path("../data/demos")]
     for c in candidates:
         if (c / "manifest.json").exists() or c.is_dir():
@@ -530,8 +530,8 @@ def fluctuation_frequency(demos: Sequence[Demo], band: tuple[float, float] = (3.
                           nperseg: int = 256) -> np.ndarray:
     """Frequency [Hz] of the strongest fast fluctuation of each demonstration, from the data
     only: the peak in ``band`` of the Welch spectrum of the high-passed TCP velocity
-    (:func:`lfd.plots_demos.velocity_psd`; resolution ``1 / (nperseg dt)``, 0.39 Hz here)."""
-    from lfd.plots_demos import velocity_psd
+    (:func:`lfd.paper.demos.velocity_psd`; resolution ``1 / (nperseg dt)``, 0.39 Hz here)."""
+    from lfd.paper.demos import velocity_psd
 
     out = []
     for d in demos:
@@ -845,7 +845,7 @@ def _teacher_along_time(demo: Demo) -> np.ndarray:
 def _draw_column(axes, fit: SkillFit, stages: Sequence[str], pre: float, colors):
     from matplotlib.patches import Ellipse
 
-    from lfd.plots_demos import STAGE_COLORS
+    from lfd.paper.demos import STAGE_COLORS
 
     sk = fit.model
     names, idx, starts, comps = _window(fit, stages)
@@ -959,7 +959,7 @@ def fig5(fits: Mapping[str, SkillFit] | None = None, *, root: str | os.PathLike 
     """
     import matplotlib.pyplot as plt
 
-    from lfd.plots_demos import DEMO_COLORS
+    from lfd.paper.demos import DEMO_COLORS
 
     stages = dict(FIG5_STAGES if stages is None else stages)
     fits = dict(fits or {})
@@ -988,7 +988,7 @@ def plot_excitation(analysis, skill: str = "", stages: Sequence[str] | None = No
     ``tremor_hz``: draw :func:`oscillation_stiffness` of that frequency (dotted)."""
     import matplotlib.pyplot as plt
 
-    from lfd.plots_demos import STAGE_COLORS
+    from lfd.paper.demos import STAGE_COLORS
 
     df = analysis.reset_index()
     if stages is not None:

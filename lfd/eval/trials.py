@@ -9,7 +9,7 @@ own run of the *same trial* went through, at the default stiffness K = 400 N/m, 
 pose-only recording of that run would give). The skill engineer registers ``ours``, ``pose``,
 ``replay``, ``manual`` with :func:`register`; the modules of :data:`PLUGINS` are imported on
 first use and their ``EVALUATION_METHODS`` registered (``replay`` and ``manual`` from
-:mod:`lfd.baselines`). A method with an ``applies_to`` attribute (a set of skills) is not run
+:mod:`lfd.eval.baselines`). A method with an ``applies_to`` attribute (a set of skills) is not run
 on other skills: its trials are recorded as not applicable and the summary reports ``N/A``
 (the paper's Table II: manual programs exist for insert_shaft and slide_peg only).
 
@@ -45,7 +45,7 @@ def register(name: str, fn: MethodFn | None = None):
 
 #: Modules that define further methods in a dict ``EVALUATION_METHODS`` (name -> callable),
 #: imported on first use by :func:`load_plugins`.
-PLUGINS: list[str] = ["lfd.baselines", "lfd.methods", "lfd.ablations"]
+PLUGINS: list[str] = ["lfd.eval.baselines", "lfd.eval.methods", "lfd.eval.ablations"]
 
 
 def load_plugins() -> None:
@@ -172,18 +172,18 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
 
     Columns: ``skill, method, trials, successes, rate, failures`` ("reason:count;..."),
     ``seed``, ``wall_s_per_trial``. Jobs (one per skill and trial, all methods on the same
-    scene) run through :func:`lfd.parallel.map_trials`: in this process in order when
+    scene) run through :func:`lfd.eval.parallel.map_trials`: in this process in order when
     ``n_jobs == 1`` (default), on the local cores with joblib otherwise (``-1`` = all), or on
     the Dask cluster ``scheduler`` (address, ``Client`` or cluster) when given; the records
     come back in job order, identical on every backend. A failing job does not stop the
-    others: :class:`lfd.parallel.TrialsFailed` is raised at the end, naming each failed job's
+    others: :class:`lfd.eval.parallel.TrialsFailed` is raised at the end, naming each failed job's
     skill, methods and seed. Returns ``(summary DataFrame, list of per-trial records)``.
     """
     import pandas as pd
 
     skills, methods = resolve_names(skills, methods)
-    import lfd.evaluate as _self  # picklable by reference even when run as __main__
-    from lfd.parallel import map_trials
+    import lfd.eval.trials as _self  # picklable by reference even when run as __main__
+    from lfd.eval.parallel import map_trials
 
     jobs = [{"skill": s, "methods": list(methods), "trial": i, "seed": trial_seed(seed, i)}
             for s in skills for i in range(int(trials))]

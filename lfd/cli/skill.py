@@ -1,7 +1,7 @@
 """Command-line functions ``lfd learn`` and ``lfd run`` (wired into :mod:`lfd.cli`).
 
 ``lfd learn SKILL [--json] [--n-components N] [--objective wls|paper] [--out PATH]``
-    Learns the skill from ``<demo root>/SKILL`` (:func:`lfd.methods.demo_root`) with paper
+    Learns the skill from ``<demo root>/SKILL`` (:func:`lfd.eval.methods.demo_root`) with paper
     Table I's frames and N, prints the learning times (attractor model, stiffness, total; paper
     Table I's last column) and, where the demonstrations carry the simulated teacher's true
     stiffness per stage, the learned vs. true stiffness per stage
@@ -13,7 +13,7 @@
     One trial of a method on a fresh scene ``make(SKILL, S)``: prints success and reason (the
     scene's physical check) and, for ``ours``/``pose``, the re-plan timing; ``--trace`` saves
     the execution trace (``lfd.trace`` npz), ``--video`` an MP4/GIF of the close-up camera.
-    Methods: any of :data:`lfd.evaluate.METHODS` (``ours``, ``pose``, ``replay``, ``manual``,
+    Methods: any of :data:`lfd.eval.trials.METHODS` (``ours``, ``pose``, ``replay``, ``manual``,
     ``oracle``, ...). Disturbances (:data:`DISTURBANCES`, paper Fig. 7): ``push-x``/``push-y``
     (a 20 N push on the tool for 0.5 s starting at 30 % of the skill), ``force-z`` (15 N lift
     for 0.5 s once in contact), ``force-z-down`` (15 N push down).
@@ -92,7 +92,7 @@ def _fmt_eig(v) -> str:
 def learn_main(argv: Sequence[str] | None = None) -> int:
     """``lfd learn``: see the module docstring. Returns the exit status."""
     from lfd.demo import load_demos
-    from lfd.methods import demo_root
+    from lfd.eval.methods import demo_root
     from lfd.skill import TABLE_I, ForcefulSkill, stiffness_report
 
     a = _learn_parser().parse_args(argv)
@@ -155,7 +155,7 @@ def _run_parser() -> argparse.ArgumentParser:
 
 def run_main(argv: Sequence[str] | None = None) -> int:
     """``lfd run``: see the module docstring. Returns 0 on success, 1 on failure."""
-    from lfd.evaluate import METHODS, load_plugins
+    from lfd.eval.trials import METHODS, load_plugins
     from lfd.sim.tasks import make
 
     a = _run_parser().parse_args(argv)
@@ -175,7 +175,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
     trace = None
     if a.method in ("ours", "pose") and (a.trace or a.skill_file or a.replan_hz is not None):
         from lfd.execution import ExecutionConfig, SkillExecutor
-        from lfd.methods import learned_skill
+        from lfd.eval.methods import learned_skill
         from lfd.skill import ForcefulSkill
 
         skill = (ForcefulSkill.load(a.skill_file) if a.skill_file

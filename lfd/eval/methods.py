@@ -1,7 +1,7 @@
 """The paper's method (``ours``) and the pose-based baseline (``pose``) as evaluation methods.
 
-Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.evaluate.load_plugins` registers
-(this module is one of :data:`lfd.evaluate.PLUGINS`):
+Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.eval.trials.load_plugins` registers
+(this module is one of :data:`lfd.eval.trials.PLUGINS`):
 
 ``ours``
     :class:`lfd.skill.ForcefulSkill` (attractor TP-HSMM + optimised stiffness, paper Sec. V-A,
@@ -12,7 +12,7 @@ Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.evaluate.load_plugins` re
     demonstrated poses, same frames and N, executed by the same online Viterbi + LQT at the
     robot's default stiffness (400 N/m, 40 Nm/rad), with the pose itself as the observation.
 
-A trial (:func:`lfd.evaluate.run_trial`) builds a new scene ``make(skill, seed)`` (new part poses,
+A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part poses,
 friction, breakaways, sensor noise and start pose per seed); the method drives it for ``task.T``
 seconds, then the evaluator settles and calls ``task.check()``. The learned skills are cached
 per process (learning takes about a second), keyed by skill, variant and demo directory.
@@ -47,7 +47,7 @@ _LOCK = threading.Lock()
 def demo_root() -> Path:
     """Directory holding ``<skill>/demo_*.npz``: ``$LFD_DEMO_ROOT`` if set, else ``data/demos``
     of the working directory if it exists, else ``data/demos`` of the repository holding
-    ``lfd`` (the same rule as :func:`lfd.baselines.demo_root`)."""
+    ``lfd`` (the same rule as :func:`lfd.eval.baselines.demo_root`)."""
     return data_dir("demos", "LFD_DEMO_ROOT")
 
 
@@ -84,7 +84,7 @@ def run_skill_method(method: str, task, config: ExecutionConfig | None = None, *
     """Execute ``method`` (``ours`` or ``pose``) on ``task`` for ``task.T`` seconds.
 
     ``skill``: an already learned skill to execute under the name ``method`` (e.g. an
-    ablation variant, :mod:`lfd.ablations`); default: :func:`learned_skill` of ``method``.
+    ablation variant, :mod:`lfd.eval.ablations`); default: :func:`learned_skill` of ``method``.
     Returns ``(summary, trace)``: the summary holds the re-plan timing statistics, the
     learning times and the number of transitions; the :class:`~lfd.execution.Trace` the run.
     """
@@ -113,10 +113,10 @@ def _method(name: str):
         return out
 
     fn.__name__ = f"method_{name}"
-    fn.__doc__ = f"Evaluation method {name!r} (see lfd.methods)."
+    fn.__doc__ = f"Evaluation method {name!r} (see lfd.eval.methods)."
     return fn
 
 
 
-#: Methods of this module by evaluation name (registered by :func:`lfd.evaluate.load_plugins`).
+#: Methods of this module by evaluation name (registered by :func:`lfd.eval.trials.load_plugins`).
 EVALUATION_METHODS = {name: _method(name) for name in VARIANTS}

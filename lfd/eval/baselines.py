@@ -1,6 +1,6 @@
 """Baselines of the paper's comparison (Sec. VI-C, Table II, Fig. 8): demo-replay and manual.
 
-Two methods, registered in :data:`lfd.evaluate.METHODS` (``method(task, seed) -> dict``):
+Two methods, registered in :data:`lfd.eval.trials.METHODS` (``method(task, seed) -> dict``):
 
 ``replay`` -- demo-replay
     Replay ONE recorded demonstration: its TCP poses and twists (100 Hz, interpolated to the
@@ -554,7 +554,7 @@ EVALUATION_METHODS = {"replay": method_replay, "manual": method_manual}
 
 
 def _register() -> None:
-    from lfd.evaluate import register
+    from lfd.eval.trials import register
 
     for name, fn in EVALUATION_METHODS.items():
         register(name, fn)
@@ -601,10 +601,10 @@ class Trace:
 
 def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
                  settle: bool = True) -> Trace:
-    """Run one trial of ``method`` (any method of :data:`lfd.evaluate.METHODS`) on the scene of
+    """Run one trial of ``method`` (any method of :data:`lfd.eval.trials.METHODS`) on the scene of
     ``seed`` and return its executed trajectory sampled at ``hz`` (also through the evaluator's
     settling time if ``settle``), with the physical check's outcome."""
-    from lfd import evaluate
+    from lfd.eval import trials
     from lfd.sim.tasks import make
 
     evaluate.load_plugins()

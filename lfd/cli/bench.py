@@ -19,7 +19,7 @@ caches):
                            demonstration samples), wall time; ``learn_attractor_s`` /
                            ``learn_stiffness_s`` split it (``skill.learn_times``), ``learn_cpu_s``
                            is its process CPU time (less sensitive to a loaded machine)
-``replan_exec_ms``         re-plan wall times inside real executions (:mod:`lfd.methods`,
+``replan_exec_ms``         re-plan wall times inside real executions (:mod:`lfd.eval.methods`,
                            :class:`lfd.execution.SkillExecutor`, method ``ours``) on task scenes
                            with a fixed seed, the initial synthesis excluded
                            (``Trace.replan_stats``); median, p90, max and count, per skill too
@@ -149,8 +149,8 @@ def _skill_sizes(root: Path) -> dict[str, dict]:
 
 def largest_skill(root: str | os.PathLike | None = None) -> tuple[str, dict[str, dict]]:
     """The skill of Table I with the most components x demonstration samples under ``root``
-    (default: :func:`lfd.baselines.demo_root`), and the sizes of all skills found."""
-    from lfd.baselines import demo_root
+    (default: :func:`lfd.eval.baselines.demo_root`), and the sizes of all skills found."""
+    from lfd.eval.baselines import demo_root
 
     root = demo_root() if root is None else Path(root)
     sizes = _skill_sizes(root)
@@ -169,7 +169,7 @@ def benchmark_learning(skill: str | None = None, repeats: int = 3,
     the median of ``repeats`` fits (1 when ``quick``): wall time ``learn_s``, process CPU time
     ``learn_cpu_s`` and the split of :attr:`lfd.skill.ForcefulSkill.learn_times`.
     """
-    from lfd.baselines import demo_root
+    from lfd.eval.baselines import demo_root
     from lfd.demo import load_demos
     from lfd.skill import TABLE_I, ForcefulSkill
 
@@ -219,12 +219,12 @@ def benchmark_replan_exec(skills: Sequence[str] = REPLAN_EXEC_SKILLS,
     """Re-plan wall times inside real executions of ``method`` on ``make(skill, seed)``.
 
     Every skill is learned (cached per process), executed on its scene by
-    :func:`lfd.methods.run_skill_method` and checked (``task.check()``, reported with the
+    :func:`lfd.eval.methods.run_skill_method` and checked (``task.check()``, reported with the
     timings: a failing run is still a real execution). The re-plans of all runs are pooled
     for ``replan_exec_ms`` (median), ``..._p90_ms``, ``..._max_ms`` and ``..._n``; the
     initial synthesis of each run is excluded (:meth:`lfd.execution.Trace.replan_stats`).
     """
-    from lfd.methods import VARIANTS, run_skill_method
+    from lfd.eval.methods import VARIANTS, run_skill_method
     from lfd.sim.tasks import SKILLS, make
 
     skills = list(skills)

@@ -1,8 +1,8 @@
 """Sweeps that keep their results: per-trial CSV, a JSON record of how to rerun, Wilson intervals.
 
 :func:`run_sweep` runs ``trials`` seeded trials of every skill x method (trial ``i`` of base seed
-``S`` uses ``lfd.evaluate.trial_seed(S, i)``, the same scene for every method) through
-:func:`lfd.parallel.map_trials` (in-process, local cores, or a Dask cluster: identical rows)
+``S`` uses ``lfd.eval.trials.trial_seed(S, i)``, the same scene for every method) through
+:func:`lfd.eval.parallel.map_trials` (in-process, local cores, or a Dask cluster: identical rows)
 and writes two files into ``data/results/`` (:data:`DEFAULT_DIR`, relative to the working
 directory like ``data/demos``):
 
@@ -14,7 +14,7 @@ directory like ``data/demos``):
 ``<name>.json``
     ``name``, ``summary`` (:func:`summarize` as a list of rows), ``seed`` (the base seed),
     ``skills``, ``methods``, ``trials``, ``versions`` (lfd, mujoco, numpy, python),
-    ``command`` (the command line that reruns the sweep: ``python -m lfd.results ...``),
+    ``command`` (the command line that reruns the sweep: ``python -m lfd.eval.sweeps ...``),
     ``wall_s`` (wall time of the sweep), ``backend``, ``errors`` and ``created`` (UTC).
 
 :func:`summarize` turns per-trial rows into successes/trials per (skill, method) with a 95 %
@@ -116,8 +116,8 @@ def summarize(df, confidence: float = 0.95):
 
 def sweep_trial(spec: dict) -> dict:
     """One trial of a sweep from its spec (``skill``, ``method``, ``trial``, ``seed``): runs
-    :func:`lfd.evaluate.run_trial` and returns the CSV row (metrics as JSON text)."""
-    from lfd.evaluate import run_trial
+    :func:`lfd.eval.trials.run_trial` and returns the CSV row (metrics as JSON text)."""
+    from lfd.eval.trials import run_trial
 
     r = run_trial(spec["skill"], spec["method"], spec["seed"])
     return {"skill": spec["skill"], "method": spec["method"], "trial": spec["trial"],
@@ -145,7 +145,7 @@ def _versions() -> dict:
 
 
 def _command(name, skills, methods, trials, seed, results_dir) -> str:
-    args = ["python", "-m", "lfd.results", "--name", name, "--skills", ",".join(skills),
+    args = ["python", "-m", "lfd.eval.sweeps", "--name", name, "--skills", ",".join(skills),
             "--methods", ",".join(methods), "--trials", str(trials), "--seed", str(seed)]
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
@@ -155,7 +155,7 @@ def _command(name, skills, methods, trials, seed, results_dir) -> str:
 def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
                   seed: int = 0, results_dir: str | Path | None = None) -> str:
     """The command line (run from the repository root) that :func:`run_sweep` records for these
-    arguments: ``python -m lfd.results --name NAME --skills ... --methods ... --trials N --seed
+    arguments: ``python -m lfd.eval.sweeps --name NAME --skills ... --methods ... --trials N --seed
     S`` (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
     return _command(name, list(skills), list(methods), int(trials), int(seed),
                     DEFAULT_DIR if results_dir is None else results_dir)
@@ -171,13 +171,13 @@ def _nan_to_none(x):
 
 def trial_frame(out: Sequence, cells: Sequence[tuple[str, str]]):
     """Per-trial DataFrame (:data:`TRIAL_COLUMNS`) of the records ``out`` of
-    :func:`lfd.parallel.map_trials` (``on_error="return"``): a
-    :class:`~lfd.parallel.TrialError` becomes a failed row with reason ``error`` and the error
+    :func:`lfd.eval.parallel.map_trials` (``on_error="return"``): a
+    :class:`~lfd.eval.parallel.TrialError` becomes a failed row with reason ``error`` and the error
     text; rows in the order of ``cells`` ((skill, method) pairs), then trial, whatever order the
     jobs were laid out in."""
     import pandas as pd
 
-    from lfd.parallel import TrialError
+    from lfd.eval.parallel import TrialError
 
     rows = [r if not isinstance(r, TrialError) else
             {**r.spec, "success": False, "reason": "error", "metrics": "{}", "applicable": True,
@@ -203,7 +203,7 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
     trials, seed
         Trials per (skill, method) and the base seed.
     n_jobs, scheduler, progress
-        Backend of :func:`lfd.parallel.map_trials` (default: all local cores). Rows are the
+        Backend of :func:`lfd.eval.parallel.map_trials` (default: all local cores). Rows are the
         same on every backend.
     results_dir
         Directory of the files (default :data:`DEFAULT_DIR`); created if needed.
@@ -211,7 +211,7 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
         A trial that raises is written as a row with reason ``error`` and its message in
         ``error`` (and counted in the summary's ``errors``, not in ``trials``), and the files
         are written in any case; then ``"raise"`` (default) raises
-        :class:`lfd.parallel.TrialsFailed` naming each failed trial, ``"keep"`` returns.
+        :class:`lfd.eval.parallel.TrialsFailed` naming each failed trial, ``"keep"`` returns.
 
     Returns
     -------
@@ -219,8 +219,8 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
         :func:`summarize` of the per-trial DataFrame, and that DataFrame.
     """
 
-    from lfd.evaluate import resolve_names, trial_seed
-    from lfd.parallel import TrialError, TrialsFailed, map_trials
+    from lfd.eval.trials import resolve_names, trial_seed
+    from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
 
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
@@ -228,7 +228,7 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
     specs = [{"skill": s, "method": m, "trial": i, "seed": trial_seed(seed, i)}
              for s in skills for i in range(int(trials)) for m in methods]
-    import lfd.results as _self  # picklable by reference even when run as __main__
+    import lfd.eval.sweeps as _self  # picklable by reference even when run as __main__
 
     t0 = time.perf_counter()
     out = map_trials(_self.sweep_trial, specs, n_jobs=n_jobs, scheduler=scheduler,
@@ -283,12 +283,12 @@ def load_sweep(name: str, results_dir: str | Path | None = None):
 
 
 def sweep_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``python -m lfd.results --name NAME --skills LIST|all --methods LIST --trials N
+    """CLI: ``python -m lfd.eval.sweeps --name NAME --skills LIST|all --methods LIST --trials N
     --seed S [--dir DIR] [--jobs J] [--scheduler ADDRESS] [--quiet]``: runs :func:`run_sweep`
     and prints the summary with its Wilson intervals; exit status 1 if a trial raised."""
-    from lfd.parallel import TrialsFailed
+    from lfd.eval.parallel import TrialsFailed
 
-    ap = argparse.ArgumentParser(prog="python -m lfd.results",
+    ap = argparse.ArgumentParser(prog="python -m lfd.eval.sweeps",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--name", required=True, help="file stem of data/results/<name>.csv|json")
     ap.add_argument("--skills", default="all", help="comma-separated skills, or 'all'")

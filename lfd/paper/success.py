@@ -8,18 +8,18 @@ LaTeX source. This module produces the same table from our simulated trials and 
 with the paper's, in two ways:
 
 Table II (:func:`run_table2`)
-    10 seeded trials per cell, run at build time with :func:`lfd.evaluate.run_trials` (trial
+    10 seeded trials per cell, run at build time with :func:`lfd.eval.trials.run_trials` (trial
     ``i`` of base seed ``S`` is scene ``trial_seed(S, i)``, identical for every method), by
     default on :data:`TABLE2_SEED`, a base seed that was not used while the skills, the scenes or
     the baselines were tuned (those used 0, 1, 3, 7, 1000 and 2000).
 100 trials per cell (:func:`load_table2_100`)
-    A sweep precomputed with :func:`lfd.results.run_sweep` into
+    A sweep precomputed with :func:`lfd.eval.sweeps.run_sweep` into
     ``data/results/table2_100.csv|json`` (seeds, versions, wall time and the command that
     reruns it are recorded there; :func:`sweep_command` gives that command), read back here.
     Too heavy for a book build (about 1400 trials).
 
 Both give a :class:`SuccessResults` (per-trial rows in the format of the sweep CSV, their
-:func:`lfd.results.summarize` with 95 % Wilson intervals, and metadata), from which
+:func:`lfd.eval.sweeps.summarize` with 95 % Wilson intervals, and metadata), from which
 :func:`success_table` (ours beside the paper's), :func:`failure_table` (the physical check's
 failure reasons per cell, :mod:`lfd.sim.tasks.params`), :func:`metric_table` (the force-relevant
 measurement of each skill's check, e.g. the peak press force of Press-PCB),
@@ -73,7 +73,7 @@ __all__ = [
 
 #: The skills of Table II, in the paper's column order.
 TABLE2_SKILLS: tuple[str, ...] = ("press_pcb", "mount_gear", "insert_shaft", "slide_peg")
-#: The methods of Table II (names of :data:`lfd.evaluate.METHODS`), in the paper's row order.
+#: The methods of Table II (names of :data:`lfd.eval.trials.METHODS`), in the paper's row order.
 TABLE2_METHODS: tuple[str, ...] = ("pose", "replay", "ours", "manual")
 #: The paper's names of the skills (Table II's header).
 SKILL_LABELS: dict[str, str] = {"press_pcb": "Press-PCB", "mount_gear": "Mount-Gear",
@@ -113,13 +113,13 @@ KEY_METRICS: dict[str, tuple[str, str]] = {
     "slide_peg": ("washer_travel_mm", "washer travel [mm]"),
 }
 
-#: Columns of the per-trial rows (the sweep CSV's, :data:`lfd.results.TRIAL_COLUMNS`).
+#: Columns of the per-trial rows (the sweep CSV's, :data:`lfd.eval.sweeps.TRIAL_COLUMNS`).
 _TRIAL_COLUMNS = ["skill", "method", "trial", "seed", "success", "reason", "metrics",
                   "applicable", "error", "wall_s"]
 
 
 def _repo_root() -> Path:
-    return Path(__file__).resolve().parents[1]
+    return Path(__file__).resolve().parents[2]
 
 
 @dataclass
@@ -128,7 +128,7 @@ class SuccessResults:
 
     ``trials``: one row per trial (columns of the sweep CSV: ``skill, method, trial, seed,
     success, reason, metrics`` (dict), ``applicable, error, wall_s``). ``summary``:
-    :func:`lfd.results.summarize` of it (successes/trials per cell, Wilson 95 % interval,
+    :func:`lfd.eval.sweeps.summarize` of it (successes/trials per cell, Wilson 95 % interval,
     failures). ``meta``: base ``seed``, ``trials`` per cell, ``skills``, ``methods``,
     ``wall_s`` of the whole run, ``versions``, ``backend`` (and for a sweep its ``command``,
     ``created``, ``name``; ``source`` = where it was read from, or ``"run"``).
@@ -141,10 +141,10 @@ class SuccessResults:
 
 def records_frame(records: Sequence[Mapping]):
     """Per-trial DataFrame (the sweep CSV's columns) from records of
-    :func:`lfd.evaluate.run_trial` (as returned by :func:`lfd.evaluate.run_trials`).
+    :func:`lfd.eval.trials.run_trial` (as returned by :func:`lfd.eval.trials.run_trials`).
 
     The trial index within a (skill, method) cell is the order of appearance, which is the
-    trial order of :func:`~lfd.evaluate.run_trials`.
+    trial order of :func:`~lfd.eval.trials.run_trials`.
     """
     import pandas as pd
 
@@ -165,7 +165,7 @@ def records_frame(records: Sequence[Mapping]):
 
 
 def _versions() -> dict:
-    from lfd.results import _versions as versions
+    from lfd.eval.sweeps import _versions as versions
 
     return versions()
 
@@ -175,13 +175,13 @@ def run_table2(trials: int = PAPER_TRIALS, seed: int = TABLE2_SEED,
                n_jobs: int = 2, progress: bool = False, scheduler=None) -> SuccessResults:
     """Run Table II: ``trials`` seeded trials of every skill x method (paper: 10).
 
-    Calls :func:`lfd.evaluate.run_trials` (one job per skill and trial, all methods on the same
+    Calls :func:`lfd.eval.trials.run_trials` (one job per skill and trial, all methods on the same
     scene; ``n_jobs`` local processes, default 2, or a Dask ``scheduler``) and summarises the
     trials with Wilson intervals. A method that does not apply to a skill (``manual`` on
     press_pcb and mount_gear) gives "N/A" cells.
     """
-    from lfd.evaluate import run_trials
-    from lfd.results import summarize
+    from lfd.eval.trials import run_trials
+    from lfd.eval.sweeps import summarize
 
     if int(trials) < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
@@ -203,9 +203,9 @@ def sweep_command(name: str = SWEEP_NAME, trials: int = SWEEP_TRIALS, seed: int 
                   skills: Sequence[str] = TABLE2_SKILLS, methods: Sequence[str] = TABLE2_METHODS,
                   results_dir: str | Path | None = None) -> str:
     """The command (run from the repository root) that writes the sweep
-    ``<results_dir>/<name>.csv|json`` with :func:`lfd.results.run_sweep` (default: the
+    ``<results_dir>/<name>.csv|json`` with :func:`lfd.eval.sweeps.run_sweep` (default: the
     100-trial sweep ``data/results/table2_100``)."""
-    from lfd.results import sweep_command as command
+    from lfd.eval.sweeps import sweep_command as command
 
     return command(name, skills, methods, trials, seed, results_dir)
 
@@ -239,7 +239,7 @@ def load_table2_100(path: str | os.PathLike | None = None,
     and :class:`ValueError` if the sweep lacks a (skill, method) cell or a trial raised
     (:func:`check_cells`).
     """
-    from lfd.results import load_sweep, summarize
+    from lfd.eval.sweeps import load_sweep, summarize
 
     d, name = resolve_sweep(path)
     for ext in ("csv", "json"):
@@ -380,7 +380,7 @@ def compare_with_paper(summary, alpha: float = 0.05) -> object:
     import pandas as pd
     from scipy.stats import fisher_exact
 
-    from lfd.results import wilson_interval
+    from lfd.eval.sweeps import wilson_interval
 
     rows = []
     for s in TABLE2_SKILLS:
@@ -481,7 +481,7 @@ def sweep_info(meta: Mapping) -> dict:
 # --- the mechanism behind a success -------------------------------------------------------------
 def peak_contact(trace, axis: int = 2) -> dict:
     """Where the contact force along ``axis`` (default z) of an executed trajectory
-    (:class:`lfd.baselines.Trace`, from :func:`lfd.baselines.record_trace`) peaks: its time
+    (:class:`lfd.eval.baselines.Trace`, from :func:`lfd.eval.baselines.record_trace`) peaks: its time
     ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
     is *beyond* its impedance set-point along the push at that moment, ``beyond_mm`` (> 0: the
     arm has overshot the set-point, carried by its momentum, so the force is not the

@@ -4,7 +4,7 @@
 returns the results **in the order of the specs**, so the output depends only on ``fn`` and the
 specs, never on the backend, the number of workers or the completion order. This holds as long
 as ``fn`` derives all its randomness from the spec (a seed in it), which is how
-:mod:`lfd.evaluate` builds its trials: trial ``i`` of a run with seed ``S`` has the seed
+:mod:`lfd.eval.trials` builds its trials: trial ``i`` of a run with seed ``S`` has the seed
 ``trial_seed(S, i)`` whatever process runs it.
 
 Backends:

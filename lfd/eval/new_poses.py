@@ -39,16 +39,16 @@ for every method; the sweep never crashes on a pose.
 Sweep
 -----
 :func:`run_new_poses` runs ``trials`` seeded trials per (skill, method, offset): trial ``i``
-uses ``lfd.evaluate.trial_seed(seed, i)``, the same scene for every method AND every offset (so
+uses ``lfd.eval.trials.trial_seed(seed, i)``, the same scene for every method AND every offset (so
 the levels differ by the offset only), one job per (skill, offset, trial, method) through
-:func:`lfd.parallel.map_trials`. It writes, with the conventions of :mod:`lfd.results`,
+:func:`lfd.eval.parallel.map_trials`. It writes, with the conventions of :mod:`lfd.eval.sweeps`,
 ``<dir>/new_poses.csv`` (one row per trial: ``skill, method, shift_m, yaw_deg, dx, dy, trial,
 seed, success, reason, metrics, applicable, error, wall_s``) and ``<dir>/new_poses.json``
 (``summary`` with Wilson 95 % intervals, seeds, levels, direction, versions, the rerun
 ``command``, ``wall_s``, backend, errors, created, and the explanation's inputs:
 :func:`frame_weights` and :func:`demo_frame_spread` per skill). CLI::
 
-    python -m lfd.generalization --trials 5 --seed 0 --jobs 2
+    python -m lfd.eval.new_poses --trials 5 --seed 0 --jobs 2
 """
 
 from __future__ import annotations
@@ -298,11 +298,11 @@ def feasibility(task) -> tuple[bool, str, dict]:
 # ------------------------------------------------------------------------------------------
 def run_trial(skill: str, method: str, seed: int, offset: Offset) -> dict:
     """One trial of ``method`` on the displaced scene: build, check feasibility, run for
-    ``task.T``, settle, check. Returns a record like :func:`lfd.evaluate.run_trial` (``success,
+    ``task.T``, settle, check. Returns a record like :func:`lfd.eval.trials.run_trial` (``success,
     reason, metrics, info, method_out, build_s, run_s, applicable``) plus ``offset``; an
     infeasible scene gives its named reason without running the method."""
-    from lfd.evaluate import METHODS as REGISTRY
-    from lfd.evaluate import load_plugins
+    from lfd.eval.trials import METHODS as REGISTRY
+    from lfd.eval.trials import load_plugins
 
     load_plugins()
     if method not in REGISTRY:
@@ -337,7 +337,7 @@ TRIAL_COLUMNS = ["skill", "method", "shift_m", "yaw_deg", "dx", "dy", "trial", "
 def sweep_trial(spec: dict) -> dict:
     """One CSV row from a job spec (``skill, method, trial, seed, shift_m, yaw_deg,
     direction_deg``)."""
-    from lfd.results import _json_default
+    from lfd.eval.sweeps import _json_default
 
     off = Offset(spec["shift_m"], spec["yaw_deg"], spec["direction_deg"])
     r = run_trial(spec["skill"], spec["method"], spec["seed"], off)
@@ -352,11 +352,11 @@ def sweep_trial(spec: dict) -> dict:
 
 def summarize(df, confidence: float = 0.95):
     """Successes/trials per (skill, method, shift_m, yaw_deg) with Wilson intervals
-    (:func:`lfd.results.summarize` per offset); columns ``skill, method, shift_m, yaw_deg,
+    (:func:`lfd.eval.sweeps.summarize` per offset); columns ``skill, method, shift_m, yaw_deg,
     trials, successes, rate, ci_low, ci_high, failures, errors``."""
     import pandas as pd
 
-    from lfd.results import summarize as summarize_cells
+    from lfd.eval.sweeps import summarize as summarize_cells
 
     parts = []
     for (shift, yaw), g in df.groupby(["shift_m", "yaw_deg"], sort=False):
@@ -388,13 +388,13 @@ def success_curves(summary):
 
 
 def _command(trials, seed, skills, methods, shifts, yaws, direction, out_dir, name) -> str:
-    args = ["python", "-m", "lfd.generalization", "--trials", str(trials), "--seed", str(seed),
+    args = ["python", "-m", "lfd.eval.new_poses", "--trials", str(trials), "--seed", str(seed),
             "--skills", ",".join(skills), "--methods", ",".join(methods),
             "--shifts-cm", ",".join(f"{100 * s:g}" for s in shifts),
             "--yaws-deg", ",".join(f"{y:g}" for y in yaws), "--direction-deg", f"{direction:g}"]
     if name != NAME:
         args += ["--name", name]
-    from lfd.results import DEFAULT_DIR
+    from lfd.eval.sweeps import DEFAULT_DIR
 
     if Path(out_dir) != DEFAULT_DIR:
         args += ["--dir", str(out_dir)]
@@ -409,17 +409,17 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
                   on_error: str = "raise"):
     """Run the sweep and write ``<out_dir>/<name>.csv|json`` (see the module docstring).
 
-    ``out_dir`` defaults to :data:`lfd.results.DEFAULT_DIR` (``data/results``). A trial that
+    ``out_dir`` defaults to :data:`lfd.eval.sweeps.DEFAULT_DIR` (``data/results``). A trial that
     raises becomes a row with reason ``error`` (files written in any case); then
-    ``on_error="raise"`` raises :class:`lfd.parallel.TrialsFailed`, ``"keep"`` returns.
+    ``on_error="raise"`` raises :class:`lfd.eval.parallel.TrialsFailed`, ``"keep"`` returns.
     Returns ``(summary, trials DataFrame)``.
     """
     import pandas as pd
 
-    from lfd.evaluate import METHODS as REGISTRY
-    from lfd.evaluate import load_plugins, trial_seed
-    from lfd.parallel import TrialError, TrialsFailed, map_trials
-    from lfd.results import DEFAULT_DIR, _nan_to_none, _versions, _write_atomic
+    from lfd.eval.trials import METHODS as REGISTRY
+    from lfd.eval.trials import load_plugins, trial_seed
+    from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
+    from lfd.eval.sweeps import DEFAULT_DIR, _nan_to_none, _versions, _write_atomic
 
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
@@ -438,7 +438,7 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
     specs = [{"skill": s, "method": m, "trial": i, "seed": trial_seed(seed, i),
               "shift_m": o.shift_m, "yaw_deg": o.yaw_deg, "direction_deg": o.direction_deg}
              for s in skills for o in offsets for i in range(int(trials)) for m in methods]
-    import lfd.generalization as _self  # picklable by reference even when run as __main__
+    import lfd.eval.new_poses as _self  # picklable by reference even when run as __main__
 
     t0 = time.perf_counter()
     out = map_trials(_self.sweep_trial, specs, n_jobs=n_jobs, scheduler=scheduler,
@@ -510,7 +510,7 @@ def load_new_poses(out_dir: str | Path | None = None, name: str = NAME):
     if not csv.is_file() or not js.is_file():
         raise FileNotFoundError(
             f"no sweep {name!r} in {d.resolve()} (missing {csv.name} or {js.name}); run "
-            f"`python -m lfd.generalization --trials 5 --seed 0 --jobs 2` in the repository, "
+            f"`python -m lfd.eval.new_poses --trials 5 --seed 0 --jobs 2` in the repository, "
             f"or point $LFD_RESULTS_DIR to the directory holding it")
     df = pd.read_csv(csv, keep_default_na=False,
                      dtype={"skill": str, "method": str, "reason": str, "error": str})
@@ -551,7 +551,7 @@ def demo_frame_spread(skill: str, root: str | Path | None = None) -> dict:
     pairwise distance of those positions) and ``yaw_range_deg`` (their yaw range). A
     task-parameterised model only learns which frame a component follows from such
     variation."""
-    from lfd.baselines import load_skill_demos, task_frame_name
+    from lfd.eval.baselines import load_skill_demos, task_frame_name
     from lfd.sim.tasks import TASKS
     from lfd.sim.tasks.common import pose_inv, pose_mul, yaw_of
 
@@ -572,10 +572,10 @@ def frame_weights(skill: str, variant: str = "ours"):
     local covariances' position (``w_pos``) and rotation (``w_rot``) blocks. With ``w = 1`` a
     component moves with the part, with ``w = 0.5`` it lands half way between where the part
     is and where the robot's start frame puts it. Returns a DataFrame ``component, w_pos,
-    w_rot`` (the skill learned by :func:`lfd.methods.learned_skill`)."""
+    w_rot`` (the skill learned by :func:`lfd.eval.methods.learned_skill`)."""
     import pandas as pd
 
-    from lfd.methods import learned_skill
+    from lfd.eval.methods import learned_skill
 
     learned = learned_skill(skill, variant)
     model = learned.model
@@ -626,13 +626,13 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def generalization_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``python -m lfd.generalization --trials N --seed S --jobs J [--skills LIST]
+    """CLI: ``python -m lfd.eval.new_poses --trials N --seed S --jobs J [--skills LIST]
     [--methods LIST] [--shifts-cm LIST] [--yaws-deg LIST] [--direction-deg D] [--dir DIR]
     [--name NAME] [--scheduler ADDRESS] [--quiet]``; prints the summary; exit status 1 if a
     trial raised."""
-    from lfd.parallel import TrialsFailed
+    from lfd.eval.parallel import TrialsFailed
 
-    ap = argparse.ArgumentParser(prog="python -m lfd.generalization",
+    ap = argparse.ArgumentParser(prog="python -m lfd.eval.new_poses",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=5, help="trials per (skill, method, offset)")
     ap.add_argument("--seed", type=int, default=0, help="base seed of the trials")

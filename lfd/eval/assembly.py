@@ -7,7 +7,7 @@ robot and the parts carrying their state from skill to skill: the gear that ``gr
 lifts is the gear ``mount_gear`` slides into the casing's tunnel, the shaft ``insert_shaft``
 pushes goes through *that* gear's bore into the casing's hole, the peg ``slide_peg`` slides over
 *that* shaft, and ``press_pcb`` presses the board of the PCB station. Each skill is the learned
-skill of :func:`lfd.methods.learned_skill` (``"ours"``: attractor TP-HSMM + optimised stiffness)
+skill of :func:`lfd.eval.methods.learned_skill` (``"ours"``: attractor TP-HSMM + optimised stiffness)
 executed online by :class:`lfd.execution.SkillExecutor` (Alg. 1) for its duration ``T``, then
 held for ``SETTLE`` and judged by the *skill's own physical check* (the ``check`` of its
 :mod:`lfd.sim.tasks` class, evaluated on the combined scene's bodies and joints).
@@ -57,7 +57,7 @@ The randomisation of a chain is drawn from its ``seed``: the scene and start dra
 ``TrialRandom(1000 * seed + k)`` for the k-th skill of :data:`CHAIN` (recorded in each skill's
 ``info``). Video: :class:`ChainRecorder` (two cameras side by side, a caption and a timeline).
 
-CLI: ``python -m lfd.assembly --seed S --out FILE.mp4 [--json FILE] [--stills DIR]``.
+CLI: ``python -m lfd.eval.assembly --seed S --out FILE.mp4 [--json FILE] [--stills DIR]``.
 """
 
 from __future__ import annotations
@@ -858,7 +858,7 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
     Each skill: scripted :func:`transfer` to its nominal start pose (except the first), the
     sensor zeroed, the null-space posture set as in a per-skill scene (IK of the start pose
     from ``Q_HOME``), the learned skill
-    (``method``: ``"ours"`` or ``"pose"``, :func:`lfd.methods.learned_skill`) executed by
+    (``method``: ``"ours"`` or ``"pose"``, :func:`lfd.eval.methods.learned_skill`) executed by
     :class:`~lfd.execution.SkillExecutor` with the skill's frames for ``T`` seconds, held for
     ``SETTLE``, then the skill's check. A pick that passes its check makes its part the held
     part (:meth:`AssemblyScene.hold`); a placing skill's part is released by the next
@@ -869,7 +869,7 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
     (:class:`ChainRecorder`); ``stills``: a close-up of each skill at its check
     (``still_size`` = width, height); ``n_skills``: run only the first ``n_skills`` skills of
     the chain."""
-    from lfd.methods import learned_skill
+    from lfd.eval.methods import learned_skill
 
     if method not in ("ours", "pose"):
         raise ValueError(f"method must be 'ours' or 'pose', got {method!r}")
@@ -975,12 +975,12 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
         video=None if video is None else str(video),
         video_frames=0 if rec is None else rec.frames, stills=images, traces=traces,
         scene=scene, versions=_versions(),
-        command=f"python -m lfd.assembly --seed {int(seed)} --grasp {grasp} --method {method}"
+        command=f"python -m lfd.eval.assembly --seed {int(seed)} --grasp {grasp} --method {method}"
                 + ("" if compensate_grasp else " --no-compensate"))
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lfd.assembly", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m lfd.eval.assembly", description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="MP4 file of the chain (default: no video)")
     ap.add_argument("--json", default=None, help="write the per-skill outcomes here")
@@ -999,7 +999,7 @@ def main(argv: list[str] | None = None) -> int:
     res = run_assembly(a.seed, video=a.out, fps=a.fps, width=w, height=h, grasp=a.grasp,
                        method=a.method, stills=a.stills is not None,
                        compensate_grasp=not a.no_compensate, progress=True)
-    cmd = " ".join(["python -m lfd.assembly", *(sys.argv[1:] if argv is None else argv)])
+    cmd = " ".join(["python -m lfd.eval.assembly", *(sys.argv[1:] if argv is None else argv)])
     res.command = cmd
     if a.stills:
         import imageio.v3 as iio

@@ -6,7 +6,7 @@ defaults (so the variants stay valid when the defaults change) and is executed e
 :class:`~lfd.execution.ExecutionConfig`). Names (:func:`ablation` parses them):
 
 ``ours``
-    the reference: the lfd defaults (:mod:`lfd.methods`).
+    the reference: the lfd defaults (:mod:`lfd.eval.methods`).
 ``ours-noprior``
     ``stiffness_prior=None``: no MAP prior on the compliance (:mod:`lfd.skill`, "The MAP
     prior"); the directions the data do not excite go to a bound (mostly the upper ones).
@@ -31,25 +31,25 @@ defaults (so the variants stay valid when the defaults change) and is executed e
 ``ours-M<m>``
     learned from the first ``m`` demonstrations instead of Table I's M (all of ``data/demos``).
     For ``m`` above the M of ``data/demos`` the missing ones come from the same simulated
-    teacher (:func:`lfd.datasets.generate_demos` with the dataset seed of ``data/demos``),
+    teacher (:func:`lfd.sim.datasets.generate_demos` with the dataset seed of ``data/demos``),
     generated once into :func:`extra_demo_root` (``data/extra_demos``, its own manifest with
     every task and teacher seed): the first M of them reproduce ``data/demos`` (checked by
     content digest and recorded), the M+1-th onwards are new demonstrations.
 
 :data:`EVALUATION_METHODS` holds the variants above on the default grids :data:`N_GRID` and
-:data:`M_GRID` (``lfd.evaluate`` registers them: this module is one of its ``PLUGINS``);
+:data:`M_GRID` (``lfd.eval.trials`` registers them: this module is one of its ``PLUGINS``);
 :func:`register_ablation` registers any other ``ours-N<n>`` / ``ours-M<m>`` in this process.
 
-The sweep (:func:`run_ablations`, CLI ``python -m lfd.ablations``) runs the cells of
+The sweep (:func:`run_ablations`, CLI ``python -m lfd.eval.ablations``) runs the cells of
 :func:`sweep_cells`: the four method variants on :data:`SWEEP_SKILLS` (insert_shaft and
 press_pcb are force-dependent, slide_peg's twist is where rotations and the manifold matter),
 and the N and M curves on :data:`CURVE_SKILLS` (the cell at Table I's value is ``ours`` and is
-not run twice). Trial ``i`` of base seed ``S`` uses ``lfd.evaluate.trial_seed(S, i)``: every
-variant meets the same scenes. Files, with the conventions of :mod:`lfd.results`:
+not run twice). Trial ``i`` of base seed ``S`` uses ``lfd.eval.trials.trial_seed(S, i)``: every
+variant meets the same scenes. Files, with the conventions of :mod:`lfd.eval.sweeps`:
 
 ``<dir>/<name>.csv``
-    one row per trial (:data:`lfd.results.TRIAL_COLUMNS`; readable by
-    :func:`lfd.results.load_sweep`).
+    one row per trial (:data:`lfd.eval.sweeps.TRIAL_COLUMNS`; readable by
+    :func:`lfd.eval.sweeps.load_sweep`).
 ``<dir>/<name>_learning.csv``
     one row per (skill, method): learning times (paper Table I's last column; the fastest of
     ``learn_repeats`` fresh fits) and the fit of the attractor TP-HSMM (:func:`learning_record`:
@@ -110,7 +110,7 @@ __all__ = [
     "ablations_main",
 ]
 
-#: The reference method (the lfd defaults, :mod:`lfd.methods`).
+#: The reference method (the lfd defaults, :mod:`lfd.eval.methods`).
 REFERENCE = "ours"
 #: Skills of the method variants: force-dependent (insert_shaft, press_pcb) and rotational
 #: (slide_peg's compliant twist).
@@ -205,7 +205,7 @@ def extra_demo_root() -> Path:
     env = os.environ.get("LFD_EXTRA_DEMO_ROOT")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[1] / "data" / "extra_demos"
+    return Path(__file__).resolve().parents[2] / "data" / "extra_demos"
 
 
 def _dataset_seed(root: Path, skill: str) -> int:
@@ -234,7 +234,7 @@ def _file_lock(path: Path):
 def _extra_files(skill: str, n: int, root: Path, extra_root: Path) -> list[Path]:
     """The first ``n`` demonstration files of the teacher's sequence for ``skill`` in
     ``extra_root`` (generated there, seeded like ``root``, if fewer exist)."""
-    from lfd.datasets import generate_demos
+    from lfd.sim.datasets import generate_demos
 
     d = extra_root / skill
     with _file_lock(extra_root / f".{skill}.lock"):
@@ -251,7 +251,7 @@ def extra_demo_record(skill: str, root: str | os.PathLike | None = None,
     """What the extra demonstrations of ``skill`` are: their manifest entry (seeds, digests)
     and ``prefix_matches``, whether the first M reproduce ``data/demos`` (content digests).
     None if none were generated."""
-    from lfd.methods import demo_root
+    from lfd.eval.methods import demo_root
 
     root = demo_root() if root is None else Path(root)
     extra_root = extra_demo_root() if extra_root is None else Path(extra_root)
@@ -278,7 +278,7 @@ def ablation_demos(skill: str, m: int, root: str | os.PathLike | None = None,
     ``data/demos``, Table I's M) and, beyond them, the next ones of the same seeded teacher
     from :func:`extra_demo_root` (generated on first use, a few seconds per demonstration)."""
     from lfd.demo import Demo, load_demos
-    from lfd.methods import demo_root
+    from lfd.eval.methods import demo_root
 
     if isinstance(m, bool) or int(m) != m or m < 1:
         raise ValueError(f"the number of demonstrations must be a positive integer, got {m!r}")
@@ -313,7 +313,7 @@ def fit_ablation(skill: str, name: str, root: str | os.PathLike | None = None):
     import warnings
 
     from lfd.demo import load_demos
-    from lfd.methods import demo_root
+    from lfd.eval.methods import demo_root
     from lfd.skill import ForcefulSkill
 
     ab = ablation(name)
@@ -334,8 +334,8 @@ def fit_ablation(skill: str, name: str, root: str | os.PathLike | None = None):
 
 def learned_ablation(skill: str, name: str, root: str | os.PathLike | None = None):
     """The skill of variant ``name`` learned for ``skill`` (cached per process; variants that
-    only change options share :func:`lfd.methods.learned_skill`'s cache)."""
-    from lfd.methods import demo_root, learned_skill
+    only change options share :func:`lfd.eval.methods.learned_skill`'s cache)."""
+    from lfd.eval.methods import demo_root, learned_skill
 
     ab = ablation(name)
     if ab.n_demos is None:
@@ -350,8 +350,8 @@ def learned_ablation(skill: str, name: str, root: str | os.PathLike | None = Non
 
 def run_ablation(name: str, task, config=None, *, progress: bool = False):
     """Execute variant ``name`` on ``task`` for ``task.T`` seconds, as ``ours`` is executed
-    (:func:`lfd.methods.run_skill_method`). Returns ``(summary dict, Trace)``."""
-    from lfd.methods import run_skill_method
+    (:func:`lfd.eval.methods.run_skill_method`). Returns ``(summary dict, Trace)``."""
+    from lfd.eval.methods import run_skill_method
 
     skill = learned_ablation(task.name, name)
     out, trace = run_skill_method(name, task, config, progress=progress, skill=skill)
@@ -371,7 +371,7 @@ def _method(name: str):
         return out
 
     fn.__name__ = f"method_{name.replace('-', '_')}"
-    fn.__doc__ = f"Evaluation method {name!r}: {ablation(name).description} (lfd.ablations)."
+    fn.__doc__ = f"Evaluation method {name!r}: {ablation(name).description} (lfd.eval.ablations)."
     return fn
 
 
@@ -381,14 +381,14 @@ def _default_names() -> list[str]:
 
 
 #: The variants on the default grids by evaluation name (registered by
-#: :func:`lfd.evaluate.load_plugins`; ``ours`` itself is :mod:`lfd.methods`').
+#: :func:`lfd.eval.trials.load_plugins`; ``ours`` itself is :mod:`lfd.eval.methods`').
 EVALUATION_METHODS = {name: _method(name) for name in _default_names()}
 
 
 def register_ablation(name: str) -> str:
-    """Register variant ``name`` (e.g. ``ours-N40``) in :data:`lfd.evaluate.METHODS` of this
-    process, if it is not there yet; returns the name. ``ours`` is left to lfd.methods."""
-    from lfd.evaluate import METHODS, load_plugins
+    """Register variant ``name`` (e.g. ``ours-N40``) in :data:`lfd.eval.trials.METHODS` of this
+    process, if it is not there yet; returns the name. ``ours`` is left to lfd.eval.methods."""
+    from lfd.eval.trials import METHODS, load_plugins
 
     ablation(name)  # validates
     load_plugins()
@@ -461,7 +461,7 @@ def _learning_job(spec: dict) -> dict:
 
 def _trial_job(spec: dict) -> dict:
     """One trial of the sweep (registers the variant in this worker first)."""
-    from lfd.results import sweep_trial
+    from lfd.eval.sweeps import sweep_trial
 
     if spec["method"] != REFERENCE:
         register_ablation(spec["method"])
@@ -478,7 +478,7 @@ def sweep_cells(skills: Sequence[str] = SWEEP_SKILLS, curve_skills: Sequence[str
     fixed ablation of :data:`ABLATIONS`) on ``skills``; ``ours-N<n>`` and ``ours-M<m>`` on
     ``curve_skills``, leaving out Table I's own N and M (that cell is ``ours``). Ordered by
     skill, then method."""
-    from lfd.datasets import TABLE_I_M
+    from lfd.sim.datasets import TABLE_I_M
     from lfd.skill import TABLE_I
 
     variants = [n for n in ABLATIONS if n != REFERENCE] if variants is None else list(variants)
@@ -517,9 +517,9 @@ def _defaults() -> dict:
 
 def _command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants, results_dir,
              learn_repeats) -> str:
-    from lfd.results import DEFAULT_DIR
+    from lfd.eval.sweeps import DEFAULT_DIR
 
-    args = ["python", "-m", "lfd.ablations", "--name", name, "--trials", str(trials),
+    args = ["python", "-m", "lfd.eval.ablations", "--name", name, "--trials", str(trials),
             "--seed", str(seed), "--skills", ",".join(skills),
             "--curve-skills", ",".join(curve_skills),
             "--n-grid", ",".join(map(str, n_grid)), "--m-grid", ",".join(map(str, m_grid)),
@@ -539,18 +539,18 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
     """Run the ablation sweep and write its three files (module docstring).
 
     ``trials`` seeded trials per cell of :func:`sweep_cells` (trial ``i`` uses
-    ``trial_seed(seed, i)``), on the backend of :func:`lfd.parallel.map_trials` (``n_jobs``,
+    ``trial_seed(seed, i)``), on the backend of :func:`lfd.eval.parallel.map_trials` (``n_jobs``,
     ``scheduler``). A trial that raises is a row with reason ``error`` (as in
-    :func:`lfd.results.run_sweep`); with ``on_error="raise"``
-    :class:`lfd.parallel.TrialsFailed` is raised after the files are written.
+    :func:`lfd.eval.sweeps.run_sweep`); with ``on_error="raise"``
+    :class:`lfd.eval.parallel.TrialsFailed` is raised after the files are written.
     Returns ``(summary, trials DataFrame, learning DataFrame)``.
     """
     import pandas as pd
 
-    import lfd.ablations as _self  # picklable by reference even when run as __main__
-    from lfd.evaluate import trial_seed
-    from lfd.parallel import TrialError, TrialsFailed, map_trials
-    from lfd.results import (
+    import lfd.eval.ablations as _self  # picklable by reference even when run as __main__
+    from lfd.eval.trials import trial_seed
+    from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
+    from lfd.eval.sweeps import (
         DEFAULT_DIR,
         _nan_to_none,
         _versions,
@@ -572,7 +572,7 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
 
     # extra demonstrations first, in this process (the workers then only read them)
-    from lfd.datasets import TABLE_I_M
+    from lfd.sim.datasets import TABLE_I_M
 
     extra = {}
     for s, m in cells:
@@ -647,11 +647,11 @@ def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | Non
     """
     import pandas as pd
 
-    from lfd.results import DEFAULT_DIR, load_sweep
+    from lfd.eval.sweeps import DEFAULT_DIR, load_sweep
 
     if results_dir is None:
         results_dir = (DEFAULT_DIR if DEFAULT_DIR.is_dir()
-                       else Path(__file__).resolve().parents[1] / DEFAULT_DIR)
+                       else Path(__file__).resolve().parents[2] / DEFAULT_DIR)
     d = Path(results_dir)
     missing = [p for p in (d / f"{name}.csv", d / f"{name}.json", d / f"{name}_learning.csv")
                if not p.is_file()]
@@ -659,7 +659,7 @@ def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | Non
         raise FileNotFoundError(
             f"ablation sweep {name!r} not found in {d.resolve()} (missing "
             f"{', '.join(p.name for p in missing)}); run it from the repository root with "
-            f"`python -m lfd.ablations --name {name} --trials 20 --jobs 2`")
+            f"`python -m lfd.eval.ablations --name {name} --trials 20 --jobs 2`")
     trials_df, meta = load_sweep(name, d)
     learning = pd.read_csv(d / f"{name}_learning.csv", keep_default_na=False,
                            dtype={"skill": str, "method": str, "group": str, "error": str})
@@ -676,7 +676,7 @@ def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | Non
 # ---------------------------------------------------------------------------------------------
 def _annotate(summary, meta: dict | None = None):
     """Add ``group`` and ``value`` (N or M; Table I's for ``ours``) to summary rows."""
-    from lfd.datasets import TABLE_I_M
+    from lfd.sim.datasets import TABLE_I_M
     from lfd.skill import TABLE_I
 
     out = summary.copy()
@@ -688,9 +688,9 @@ def _annotate(summary, meta: dict | None = None):
 
 
 def variant_summary(trials_df):
-    """Successes per (skill, method) with Wilson 95 % intervals (:func:`lfd.results.summarize`)
+    """Successes per (skill, method) with Wilson 95 % intervals (:func:`lfd.eval.sweeps.summarize`)
     and each method's ``group`` and ``value``."""
-    from lfd.results import summarize
+    from lfd.eval.sweeps import summarize
 
     return _annotate(summarize(trials_df))
 
@@ -715,7 +715,7 @@ def learning_curve(learning, group: str, skills: Sequence[str] | None = None):
     """The learning records of the N (``group="N"``) or M (``"M"``) curve: rows of the
     ``learning`` DataFrame (:func:`load_ablations`) of that group plus ``ours`` (at Table I's
     value), with ``value``, for the skills of the curve (or ``skills``), sorted by value."""
-    from lfd.datasets import TABLE_I_M
+    from lfd.sim.datasets import TABLE_I_M
     from lfd.skill import TABLE_I
 
     if group not in ("N", "M"):
@@ -808,9 +808,9 @@ def _names(text: str) -> list[str]:
 
 
 def ablations_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``python -m lfd.ablations [--trials N] [--seed S] [--jobs J] [--dir DIR] ...``:
+    """CLI: ``python -m lfd.eval.ablations [--trials N] [--seed S] [--jobs J] [--dir DIR] ...``:
     runs :func:`run_ablations` and prints the summary; exit status 1 if a trial raised."""
-    ap = argparse.ArgumentParser(prog="python -m lfd.ablations",
+    ap = argparse.ArgumentParser(prog="python -m lfd.eval.ablations",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--name", default="ablations", help="file stem (default ablations)")
     ap.add_argument("--trials", type=int, default=20, help="trials per cell (default 20)")
@@ -820,7 +820,7 @@ def ablations_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--curve-skills", type=_names, default=list(CURVE_SKILLS),
                     help="skills of the N and M curves")
     ap.add_argument("--variants", type=_names, default=[n for n in ABLATIONS if n != REFERENCE],
-                    help="fixed variants (default: all of lfd.ablations.ABLATIONS)")
+                    help="fixed variants (default: all of lfd.eval.ablations.ABLATIONS)")
     ap.add_argument("--n-grid", type=_ints, default=list(N_GRID), help="values of N")
     ap.add_argument("--m-grid", type=_ints, default=list(M_GRID), help="values of M")
     ap.add_argument("--learn-repeats", type=int, default=2,

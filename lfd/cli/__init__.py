@@ -3,12 +3,12 @@
 Commands are thin wrappers around library functions:
 
 =============  ==================================================================================
-``bench``      benchmarks at the paper's sizes (``lfd.bench``)
-``evaluate``   seeded success-rate trials of skills x methods, CSV out (``lfd.evaluate``)
-``demos``      generate demonstrations with the simulated teacher (``lfd.datasets``)
-``learn``      learn a skill from ``data/demos`` and report timings/stiffness (``lfd.skill_cli``)
+``bench``      benchmarks at the paper's sizes (``lfd.cli.bench``)
+``evaluate``   seeded success-rate trials of skills x methods, CSV out (``lfd.eval.trials``)
+``demos``      generate demonstrations with the simulated teacher (``lfd.sim.datasets``)
+``learn``      learn a skill from ``data/demos`` and report timings/stiffness (``lfd.cli.skill``)
 ``run``        execute a skill once with a method, optional disturbance and video
-``figures``    regenerate the book's figure and table files (``lfd.figures``)
+``figures``    regenerate the book's figure and table files (``lfd.cli.figures``)
 =============  ==================================================================================
 """
 
@@ -19,12 +19,12 @@ import sys
 
 #: command -> (module, function, one-line help); each function takes ``argv`` and returns a code.
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "bench": ("lfd.bench", "bench_main", "benchmarks at the paper's sizes (--json: JSON last)"),
-    "evaluate": ("lfd.evaluate", "evaluate_main", "seeded trials of skills x methods -> CSV"),
-    "demos": ("lfd.datasets", "demos_main", "generate demonstrations with the simulated teacher"),
-    "learn": ("lfd.skill_cli", "learn_main", "learn a skill from data/demos; timings, stiffness"),
-    "run": ("lfd.skill_cli", "run_main", "execute a skill once (method, disturbance, video)"),
-    "figures": ("lfd.figures", "figures_main", "regenerate the book's figure and table files"),
+    "bench": ("lfd.cli.bench", "bench_main", "benchmarks at the paper's sizes (--json: JSON last)"),
+    "evaluate": ("lfd.eval.trials", "evaluate_main", "seeded trials of skills x methods -> CSV"),
+    "demos": ("lfd.sim.datasets", "demos_main", "generate demonstrations with the simulated teacher"),
+    "learn": ("lfd.cli.skill", "learn_main", "learn a skill from data/demos; timings, stiffness"),
+    "run": ("lfd.cli.skill", "run_main", "execute a skill once (method, disturbance, video)"),
+    "figures": ("lfd.cli.figures", "figures_main", "regenerate the book's figure and table files"),
 }
 
 
@@ -67,6 +67,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lfd {cmd}: error: {exc}", file=sys.stderr)
         return 2
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
