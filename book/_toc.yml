@@ -23,3 +23,6 @@ parts:
       - file: many_trials
       - file: ablations
       - file: assembly
+  - caption: Appendix
+    chapters:
+      - file: implementation_notes
