@@ -16,7 +16,7 @@ difference the logarithmic map::
     y_t = Exp_{x_t}( K_p^-1 u_t ),   u_t = K_d xd_t + xdd_t - f_t,
     xdd_t = K_p Log_{x_t}(y_t) - K_d xd_t + f_t.
 
-Conventions (DESIGN.md section 3, :mod:`lfd.manifolds`):
+Conventions (the book's Implementation notes, "Conventions"; :mod:`lfd.manifolds`):
 
 * ``x`` are poses ``[x, y, z, qw, qx, qy, qz]``; ``xd``, ``xdd`` and ``f`` are 6-vectors
   (linear, angular) in the **world frame**: twist ``(v, omega)`` in m/s and rad/s, its time
@@ -313,7 +313,7 @@ def simulate_virtual_system(
     ``xdd = K_p Log_x(y_t) - K_d xd + f_t`` (unit mass and inertia), by semi-implicit Euler on the
     manifold: ``xd <- xd + h xdd``, ``x <- Exp_x(h xd)``, ``h = dt / substeps``, with ``y``,
     ``f`` and the gains held over each sample interval. Data generated this way obey the model
-    exactly, which is what the stiffness optimiser is tested on (DESIGN.md section 6).
+    exactly: the stiffness optimiser is tested on such data, where the true ``K`` is known.
 
     Parameters
     ----------

@@ -1,6 +1,7 @@
 """Manifolds for poses: R^n, unit quaternions S^3, and their products (R^3 x S^3).
 
-Conventions (DESIGN.md section 3, written here once and tested in ``tests/test_manifolds.py``):
+Conventions (the book's Implementation notes, "Conventions"; written here once and tested in
+``tests/test_manifolds.py``):
 
 * Quaternions are ``(w, x, y, z)``, scalar first, as in MuJoCo. :func:`quat_from_xyzw` and
   :func:`quat_to_xyzw` convert at the boundary to Pinocchio / SciPy, which use ``(x, y, z, w)``.

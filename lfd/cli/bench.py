@@ -26,17 +26,16 @@ caches):
 ``sim_rtf``                simulation real-time factor with the controller in the loop, one core
 =========================  ========================================================================
 
-Targets (DESIGN.md section 8; :data:`TARGETS`): ``learn_s <= 0.5`` s for the largest skill, one
-re-plan ``<= 1`` ms median (``replan_exec_ms``; the synthetic cold figure is reported against the
-same target for reference), ``sim_rtf >= 10``. They are reported (``targets`` in the JSON: value,
-target, met), never asserted. The JSON also records the machine (cores, load averages before and
-after) and every seed: on a shared machine the wall times include waiting for a core (measured
-here at load 7-10 on 2 cores: the synthetic re-plan takes 2 ms of CPU and 6-9 ms of wall time,
-and 12 % of insert_shaft's in-execution re-plans take over 2 ms, up to a scheduler slice of
-~8 ms more, with the same work as the others: same LQT iterations and gains reuse), which is
-why the CPU times are reported next to them and ``replan_exec_ms`` is a median. A benchmark
-that fails is reported under ``errors`` (and ``lfd bench`` exits with status 1); the others
-still run.
+Targets (:data:`TARGETS`; the book's Implementation notes, "Performance"): the learning of the
+largest skill (``learn_s``), one re-plan inside real executions within the 1 ms control cycle
+(``replan_exec_ms``, median; the synthetic cold figure is reported against the same target for
+reference) and the simulation's real-time factor (``sim_rtf``). They are reported (``targets``
+in the JSON: value, target, met), never asserted. The JSON also records the machine (cores, load
+averages before and after) and every seed: on a shared machine the wall times include waiting
+for a core (a re-plan doing the same work as the others, same LQT iterations and gains reuse,
+can take a scheduler slice longer), which is why the CPU times are reported next to them and
+``replan_exec_ms`` is a median. A benchmark that fails is reported under ``errors`` (and
+``lfd bench`` exits with status 1); the others still run.
 """
 
 from __future__ import annotations
@@ -68,7 +67,7 @@ __all__ = [
     "REPLAN_EXEC_SEED",
 ]
 
-#: name -> (comparison, limit, what is measured); DESIGN.md section 8.
+#: name -> (comparison, limit, what is measured): the performance floor the project keeps.
 TARGETS: dict[str, tuple[str, float, str]] = {
     "learn_s": ("<=", 0.5, "learning of the largest skill from the shipped demos, wall s"),
     "replan_exec_ms": ("<=", 1.0, "median re-plan inside real executions, wall ms"),

@@ -17,8 +17,9 @@ defaults (so the variants stay valid when the defaults change) and is executed e
 ``ours-paperobj``
     ``objective="paper"``: eq. 7 literally, ``min ||sum_m eps_m||`` (one 6-vector equation for
     the 12 unknowns of the two 3x3 compliance blocks, :mod:`lfd.stiffness`), instead of the
-    weighted least squares ``"wls"`` of the residuals of eq. 6. DESIGN.md Sec. 4: the default
-    objective is chosen by this ablation (:func:`choose_objective`).
+    weighted least squares ``"wls"`` of the residuals of eq. 6. The default objective is
+    chosen by this ablation (:func:`choose_objective`; the book's Implementation notes,
+    "The stiffness objective").
 ``ours-singlepass``
     ``stiffness_mean="model"``, ``attractor_iterations=0``: the paper's single learning pass
     (eq. 6 with the attractor model's mean, no re-estimation of the attractors) instead of
@@ -759,7 +760,7 @@ def compare_to_reference(trials_df):
 
 
 def choose_objective(trials_df, alpha: float = 0.05) -> dict:
-    """The stiffness objective that the ablation supports (DESIGN.md Sec. 4).
+    """The stiffness objective that the ablation supports (the default is chosen by it).
 
     Pools ``ours`` (``"wls"`` unless the defaults changed) and ``ours-paperobj`` (``"paper"``)
     over the skills where both ran. If Fisher's exact test on the pooled counts rejects equal

@@ -1,7 +1,8 @@
 """Benchmarks of the simulated workcell: real-time factor with the controller in the loop.
 
-DESIGN.md Sec. 8 target: simulation with the impedance controller in the loop >= 10x real time
-per core. These are measurements, not tests: report them, never assert on them in unit tests.
+Target (``lfd bench``, :data:`lfd.cli.bench.TARGETS`): simulation with the impedance controller
+in the loop >= 10x real time per core. These are measurements, not tests: report them, never
+assert on them in unit tests.
 """
 
 from __future__ import annotations

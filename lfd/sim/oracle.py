@@ -12,7 +12,7 @@ The oracle is the upper bound of what any method can do in a scene; it is also t
 ``pose-oracle`` baseline of :mod:`lfd.eval.trials`: replay, at the default stiffness, of the poses
 the oracle's own run went through (:func:`replay_poses`).
 
-Every plan fits in the skill's nominal duration ``task.T`` (DESIGN Sec. 6).
+Every plan fits in the skill's nominal duration ``task.T`` (paper Table I).
 """
 
 from __future__ import annotations

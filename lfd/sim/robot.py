@@ -11,13 +11,14 @@ Both engines load the URDF that ships in the PyPI package ``example-robot-data``
   base placement, frames for the TCP and the F/T site (:class:`PinocchioPanda`). This is the
   *controller's model of the robot* (paper Sec. IV: ``Lambda(q)`` and ``Omega(q, qdot)`` of eq. 3
   come from a model, not from the world). ``pin.buildModelFromMJCF`` is not used: in pin 4.1 it
-  misplaces sites on joint-less bodies and drops the root body pose (DESIGN.md Sec. 5).
+  misplaces sites on joint-less bodies and drops the root body pose (the book's Implementation
+  notes, "The robot and the controller's model").
 
 With the spec attached directly (not round-tripped through XML, which rounds to 6 significant
 digits), poses, Jacobians, joint-space mass matrix (with armature) and bias forces agree between
 the two engines to ~1e-14 (``tests/test_sim_robot.py``).
 
-Conventions (DESIGN.md Sec. 3), used everywhere in ``lfd``:
+Conventions (the book's Implementation notes, "Conventions"), used everywhere in ``lfd``:
 
 - quaternions are (w, x, y, z); Pinocchio's ``Quaternion.coeffs()`` is (x, y, z, w) and is
   converted only here, in :func:`quat_xyzw_to_wxyz` / :func:`quat_wxyz_to_xyzw` /
@@ -156,8 +157,9 @@ the element-wise maximum of the two geoms' friction (unless ``priority`` differs
 dominate a grasp; condim 4 (torsional friction) keeps a grasped part from spinning."""
 PAD_SOLREF = (0.004, 1.0)
 PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
-"""Stiff contact of the fingertip pads (DESIGN.md Sec. 5 values for parts): MuJoCo averages the
-two geoms' solref/solimp (``solmix``), so a grasp is stiff even against a default-soft part."""
+"""Stiff contact of the fingertip pads (the values of the parts, ``lfd.sim.tasks.params``):
+MuJoCo averages the two geoms' solref/solimp (``solmix``), so a grasp is stiff even against a
+default-soft part."""
 ROBOT_FRICTION = (0.5, 0.005, 0.0001)
 """Friction of the other robot geoms (painted aluminium / plastic housing)."""
 FINGER_LOCK = 0.02

@@ -3,8 +3,9 @@
 The paper's demonstrations are kinesthetic (Sec. IV, eq. 4): a person grabs the robot, which is
 in gravity compensation, and moves it through the skill while a wrist-mounted F/T sensor records
 the contact forces. Our demonstrations must come from such a teacher, **not** from the skill
-model under test (DESIGN.md Sec. 6). This module knows nothing of learning: it imports no
-``lfd.tphsmm`` / ``lfd.attractor`` / ``lfd.stiffness`` (a test checks the import graph).
+model under test (the book's Implementation notes, "The simulated teacher"). This module knows
+nothing of learning: it imports no ``lfd.tphsmm`` / ``lfd.attractor`` / ``lfd.stiffness`` (a
+test checks the import graph).
 
 The mechanism
 -------------

@@ -1,7 +1,8 @@
 """The simulated workcell: a MuJoCo world with the Panda, its impedance controller and wrist sensor.
 
 :class:`World` is the small interface through which everything above ``lfd.sim`` talks to the
-robot (DESIGN.md Sec. 2), so that the same skill code could drive a real Franka:
+robot (observe, perceive frames; command pose, twist, acceleration, stiffness, damping), so that
+the same skill code could drive a real Franka:
 
 - :meth:`World.observe` -> :class:`Observation`: TCP pose (7), twist (6, world), wrench (6,
   world), joint state, gripper width, time;
@@ -17,8 +18,9 @@ A world is built from any ``MjSpec`` / MJCF that contains the robot of
 robot, :func:`workcell_spec`). Task scenes add their parts to :func:`workcell_spec` (or to any
 spec with :func:`lfd.sim.robot.attach_panda`).
 
-Physics (DESIGN.md Sec. 5, :func:`configure_physics`): timestep 1 ms, ``implicitfast``,
-elliptic friction cones, ``impratio = 10``. The controller runs at the physics rate.
+Physics (:func:`configure_physics`; the book's Implementation notes, "Physics and contacts"):
+timestep 1 ms, ``implicitfast``, elliptic friction cones, ``impratio = 10``. The controller runs
+at the physics rate.
 
 What the robot reports, as a real Franka would:
 
@@ -30,9 +32,10 @@ What the robot reports, as a real Franka would:
   centre of mass of the hand subtree), the torque referred to the TCP point, low-pass filtered
   (first order, cutoff ``ft_cutoff`` = 100 Hz by default, ``alpha = 1 - exp(-2 pi fc dt)`` per
   1 kHz sample) and optionally noisy. The sign is the force/torque that the ENVIRONMENT exerts on
-  the tool (DESIGN.md Sec. 3). As on a real sensor, inertial forces of the tool (0.76 kg times
-  its acceleration) are not removed, and a grasped part's weight is measured (use
-  :meth:`World.tare_ft` to zero the sensor).
+  the tool (the book's Implementation notes, "Conventions"; the filter: "The wrist force/torque
+  sensor"). As on a real sensor, inertial forces of the tool (0.76 kg times its acceleration) are
+  not removed, and a grasped part's weight is measured (use :meth:`World.tare_ft` to zero the
+  sensor).
 """
 
 from __future__ import annotations
@@ -95,8 +98,8 @@ def configure_physics(spec: mujoco.MjSpec) -> mujoco.MjSpec:
     """Set the workcell's physics options on ``spec`` (in place; returned for chaining).
 
     timestep 1e-3 s, ``implicitfast`` integrator, elliptic friction cones, ``impratio = 10``
-    (DESIGN.md Sec. 5: these gave physical insertion with 1 mm clearance). Other options (e.g.
-    ``noslip_iterations``) are left to the scene.
+    (these gave physical insertion with 1 mm clearance; the book's Implementation notes,
+    "Physics and contacts"). Other options (e.g. ``noslip_iterations``) are left to the scene.
     """
     spec.option.timestep = 1e-3
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

@@ -353,7 +353,8 @@ class Task(ABC):
     and :meth:`check`. Attributes after construction:
 
     - ``world``: :class:`TaskWorld` (robot at the randomised initial configuration, holding);
-    - ``T``: nominal skill duration [s] (DESIGN Table), ``settle``: extra time before checking;
+    - ``T``: nominal skill duration [s] (paper Table I, :data:`lfd.sim.tasks.params.DURATION`),
+      ``settle``: extra time before checking;
     - ``info``: every random draw of the trial (and derived values), for the trial's record;
     - ``build_time``: wall time of scene construction [s].
 

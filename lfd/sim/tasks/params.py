@@ -52,9 +52,10 @@ from __future__ import annotations
 import numpy as np
 
 # ------------------------------------------------------------------------------------------
-# Physics options (DESIGN.md Sec. 5: the settings that gave physical insertion)
+# Physics options: the settings that gave physical insertion (the book's Implementation notes,
+# "Physics and contacts")
 # ------------------------------------------------------------------------------------------
-TIMESTEP = 1e-3  #: 1 kHz physics = 1 kHz impedance control (DESIGN Sec. 3).
+TIMESTEP = 1e-3  #: 1 kHz physics = 1 kHz impedance control, as on a Franka.
 IMPRATIO = 10.0  #: frictional-to-normal impedance ratio: less slip of grasps and press-fits.
 NOSLIP_ITERATIONS = 3  #: >= 2 removes the creep of frictionloss (press-fits, clicks) and grasps.
 SOLVER_ITERATIONS = 100  #: Newton iterations cap (converges in a few; cap only for safety).
@@ -188,7 +189,7 @@ FT_NOISE_FORCE = (0.05, 0.3)  #: N; range of the F/T force noise std (ATI FT45 c
 FT_NOISE_TORQUE = (0.002, 0.01)  #: Nm; range of the F/T torque noise std.
 SETTLE = 0.3  #: s simulated after the skill's duration T before the check.
 
-#: Nominal skill durations [s] (paper Table I / DESIGN Sec. 6).
+#: Nominal skill durations [s] (paper Table I).
 DURATION = {
     "grasp_gear": 1.2,
     "mount_gear": 4.8,
