@@ -20,27 +20,26 @@ The component mean in eq. 6 (``stiffness_mean``)
 -------------------------------------------------
 The paper uses the mean ``mu_k`` of ``Theta_y``, i.e. of attractors computed with ``K_p``
 (``"model"``). Then the residual ``mu_k - x_t - K_k^-1 u_t`` mostly gives back ``K_k = K_p``
-wherever the force is nearly constant within a component (``mu_k - x = K_p^-1 ubar``): measured
-K_z = 400-430 N/m in every press of press_pcb, where the teacher held 2500. Worse, directions
-that the data do not excite go to a bound (3000 N/m) while their attractors were computed with
-400: executing ``K_k`` on those attractors scales the demonstrated force by ``K_k / K_p``
-(press_pcb's release: 102 N instead of 27; mount_gear's slide: 15 N of press-down instead of 2,
-the gear jams). The default ``"consistent"`` uses in eq. 6 the mean that the candidate stiffness
-itself produces, ``mu_{k,m}(K_k) = xbar_{k,m} + K_k^-1 ubar_{k,m}``: the residual becomes
-``Log_{x_t}(xbar_{k,m}) - K_k^-1 (u_t - ubar_{k,m})`` (the within-component slope of the poses on
-eq. 5's input), a rigid contact gives the upper bound as it should, and the attractors are then
-recomputed with the learned compliance (``y_t = Exp_{x_t}(S_t u_t)``, ``S_t = sum_k p_{t,k}
-K_k^-1``), ``Theta_y`` refitted and the stiffness re-estimated, ``attractor_iterations`` (2)
-times, so that the executed pair (``mu_k``, ``K_k``) reproduces the demonstrated force (measured
-on press_pcb, the largest ``|K_k (mu_{k,m} - xbar_{k,m}) - ubar_{k,m}|`` over its contact
-components: 6.7 N, against 18.9 N for the paper's single pass). ``"model"`` with
-``attractor_iterations=0`` is the paper's single pass.
+wherever the force is nearly constant within a component (``mu_k - x = K_p^-1 ubar``), whatever
+the demonstrator's stiffness. Worse, directions that the data do not excite go to a bound while
+their attractors were computed with ``K_p``: executing ``K_k`` on those attractors scales the
+demonstrated force by ``K_k / K_p``. The default ``"consistent"`` uses in eq. 6 the mean that the
+candidate stiffness itself produces, ``mu_{k,m}(K_k) = xbar_{k,m} + K_k^-1 ubar_{k,m}``: the
+residual becomes ``Log_{x_t}(xbar_{k,m}) - K_k^-1 (u_t - ubar_{k,m})`` (the within-component
+slope of the poses on eq. 5's input), a rigid contact gives the upper bound as it should, and the
+attractors are then recomputed with the learned compliance (``y_t = Exp_{x_t}(S_t u_t)``,
+``S_t = sum_k p_{t,k} K_k^-1``), ``Theta_y`` refitted and the stiffness re-estimated,
+``attractor_iterations`` (2) times, so that the executed pair (``mu_k``, ``K_k``) reproduces the
+demonstrated force. ``"model"`` with ``attractor_iterations=0`` is the paper's single pass (the
+ablation ``ours-singlepass``; the book's Implementation notes, "Self-consistent component
+means", and the Fig. 5 page).
 
 Bounds (:data:`DEFAULT_BOUNDS`): from the robot's default Cartesian stiffness (400 N/m, 40 Nm/rad,
 the stiffness of the pose baseline) to the Franka's maximum (3000 N/m, 300 Nm/rad). In free space
-the data hardly constrain ``K`` (DESIGN.md Sec. 6) and a softer ``K`` makes the attractor lead
-the motion by ``K_d K^-1 x'`` (at 218 N/m, a component of press_pcb: 2 cm, the fingers hit the
-board); :class:`lfd.stiffness.StiffnessBounds()` restores lfd.stiffness's wider defaults.
+the data hardly constrain ``K``, and a softer ``K`` makes the attractor lead the motion by
+``K_d K^-1 x'`` (the arm cuts corners towards the next contact);
+:class:`lfd.stiffness.StiffnessBounds()` restores lfd.stiffness's wider defaults (the book's
+Implementation notes, "Stiffness bounds").
 
 The MAP prior (``stiffness_prior``, default :data:`DEFAULT_PRIOR`)
 -----------------------------------------------------------------
@@ -48,24 +47,22 @@ The MAP prior (``stiffness_prior``, default :data:`DEFAULT_PRIOR`)
 to the residual of eq. 6, so that directions the data do not excite take the prior's
 stiffness instead of a bound. The default is towards **1000 N/m** and 40 Nm/rad with
 ``var = 3`` N^2 and Nm^2 (the prior counts as much as inputs of that variance along every
-direction). Without a prior (``stiffness_prior=None``) nearly every stage sits at the upper
-bounds and the executed skills do not show the paper's Fig. 5 pattern; with it the pattern
-emerges from the data alone (``book/fig5_stiffness.md``: insert_shaft's push, where the force
-along z varies, is the stiffest translational stage; slide_peg's twist the stiffest
-rotational one).
+direction). Without a prior (``stiffness_prior=None``, the ablation ``ours-noprior``) nearly
+every stage sits at the upper bounds and the skills do not show the paper's Fig. 5 pattern; with
+it the pattern emerges from the data alone (``book/fig5_stiffness.md``: insert_shaft's push,
+where the force along z varies, is the stiffest translational stage; slide_peg's twist the
+stiffest rotational one). The translational centre is above the robot's default 400 N/m: with
+400, the soft free motion of press_pcb sags below its reference between the press sites and the
+fingers touch the board.
 
 The prior needs :attr:`lfd.execution.ExecutionConfig.force_blend` (default on): press_pcb's
-stiff press onsets (2200-3000 N/m, where the force rises against the rigid board) are
-followed by a softer hold whose attractor lies 60 mm below the board, and blending the
-compliance after the switch keeps the stiff gain on while the reference descends towards the
-deep attractor. Measured on press_pcb (``lfd evaluate --skills press_pcb --methods ours
---trials 10 --seed 0``): prior 400 N/m without / with ``force_blend`` 0/10 (board_damaged,
-peak 98-113 N) / 0/10 (68-84 N: the soft free motion sags 8 mm below the reference in the
-transfer between the sites and the fingers touch the board); prior 1000 N/m without / with it
-3/10 (56-67 N, missed pins: the coupled ``K_xz`` blended as compliance drags the fingers
-sideways) / 10/10 (34-46 N; no prior: 35-52 N). The price of free directions at ~1000 N/m
-instead of the 3000 bound is a slower recovery from Fig. 7's 25 N push (1.8 mm from the
-reference 0.1 s after its end, 0.2 mm 0.5 s after; 0.66 mm 0.1 s after without the prior).
+stiff press onsets (where the force rises against the rigid board) are followed by a softer hold
+whose attractor lies deep below the board, and switching or blending the compliance after the
+switch keeps the stiff gain on while the reference descends towards the deep attractor; the
+force blend keeps the commanded force between the two components' (the book's Implementation
+notes, "The MAP stiffness prior" and "The force blend across component switches"). The price of
+free directions at the prior's stiffness instead of the upper bound is a slower recovery from a
+push (Fig. 7 page).
 
 Covariance shrinkage (``shrinkage``, default 0.8)
 -------------------------------------------------
@@ -73,9 +70,8 @@ The frames' local covariances are shrunk towards a block-isotropic target before
 Gaussians (:func:`shrink_covariances`): with M = 2-4 demonstrations the scatter of a component
 between demonstrations spans at most M - 1 directions, so in the others an irrelevant frame (the
 robot's start pose, jittered in 3-D) looks as certain as the relevant one and pulls the product
-by up to half of a new scene's offset. Measured over 10 new scenes (offline, no simulation): the
-tunnel entry of mount_gear moves 5.6 mm on average from where the demonstrations put it in the
-fixture frame without shrinkage, 1.4 mm with 0.8 (press_pcb's press sites: 3.8 -> 1.0 mm).
+by a large fraction of a new scene's offset (the book's Implementation notes, "Covariance
+shrinkage").
 
 Free motion and contact (:attr:`ForcefulSkill.free_motion`)
 ------------------------------------------------------------
@@ -100,13 +96,16 @@ Variants (constructor options) for the ablations and baselines
 * ``use_force=False``: the **pose-based** baseline (Rozo et al. 2020): the TP-HSMM on the poses
   ``x_t`` (the wrench is ignored), executed at :data:`POSE_BASELINE_STIFFNESS` (400 N/m,
   40 Nm/rad, as the ``pose-oracle`` baseline of :mod:`lfd.eval.trials`);
-* ``optimize_stiffness=False``: attractors as above, executed at ``K_p``;
+* ``optimize_stiffness=False``: attractors as above, executed at ``K_p`` (``ours-fixedK``);
 * ``manifold="euclidean"``: the TP-HSMM on 7-vectors (quaternion as a 4-vector, frames by left
   quaternion multiplication, pbdlib-style); quaternion signs are made consistent first (the
   hemisphere of :attr:`ForcefulSkill.quat_reference`), and the global Gaussians are mapped back
-  to R^3 x S^3 (normalised mean, covariance through the Jacobian of the rotation vector);
+  to R^3 x S^3 (normalised mean, covariance through the Jacobian of the rotation vector;
+  ``ours-euclid``);
 * ``stiffness_mean="model"``, ``attractor_iterations=0``, ``shrinkage=0``,
-  ``bounds=StiffnessBounds()``: the paper's learning, literally.
+  ``bounds=StiffnessBounds()``: the paper's learning, literally. The ablation variants of
+  :mod:`lfd.eval.ablations` change one option each (the book's Implementation notes,
+  "Deviations from the paper").
 
 Time base: demonstrations are resampled to :data:`DT` = 10 ms (the paper logs at 100 Hz) if
 sampled otherwise (poses geodesically, the rest linearly, stages by the previous sample).
@@ -175,8 +174,9 @@ DT = 0.01
 GRASP_THRESHOLD = 0.002
 #: A component moves freely when eq. 5's motion term exceeds this times the wrench term: the
 #: wrist sensor also reads the tool's own inertia (~1 kg x its acceleration) and the friction of a
-#: sliding contact, so the motion must clearly dominate (measured, ratio 1 vs 2: mount_gear
-#: 8/10 vs 10/10, the tunnel slide's end component is a sliding contact).
+#: sliding contact, so the motion must clearly dominate (at a ratio of 1, the end of mount_gear's
+#: tunnel slide, a sliding contact, counts as free motion; the book's Implementation notes,
+#: "Feed-forward in free motion").
 FREE_MOTION_RATIO = 2.0
 #: Execution stiffness of the pose-based baseline: the robot's default (400 N/m, 40 Nm/rad).
 POSE_BASELINE_STIFFNESS = np.diag([400.0, 400.0, 400.0, 40.0, 40.0, 40.0])
@@ -186,8 +186,7 @@ POSE_BASELINE_STIFFNESS.setflags(write=False)
 DEFAULT_BOUNDS = StiffnessBounds(trans_min=400.0, trans_max=3000.0, rot_min=40.0, rot_max=300.0)
 #: Default MAP prior of the stiffness model (module docstring, "The MAP prior"): towards
 #: 1000 N/m and 40 Nm/rad, ``var = 3`` N^2 / Nm^2; executed with ``ExecutionConfig(force_blend=
-#: True)`` (towards 400 N/m, press_pcb's transfer sags 8 mm below the reference and touches the
-#: board).
+#: True)`` (towards 400 N/m, press_pcb's transfer between the sites sags onto the board).
 DEFAULT_PRIOR: StiffnessPrior | None = StiffnessPrior(K_trans=1000.0, K_rot=40.0, var_trans=3.0,
                                                       var_rot=3.0)
 #: Choices of the TP-HSMM's manifold.
@@ -389,8 +388,8 @@ class ForcefulSkill:
     shrinkage : intensity in [0, 1] of the shrinkage of the frames' local covariances before
         the product of Gaussians (default 0.8; 0: none).
     warm_start : start the EM of the second and later refits of ``Theta_y`` from the previous
-        refit's parameters instead of the time-based initialisation (default False: measured,
-        it does not keep the learned model, see :meth:`fit`).
+        refit's parameters instead of the time-based initialisation (default False: it does
+        not give the cold fit's model, see :meth:`fit`).
     skill : optional skill name (recorded, used by :meth:`for_skill`).
     **tphsmm_options : passed to :class:`lfd.tphsmm.TPHSMM` (``max_iter``, ``topology``, ...).
 
@@ -582,15 +581,12 @@ class ForcefulSkill:
             else:
                 data = [x.copy() for x in x_list]
             model = TPHSMM(N, man, **options)
-            # warm start (off by default; measured on the shipped demos, Dec 2026): the first
-            # refit (initial K_p -> learned compliance) moves the attractors so much that EM
-            # from the previous fit lands in another, worse local optimum (press_pcb: penalised
-            # log-likelihood 1.4 % lower, durations 59 steps off), so only the second and later
-            # refits may start warm. Even then the skill differs from the cold fit's by as much
-            # as the cold fit differs from one at tol=1e-8 (slide_peg: means 0.1, stiffness
-            # 530 N/m; insert_shaft: log-likelihood 1 % lower) for at most 20 % of the attractor
-            # time: the alternation EM -> stiffness -> attractors amplifies EM's stopping
-            # tolerance, so the cold start stays the default.
+            # warm start (off by default): the first refit (initial K_p -> learned compliance)
+            # moves the attractors so much that EM from the previous fit lands in another,
+            # worse local optimum, so only the second and later refits may start warm. Even
+            # then the skill differs from the cold fit's by as much as the cold fit differs
+            # from one at a tighter EM tolerance: the alternation EM -> stiffness -> attractors
+            # amplifies EM's stopping tolerance, so the cold start stays the default.
             init = prev_model if self.warm_start and it >= 2 else None
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
