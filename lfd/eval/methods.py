@@ -12,10 +12,11 @@ Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.eval.trials.load_plugins`
     demonstrated poses, same frames and N, executed by the same online Viterbi + LQT at the
     robot's default stiffness (400 N/m, 40 Nm/rad), with the pose itself as the observation.
 
-A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part poses,
-friction, breakaways, sensor noise and start pose per seed); the method drives it for ``task.T``
-seconds, then the evaluator settles and calls ``task.check()``. The learned skills are cached
-per process (learning takes about a second), keyed by skill, variant and demo directory.
+A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part
+poses, friction, breakaways, sensor noise and start pose per seed); the method drives it for
+``task.T`` seconds, then the evaluator settles and calls ``task.check()``. The learned skills are
+cached per process (learning is timed on the Table I page), keyed by skill, variant and demo
+directory.
 
 The demonstrations come from :func:`demo_root` ``/<skill>`` (``$LFD_DEMO_ROOT``, or
 ``data/demos``).

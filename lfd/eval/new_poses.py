@@ -478,7 +478,7 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
     }
     if {"ours", "pose"} & set(methods):
-        # why the learned skills follow a moved part or not (learned once more here, ~1-2 s
+        # why the learned skills follow a moved part or not (learned once more here, one fit
         # per skill, so that the book page need not learn them)
         meta["frame_weights"] = {sk: frame_weights(sk, "ours").to_dict(orient="list")
                                  for sk in skills}

@@ -31,7 +31,9 @@ dynamics. We implement it as follows (all task-space quantities at the TCP, worl
   Panda's task inertia is not unit: at ``Q_HOME`` (with armature) ``Lambda_xx`` = 12.4 kg,
   ``Lambda_zz`` = 6.3 kg, rotational 0.05-0.6 kg m^2. Translation is then under-damped (slowest
   closed-loop mode -1.6 +- 4.7j rad/s: a 2 cm step settles to < 1 mm in ~2-3 s) and rotation
-  over-damped (time constant ~D/K = 0.3 s at 40 Nm/rad). Pass ``D`` to choose otherwise.
+  over-damped (time constant ~D/K = 0.3 s at 40 Nm/rad). Pass ``D`` to choose otherwise: the
+  skill executor commands inertia-aware critical damping (the book's Implementation notes,
+  "Damping").
 - Torque limits: ``tau`` is the total command (gravity included), saturated at
   :data:`lfd.sim.robot.TORQUE_LIMITS`. The torque-rate limit (:data:`TORQUE_RATE_LIMIT`,
   1000 Nm/s, i.e. 1 Nm per 1 ms step) acts on ``tau - g(q)``, like libfranka's ``limitRate``

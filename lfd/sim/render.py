@@ -4,7 +4,8 @@ Every task scene has two cameras: ``closeup`` (the contact of the skill, set per
 ``Task.closeup``) and ``workcell`` (the whole cell), plus the workcell's ``overview``.
 :func:`still` renders one frame; :class:`VideoRecorder` is a post-step hook that grabs frames
 at a given rate during any run and writes them with imageio (MP4 through imageio-ffmpeg, or
-GIF). On the CPU (Mesa llvmpipe) a 640x480 frame costs ~20-70 ms: record at 20-30 fps.
+GIF). On the CPU (Mesa llvmpipe) a frame costs tens of milliseconds (the Fig. 1 and Fig. 4
+pages time them): record at 20-30 fps.
 """
 
 from __future__ import annotations

@@ -46,9 +46,9 @@ step (1 kHz) the hand applies
 - ``F_tremor``: physiological tremor, narrow-band noise (white noise through a 2nd-order
   Butterworth band-pass ``[f0 - tremor_halfwidth, f0 + tremor_halfwidth]``, ``f0 ~ U(tremor_f0)``
   Hz) of RMS ``~U(tremor_force_rms)`` N per axis and ``~U(tremor_torque_rms)`` Nm per axis.
-  Through the robot's 5-12 kg apparent mass this moves the TCP by 30-90 um RMS (2-5 mm/s) per
-  axis in the 8-12 Hz band (measured on the dataset): a clear peak of the velocity spectrum,
-  and a ripple of a few tenths of a newton on the measured contact force.
+  Through the robot's apparent mass of several kilograms this moves the TCP by tens of
+  micrometres per axis in the tremor band (the Demonstrations page measures it on the dataset):
+  a clear peak of the velocity spectrum, and a small ripple on the measured contact force.
 
 Timing: each stage's nominal duration is multiplied by ``U(1 +- stage_time_jitter)`` and the
 whole demonstration is rescaled to ``T_m = T U(1 +- duration_jitter)`` where ``T`` is the skill's
