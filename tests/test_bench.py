@@ -1,7 +1,8 @@
 """lfd.cli.bench: the benchmark figures of issue 5 (learn_s, replan_exec_ms), targets and errors.
 
 Fast: the slow parts (learning the largest skill, executing scenes) are monkeypatched or run on
-the smallest skill; the timings themselves are never asserted (DESIGN.md section 8).
+the smallest skill; the timings themselves are never asserted (performance is measured by
+``lfd bench``, never asserted).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Tests of the skill-learning experiments (paper Table I and Fig. 5, ``lfd.paper.learning``).
 
-They run on the committed dataset (``data/demos``), learning the real skills (a fit takes ~0.1-0.5
-s); no timing is asserted (DESIGN.md section 8). The analyses are tested on the paper's procedure
+They run on the committed dataset (``data/demos``), learning the real skills; no timing is asserted
+(performance is measured by ``lfd bench``). The analyses are tested on the paper's procedure
 (``X.paper_procedure()``: spelled-out options, independent of the skill's defaults).
 """
 

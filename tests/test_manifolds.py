@@ -1,4 +1,5 @@
-"""lfd.manifolds: conventions (DESIGN.md section 3) and the Riemannian maps, property-based."""
+"""lfd.manifolds: conventions (the book's Implementation notes) and the Riemannian maps,
+property-based."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """Tests of lfd.sim: the Panda in MuJoCo and Pinocchio, the impedance controller, the World.
 
-The MuJoCo/Pinocchio agreement tests are the guard of DESIGN.md Sec. 5 (the controller's model
-must be the simulated robot unless a mismatch is introduced on purpose).
+The MuJoCo/Pinocchio agreement tests are the guard of the one-URDF design (the book's
+Implementation notes, "The robot and the controller's model": the controller's model must be the
+simulated robot unless a mismatch is introduced on purpose).
 """
 
 from __future__ import annotations
@@ -534,6 +535,6 @@ def test_input_validation(world):
 
 
 def test_sim_rtf_runs():
-    """Smoke test only: performance is measured in benchmarks, never asserted (DESIGN Sec. 8)."""
+    """Smoke test only: performance is measured in benchmarks (``lfd bench``), never asserted."""
     rtf = sim_rtf(0.05)
     assert np.isfinite(rtf) and rtf > 0
