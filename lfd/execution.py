@@ -3,8 +3,26 @@
 :class:`SkillExecutor` drives a robot through the small world interface of :mod:`lfd.sim.world`
 (``observe()``, ``command(pose, twist, accel, K, D)``, ``step()``, ``set_gripper()``, ``dt``; the
 controller's model ``kinematics`` for the task-space inertia ``Lambda``), so the same code could
-drive a real Franka. Equations are numbered as in the paper's source (README): (3) impedance
-controller, (5) attractor, (8) control law, (9) prepended transition.
+drive a real Franka. Equations are numbered as in the paper's source (README): (2) modified
+Viterbi, (3) impedance controller, (5) attractor, (8) control law, (9) prepended transition.
+
+Alg. 1 in the code
+------------------
+:meth:`SkillExecutor.run` performs the initial synthesis and then one
+:meth:`SkillExecutor._control_step` per control period; a control step is
+
+* **observe** (:meth:`SkillExecutor._observe`, every 10 ms): the measurements, the virtual
+  attractor ``y_t`` and its log-likelihoods as the next observation of eq. 2;
+* **re-plan** (:meth:`SkillExecutor._replan`, every ``1 / replan_hz`` s): frames -> global GMM
+  (:meth:`~SkillExecutor._frames_to_global_gmm`); Viterbi, eq. 2
+  (:meth:`~SkillExecutor._viterbi`); transition check and prepend, eq. 9
+  (:meth:`~SkillExecutor._transition_check`, :meth:`~SkillExecutor._prepend_transition`);
+  LQT (:meth:`~SkillExecutor._lqt`);
+* **command**, eq. 8 (:meth:`SkillExecutor._command`): the reference at the control time, the
+  stiffness and damping of the active component, the gripper.
+
+Everything a run changes lives in one :class:`RunState` (:attr:`SkillExecutor.state`); the
+reference ``y*, y*', y*''`` is a :class:`Reference` with named fields.
 
 Initial synthesis (Sec. V-B.1)
 ------------------------------
@@ -33,27 +51,20 @@ Online adaptation (Sec. V-B.2) every ``1 / replan_hz`` s (default 100 Hz, up to 
    acceleration over the sample, ``f`` the wrist sensor). It is eq. 5 with all of the
    execution's gains and the arm's inertia in place of the virtual unit mass, and equals the
    reference ``y*`` when the arm obeys the controller and every external force is measured
-   (contacts, a push on the tool): median 0.7 mm from ``y*`` over an insert_shaft run.
-   ``"eq5"`` is eq. 5 as printed with the active stiffness and the virtual ``K_d = 40 I``,
-   ``y_l = Exp_{x_l}(K_l^-1 (K_d x'_l + x''_l - f_l))``: under eq. 8 the arm tracks the reference,
-   so this leads ``y*`` by ``K_d K_l^-1 x'`` in every motion (p90 34 mm), and the Viterbi
-   advances the plan: up to 0.86 s ahead of the initial synthesis on insert_shaft (0.5 s with
-   ``"controller"``), the shaft reaching the gear 0.4 s early. Measured with Fig. 7's
-   disturbances (x pushes of 30 N at 30 % and 45 % of the skill, +-20 N along z in contact;
-   8 trials each on insert_shaft, press_pcb, slide_peg, mount_gear): 119/128 with
-   ``"controller"`` (press_pcb's push between the sites 4/8: the pushed arm's virtual attractor,
-   through the sensor's filter and the finite-difference accelerations, re-times the plan by
-   about a component and the later, lower reference lets the fingers graze the board), 122/128
-   with ``"eq5"``; undisturbed 24/24 both. ``"tracking"`` drops the velocity and acceleration
-   terms (``y = x - K^-1 f``): wrong by ``K^-1 D y*'`` whenever the arm is blocked while the
-   reference moves. The pose baseline observes ``x``.
+   (contacts, a push on the tool). ``"eq5"`` is eq. 5 as printed with the active stiffness and
+   the virtual ``K_d = 40 I``, ``y_l = Exp_{x_l}(K_l^-1 (K_d x'_l + x''_l - f_l))``: under
+   eq. 8 the arm tracks the reference, so this leads ``y*`` by ``K_d K_l^-1 x'`` in every motion
+   and the Viterbi advances the plan. ``"tracking"`` drops the velocity and acceleration terms
+   (``y = x - K^-1 f``): wrong by ``K^-1 D y*'`` whenever the arm is blocked while the reference
+   moves. The pose baseline observes ``x``. The book's Implementation notes compare the three
+   under Fig. 7's disturbances.
 3. Its log-likelihoods under the global Gaussians extend the observed past (one row per sample,
    computed once), and eq. 2 with observations ``1..t`` and ``xi_T`` is solved by
    :class:`OnlineViterbi` (identical to :func:`lfd.viterbi.hsmm_viterbi`, tested; ``O(K D^2)`` per
    re-plan). The observation density is the Gaussian **plus a uniform outlier density** at
    ``outlier_sigma`` = 4 standard deviations of the widest component (robust HMM): a contact
-   impact makes the virtual attractor jump by centimetres for 10-40 ms, and the Gaussians alone
-   (1 mm wide in contact) would make the Viterbi skip several stages on one sample (measured).
+   impact makes the virtual attractor jump by centimetres for a few samples, and the Gaussians
+   alone (millimetres wide in contact) would make the Viterbi skip several stages on one sample.
 4. The transition component ``k_y`` (eq. 9): via-point ``y_t``, covariance and stiffness of the
    current component ``s*_t``, ``d_y`` steps, prepended to ``s*_t..s*_T``. It is inserted when
    ``y_t`` has been outside the current Gaussian (inflated by the observation's own noise
@@ -63,9 +74,8 @@ Online adaptation (Sec. V-B.2) every ``1 / replan_hz`` s (default 100 Hz, up to 
    plus 0.1 m/rad times rotation: a transition speed of 5 cm/s, at most ``max_transition``),
    and its means ramp along the geodesic from the start state ``z`` to ``y_t``, so the reference
    crosses the via-point at that speed instead of jumping to it (a tight Gaussian repeated
-   ``d_y`` times makes the LQT jump; measured: divergence). In the evaluation runs, including
-   Fig. 7's disturbances (measured by the wrist sensor, hence explained: ``y_t = y*``) and a 25 N
-   push above the sensor, it never fired.
+   ``d_y`` times makes the LQT jump). A disturbance the wrist sensor measures is explained
+   (``y_t = y*``) and inserts no transition.
 5. LQT from the current state through ``k_y`` and ``s*``; Riccati gains are reused
    (``LQTGains.tail``) when the sequence is the previous one from ``t`` on.
 
@@ -84,36 +94,33 @@ The control law (eq. 8) and its deviations from the paper
 ``World.command(pose=y*, twist=g y*', accel=g y*'', K=K(t), D=D(t))``:
 
 * **Damping.** The paper's ``K^nu = 40`` is critical damping of a unit mass; the Panda's
-  task-space inertia is 6-12 kg, so ``D = 40`` under-damps it. We command ``D = zeta 2
+  task-space inertia is several kilograms, so ``D = 40`` under-damps it. We command ``D = zeta 2
   Lambda^1/2 (Lambda^-1/2 K Lambda^-1/2)^1/2 Lambda^1/2`` (modal critical damping of ``Lambda e''
   + D e' + K e``, ``zeta = damping_ratio = 1``), ``Lambda`` from the controller's model at each
   10 ms sample. The virtual gains of eq. 5 (``K_d = 40``) stay those of the data.
 * **Feed-forward** ``g`` (``feedforward``). The attractor is the anchor of a spring in eq. 5's
   model (damping w.r.t. the world), not a trajectory to track. Where the demonstrations pushed,
   the attractor sweeps into the surface at ``f'/K`` while the tool cannot move, and feeding its
-  velocity forward turns eq. 8's relative damping into an extra ``D y*'`` of force (measured:
-  +100 %, board damaged). Where they moved freely, tracking the attractor's motion matters (a
-  spring anchor lags by ``2 sqrt(Lambda/K)``, 0.1-0.2 s: the gripper closed 12 mm above the
-  grasp). So ``g = 1`` in components the skill marks as free motion
-  (:attr:`lfd.skill.ForcefulSkill.free_motion`: eq. 5's motion term outweighs the wrench) and
-  ``g = 0`` in contact components (``"free-motion"``, default; ``"always"``: eq. 8 as printed;
-  ``"never"``).
+  velocity forward turns eq. 8's relative damping into an extra ``D y*'`` of force. Where they
+  moved freely, tracking the attractor's motion matters (a spring anchor lags by ``2
+  sqrt(Lambda/K)``: the gripper would close above the grasp). So ``g = 1`` in components the
+  skill marks as free motion (:attr:`lfd.skill.ForcefulSkill.free_motion`: eq. 5's motion term
+  outweighs the wrench) and ``g = 0`` in contact components (``"free-motion"``, default;
+  ``"always"``: eq. 8 as printed; ``"never"``).
 * **Stiffness switching.** ``K_{s*_t}`` jumps at component boundaries while ``y* - x`` may be
-  centimetres (a push): the force would jump by the ratio of the stiffnesses (measured: 32 ->
-  102 N). At a switch the compliance (and ``g``) is blended from its value at the switch to the
-  new component's by the reference's progress from its pose at the switch towards the new
-  component's mean (at most ``blend_max`` = 0.5 s), which keeps ``K (y* - x)`` continuous
-  (``stiffness_blend``, used when ``force_blend`` is off). ``force_blend`` (default) instead
-  blends the spring **forces** the two
-  components' models predict, ``(1 - beta) K_a (mu_a - x) + beta K_b (mu_b - x)`` (eq. 8 with
-  the stiffness-weighted attractor), ``beta`` the reference's progress from ``mu_a`` to
+  centimetres (a push): the force would jump by the ratio of the stiffnesses. At a switch the
+  compliance (and ``g``) is blended from its value at the switch to the new component's by the
+  reference's progress from its pose at the switch towards the new component's mean (at most
+  ``blend_max`` = 0.5 s), which keeps ``K (y* - x)`` continuous (``stiffness_blend``, used when
+  ``force_blend`` is off). ``force_blend`` (default) instead blends the spring **forces** the
+  two components' models predict, ``(1 - beta) K_a (mu_a - x) + beta K_b (mu_b - x)`` (eq. 8
+  with the stiffness-weighted attractor), ``beta`` the reference's progress from ``mu_a`` to
   ``mu_b``, and already before the switch (towards the plan's next component): the LQT leaves
-  a component's mean before ``s*`` switches. With the MAP stiffness prior (:mod:`lfd.skill`)
-  press_pcb's stiff press onsets (2200-3000 N/m) are followed by a soft hold (~500 N/m) whose
-  attractor lies 60 mm below the board: blending only after the switch, the stiff gain acts
-  on the way down (104-111 N on the board, limit 65); with ``force_blend`` the commanded force
-  stays between the components' (measured 32-38 N), and coupled blocks (``K_xz``: the
-  attractor 10 mm off laterally, consistent only with its own ``K``) stay consistent.
+  a component's mean before ``s*`` switches. With the MAP stiffness prior (:mod:`lfd.skill`) a
+  stiff press onset can be followed by a soft hold whose attractor lies well below the surface:
+  blending only after the switch, the stiff gain would act on the way down; with
+  ``force_blend`` the commanded force stays between the components', and coupled blocks
+  (``K_xz``: an attractor off to the side, consistent only with its own ``K``) stay consistent.
 * **Gripper.** The component's learned opening (:mod:`lfd.skill`): "move", or "grasp" = opening
   minus ``grasp_margin`` with ``grasp_force``; a change is sent once requested for
   ``gripper_debounce`` (30 ms): re-plans may move a boundary back and forth across the
@@ -125,8 +132,8 @@ exactly; evaluated at every 1 kHz step.
 
 Performance: per re-plan one observation row (precomputed inverse Cholesky factors), one forward
 step and the combination of :class:`OnlineViterbi`, the gains (reused or one Riccati pass) and
-one warm-started :func:`lfd.lqt.lqt_pose`; :attr:`Trace.replans` records each re-plan's wall time
-(``replan_ms``).
+one warm-started :func:`lfd.lqt.lqt_pose`; :attr:`ExecutionTrace.replans` records each
+re-plan's wall time (``replan_ms``).
 """
 
 from __future__ import annotations
@@ -142,16 +149,18 @@ import numpy as np
 
 from lfd._qkernels import pose_log
 from lfd.io import load_archive, save_archive
-from lfd.lqt import LQTConvergenceWarning, lqt_gains, lqt_pose
+from lfd.lqt import LQTConvergenceWarning, LQTGains, lqt_gains, lqt_pose
 from lfd.manifolds import R3S3
 from lfd.skill import DT, FREE_MOTION_RATIO, ForcefulSkill
 from lfd.viterbi import default_max_duration, log_duration_probs
 
 __all__ = [
     "ExecutionConfig",
+    "ExecutionTrace",
     "OnlineViterbi",
+    "Reference",
+    "RunState",
     "SkillExecutor",
-    "Trace",
     "TRACE_KIND",
     "TRACE_VERSION",
     "critical_damping_inertia",
@@ -162,8 +171,8 @@ __all__ = [
 FEEDFORWARD = ("free-motion", "always", "never")
 
 #: force_blend: when a re-plan changes the blended pair, the command moves from its last value to
-#: the new one within this time [s] (a 10 mm anchor step becomes 0.2 m/s; longer holds keep a
-#: stale command against the re-timed plan: press_pcb 5/10 at 0.5 s, missed pins).
+#: the new one within this time [s]: short enough that a 10 mm anchor step becomes a smooth
+#: 0.2 m/s, and longer holds would keep a stale command against the re-timed plan.
 REPLAN_BLEND = 0.05
 
 TRACE_KIND = "lfd.trace"
@@ -424,7 +433,8 @@ class OnlineViterbi:
 # ---------------------------------------------------------------------------------------------
 @dataclass
 class ExecutionConfig:
-    """Options of :class:`SkillExecutor` (the module docstring explains and measures each).
+    """Options of :class:`SkillExecutor` (the module docstring explains each; the book's
+    Implementation notes give the ablations that measured them).
 
     replan_hz : re-planning rate [Hz] (default 100, the model's sample rate; any divisor of the
         control rate up to it; 0: the initial synthesis is executed open loop).
@@ -453,13 +463,13 @@ class ExecutionConfig:
     stiffness_blend, blend_max : force-continuous stiffness switching, at most ``blend_max`` [s].
     force_blend : blend the components' **spring forces** ``K_k (mu_k - x)`` instead of the
         compliance (the stiffness-weighted attractor, before and after a switch; see the module
-        docstring, "Stiffness switching"). Default on: needed by the default stiffness prior of
-        :mod:`lfd.skill` (press_pcb 10/10 with it, 3/10 without). ``stiffness_blend`` is then
+        docstring, "Stiffness switching"). Default on: the default stiffness prior of
+        :mod:`lfd.skill` needs it (soft holds after stiff onsets). ``stiffness_blend`` is then
         unused.
     lqt_r : control weight of the LQT. The default 1 (instead of :func:`lfd.lqt.default_r` =
-        0.01) gives a bandwidth of 32 rad/s for a 1 mm component and 10 rad/s for 1 cm: at
-        0.01 the reference jumped to the first component 1 cm ahead with 53 m/s^2 (the
-        attractor leads the resting start pose), beyond what the arm can follow.
+        0.01) gives a bandwidth of about 32 rad/s for a 1 mm component and 10 rad/s for
+        1 cm: at 0.01 the reference jumps to the first component (the attractor leads the
+        resting start pose) with accelerations beyond what the arm can follow.
     lqt_tol, lqt_max_iter : convergence of :func:`lfd.lqt.lqt_pose` on R^3 x S^3 (a run that
         stops at ``lqt_max_iter`` is counted in the trace's ``lqt_convergence_warnings``).
     grasp_margin, grasp_force, move_force : gripper commands, see the module docstring: a grasp
@@ -596,8 +606,9 @@ _TRACE_REPLAN_FIELDS = {
 
 
 @dataclass
-class Trace:
-    """A record of one execution, sampled at the model's 100 Hz (plus one row per re-plan).
+class ExecutionTrace:
+    """A record of one execution of :class:`SkillExecutor` (archive kind :data:`TRACE_KIND`),
+    sampled at the model's 100 Hz (plus one row per re-plan).
 
     Per sample (``time`` [s] since the start): the reference ``ref_pose``, ``ref_twist``,
     ``ref_accel`` commanded (``y*, y*', y*''``), the commanded ``stiffness`` and ``damping``,
@@ -629,7 +640,7 @@ class Trace:
                 return np.asarray(d[name])
         raise AttributeError(name)
 
-    def finish(self) -> Trace:
+    def finish(self) -> ExecutionTrace:
         """Turn the lists into arrays (idempotent)."""
         for group, spec in (("samples", _TRACE_SAMPLE_FIELDS),
                             ("replans", _TRACE_REPLAN_FIELDS)):
@@ -660,7 +671,7 @@ class Trace:
         save_archive(path, TRACE_KIND, TRACE_VERSION, arrays, dict(self.meta))
 
     @classmethod
-    def load(cls, path) -> Trace:
+    def load(cls, path) -> ExecutionTrace:
         arrays, meta = load_archive(path, TRACE_KIND, (1, TRACE_VERSION))
         tr = cls()
         tr.samples = {k.split(":", 1)[1]: v for k, v in arrays.items() if k.startswith("sample:")}
@@ -681,7 +692,9 @@ class Trace:
 @numba.njit(cache=True)
 def _reference_at(pose, vel, acc, i, h, out):  # pragma: no cover - compiled
     """Reference at ``t_i + h`` of a plan with the acceleration held over each step:
-    ``out = [pose (7), twist (6), accel (6)]``, pose ``Exp_{pose_i}(h v_i + h^2/2 a_i)``."""
+    ``out`` = :attr:`Reference.packed` (``[pose (7), twist (6), accel (6)]``, the layout of
+    :data:`REF_POSE`, :data:`REF_TWIST`, :data:`REF_ACCEL`), pose ``Exp_{pose_i}(h v_i +
+    h^2/2 a_i)``."""
     for a in range(3):
         out[a] = pose[i, a] + h * vel[i, a] + 0.5 * h * h * acc[i, a]
     wx = h * vel[i, 3] + 0.5 * h * h * acc[i, 3]
@@ -738,6 +751,164 @@ def _log_gauss_row(y, means, Linv, logdet, floor):  # pragma: no cover - compile
         out[k] = v if floor_ == -np.inf else v + math.log1p(math.exp(floor_ - v))
     return out
 
+
+# ---------------------------------------------------------------------------------------------
+# The executor's state
+# ---------------------------------------------------------------------------------------------
+#: The packed layout of a :class:`Reference` (the compiled :func:`_reference_at` fills it in
+#: place at every control step): ``[pose (7) | twist (6) | accel (6)]``.
+REF_POSE = slice(0, 7)
+REF_TWIST = slice(7, 13)
+REF_ACCEL = slice(13, 19)
+REF_SIZE = 19
+
+
+class Reference:
+    """A pose, twist and acceleration on R^3 x S^3 at one instant, e.g. ``y*, y*', y*''``.
+
+    ``pose`` (7,): position [m] and unit quaternion ``(w, x, y, z)``; ``twist`` (6,): [m/s,
+    rad/s]; ``accel`` (6,): [m/s^2, rad/s^2]. The three are views of one buffer ``packed``
+    (layout :data:`REF_POSE`, :data:`REF_TWIST`, :data:`REF_ACCEL`, the only place that knows
+    it), so that the compiled :func:`_reference_at` writes all of them in one call; assign
+    into them (``ref.pose[:] = ...``), never rebind them.
+    """
+
+    __slots__ = ("packed", "pose", "twist", "accel")
+
+    def __init__(self, pose: np.ndarray):
+        self.packed = np.zeros(REF_SIZE)
+        self.pose = self.packed[REF_POSE]
+        self.twist = self.packed[REF_TWIST]
+        self.accel = self.packed[REF_ACCEL]
+        self.pose[:] = pose
+
+
+@dataclass
+class GlobalGMM:
+    """The global Gaussians for one set of perceived frames (Alg. 1 line 8) and the Viterbi's
+    observation densities ``N(y | mu_k, Sigma_k + R) + uniform`` derived from them."""
+
+    frame_key: np.ndarray  #: the frames' poses, concatenated: a change triggers a recomputation
+    means: np.ndarray  #: (K, 7) global means ``mu_k`` (m, unit quaternion)
+    covs: np.ndarray  #: (K, 6, 6) covariances ``Sigma_k`` in the tangent space (m^2, rad^2)
+    prec: np.ndarray  #: (K, 6, 6) precisions ``Sigma_k^-1``, symmetrised: the LQT's weights
+    Linv: np.ndarray | None = None  #: (K, 6, 6) inverse Cholesky factors of ``Sigma_k + R``
+    logdet: np.ndarray | None = None  #: (K,) ``log det(Sigma_k + R)``
+    floor: float = -np.inf  #: log of the uniform outlier density (-inf: none)
+
+
+@dataclass
+class Plan:
+    """The LQT's reference from time ``t0`` on, on the 10 ms grid: ``pose`` (H, 7), ``twist``
+    (H, 6), ``accel`` (H, 6) = ``Y*, Y*', Y*''``, the component ``seq`` (H,) tracked at each
+    step (``k_y``'s steps carry ``s*_t``) and ``next_component`` (H,), per step the next
+    different component of ``seq`` (-1 in the last segment; the force blend's target)."""
+
+    t0: float
+    pose: np.ndarray
+    twist: np.ndarray
+    accel: np.ndarray
+    seq: np.ndarray
+    next_component: np.ndarray
+
+
+@dataclass
+class CachedGains:
+    """Riccati gains ``gains`` computed at time ``t0`` for the component sequence ``seq``."""
+
+    t0: float
+    seq: np.ndarray
+    gains: LQTGains
+
+
+@dataclass
+class ComponentGains:
+    """Per component ``k`` what eq. 8 commands in it: compliance ``S[k] = K_k^-1``, stiffness
+    ``K[k] = sym(S[k]^-1)`` (as :meth:`SkillExecutor._set_stiffness` computes it, one array
+    each, so that re-commanding a component is recognised as no change) and the feed-forward
+    gain ``ff[k]`` (1: the reference's derivatives are fed forward, 0: not)."""
+
+    S: list[np.ndarray]
+    K: list[np.ndarray]
+    ff: np.ndarray
+
+
+@dataclass
+class SwitchBlend:
+    """The command at the last component switch, blended from (compliance ``S``, feed-forward
+    ``ff``) towards the new component's; ``pose``: ``y*`` at the switch, ``time`` [s],
+    ``previous``: the component before it."""
+
+    S: np.ndarray
+    pose: np.ndarray
+    time: float
+    ff: float
+    previous: int
+
+
+@dataclass
+class ReplanBlend:
+    """force_blend: the command (anchor ``offset``, compliance ``S``, feed-forward ``ff``) when
+    a re-plan changed the blended pair at ``time`` [s]; the command moves from it to the new
+    one within :data:`REPLAN_BLEND`."""
+
+    offset: np.ndarray
+    S: np.ndarray
+    ff: float
+    time: float
+
+
+@dataclass
+class RunState:
+    """Everything one :meth:`SkillExecutor.run` changes, created by
+    :meth:`SkillExecutor._start`. Units: m, rad, s, N, Nm."""
+
+    trace: ExecutionTrace  #: what the run records
+    start_pose: np.ndarray  #: (7,) the TCP pose when the run started: the "robot" frame
+    model: ComponentGains  #: per component: compliance, stiffness, feed-forward gain
+    ref: Reference  #: ``y*, y*', y*''`` at the control time
+    cmd: Reference  #: what eq. 8 was last given: the spring's anchor, ``g y*'``, ``g y*''``
+    Lam: np.ndarray  #: (6, 6) task-space inertia at the newest sample (identity without model)
+    component: int  #: the commanded component ``s*_t``
+    ff: float  #: the commanded feed-forward gain ``g``
+    progress_weights: np.ndarray  #: (6,) metric of the blends' progress (rotation_length^2)
+    tau: float = 0.0  #: control time [s]
+    sample: int = 0  #: index ``l`` of the newest 10 ms sample (time ``l * DT``)
+    # frames -> global GMM
+    gmm: GlobalGMM | None = None
+    R_lqt: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+    """(6, 6) the initial synthesis' LQT residual, added to the observation covariances"""
+    # observe
+    observed: list[np.ndarray] = field(default_factory=list)  #: virtual attractors ``y_1..y_t``
+    y_last: np.ndarray | None = None  #: the newest virtual attractor ``y_t``
+    x_last: np.ndarray | None = None  #: the newest measured pose ``x_t``
+    v_last: np.ndarray | None = None  #: the newest measured twist ``x'_t``
+    v_prev: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """twist at the previous sample (finite-difference acceleration ``x''``)"""
+    cmd_twist_prev: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """commanded twist at the previous sample (finite-difference ``y*''_c``)"""
+    # transition check (eq. 9)
+    outside: int = 0  #: consecutive samples with ``y_t`` outside the current Gaussian's gate
+    # LQT
+    plan: Plan | None = None  #: the reference being executed
+    riccati: CachedGains | None = None  #: the last Riccati gains, reused when still valid
+    lqt_warnings: int = 0  #: LQT solves that stopped at ``lqt_max_iter``
+    # command (eq. 8): gains and their blends
+    S_cmd: np.ndarray | None = None  #: commanded compliance
+    K_cmd: np.ndarray | None = None  #: commanded stiffness
+    D_cmd: np.ndarray | None = None  #: commanded damping
+    Lam_cmd: np.ndarray | None = None  #: the inertia ``D_cmd`` was computed for
+    gains_changed: bool = False  #: ``K_cmd, D_cmd`` not yet sent to the world
+    next_component: int = -1  #: the plan's next component after ``component`` (-1: none)
+    switch: SwitchBlend | None = None  #: the blend after the last component switch
+    offset: np.ndarray | None = None  #: force_blend's anchor offset ``o`` (None: zero)
+    offset_cmd: np.ndarray | None = None  #: the offset of the last command (the observation's)
+    blend_pair: tuple[int, int] | None = None  #: force_blend's components ``(a, b)``
+    replan_blend: ReplanBlend | None = None  #: force_blend's move after a changed pair
+    # gripper
+    grip_cmd: tuple[float, float] | None = None  #: the last (width [m], force [N]) sent
+    grip_pending: tuple[tuple[float, float], float] | None = None
+    """a requested (width, force) and the time [s] since which it has been requested"""
 
 # ---------------------------------------------------------------------------------------------
 # The executor (Alg. 1, lines 4-11)
@@ -799,6 +970,9 @@ class SkillExecutor:
     duration : the skill's duration [s]; the Viterbi horizon is ``T = round(duration / 10 ms)``.
     config : :class:`ExecutionConfig`.
     inertia : optional ``Lambda(q)`` (6x6) callable; default from ``world.kinematics``.
+
+    :meth:`run` keeps everything it changes in :attr:`state` (:class:`RunState`); the
+    attributes set here are constant over runs.
     """
 
     def __init__(self, skill: ForcefulSkill, world, perceive: Callable[[], Mapping],
@@ -814,12 +988,12 @@ class SkillExecutor:
         spc = DT / self.dt
         if abs(spc - round(spc)) > 1e-9 or round(spc) < 1:
             raise ValueError(f"the control period {self.dt} s must divide the model's {DT} s")
-        self.spc = int(round(spc))
+        self.spc = int(round(spc))  #: control steps per 10 ms sample
         if not (np.isfinite(duration) and duration > 2 * DT):
             raise ValueError(f"duration must be > {2 * DT} s, got {duration!r}")
         self.duration = float(duration)
-        self.T = int(round(self.duration / DT))
-        self.n_ctrl = int(round(self.duration / self.dt))
+        self.T = int(round(self.duration / DT))  #: the Viterbi horizon (10 ms steps)
+        self.n_ctrl = int(round(self.duration / self.dt))  #: control steps of a run
         hz = self.cfg.replan_hz
         if hz == 0:
             self.replan_every = 0
@@ -828,106 +1002,409 @@ class SkillExecutor:
             if every < 1 - 1e-9 or abs(every - round(every)) > 1e-6:
                 raise ValueError(f"replan_hz = {hz} must divide the control rate "
                                  f"{1 / self.dt:g} Hz")
-            self.replan_every = int(round(every))
+            self.replan_every = int(round(every))  #: control steps per re-plan (0: none)
         self.inertia = _default_inertia(world) if inertia is None else inertia
         m = skill.model
         self.hsmm = OnlineViterbi(m.log_pi, m.log_trans, m.dur_mean, m.dur_std, self.T)
         self.terminal = _terminal_component(skill)
         self.meta = dict(meta or {})
-        self._frame_key = None
-        self._max_dy = int(round(self.cfg.max_transition / DT))
+        #: the longest transition ``k_y`` [10 ms steps]
+        self.max_transition_steps = int(round(self.cfg.max_transition / DT))
         sp, sr = self.cfg.transition_noise
-        self._R_obs = np.diag([sp * sp] * 3 + [sr * sr] * 3)
+        #: the observation's own noise, added to the covariance of the transition check
+        self.transition_noise_cov = np.diag([sp * sp] * 3 + [sr * sr] * 3)
+        self.state: RunState | None = None
 
     # ------------------------------------------------------------------------------------
-    def _update_gmm(self, poses: Mapping) -> bool:
-        """Global GMM for the perceived frames; recomputes only if a frame moved."""
+    # Alg. 1
+    # ------------------------------------------------------------------------------------
+    def run(self, progress: bool = False) -> ExecutionTrace:
+        """Execute for :attr:`duration` seconds; returns the :class:`ExecutionTrace`."""
+        self.state = st = self._start()
+        self._initial_synthesis()
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm  # deferred: only for progress=True
+
+            bar = tqdm(total=self.n_ctrl, desc=f"run {self.skill.skill or ''}", unit="ms",
+                       mininterval=0.5)
+        for j in range(self.n_ctrl):
+            self._control_step(j)
+            if bar is not None and j % 100 == 0:
+                bar.update(100)
+        if bar is not None:
+            bar.close()
+        st.trace.meta["lqt_convergence_warnings"] = int(st.lqt_warnings)
+        st.trace.meta["replan"] = st.trace.replan_stats()
+        return st.trace.finish()
+
+    def _initial_synthesis(self) -> None:
+        """Sec. V-B.1: frames -> global GMM, the observation of step 1, Viterbi, LQT (and,
+        with ``lqt_residual_noise``, the LQT's residual into the observation model)."""
+        st = self.state
+        self._frames_to_global_gmm()
+        self._observe(0)
+        self._replan(0.0, initial=True)
+        if self.cfg.lqt_residual_noise:
+            # a perfectly executed plan is observed along Y*, which reaches each component's
+            # mean only after the LQT's smoothing: that residual is part of the observation noise
+            seq, Y = st.trace.initial_sequence, st.trace.initial_pose
+            r = R3S3.log(st.gmm.means[seq], Y)
+            R = r.T @ r / len(r)
+            st.R_lqt = 0.5 * (R + R.T)
+            self._set_observation_model()
+
+    def _control_step(self, j: int) -> None:
+        """Alg. 1 lines 6-11 at control step ``j`` (time ``j dt``): observe (every 10 ms),
+        re-plan (every ``replan_every`` steps while a step of the horizon is left), command
+        (eq. 8), then advance the world by one control period."""
+        st = self.state
+        tau = j * self.dt
+        st.tau = tau
+        if j > 0 and j % self.spc == 0:
+            st.sample = j // self.spc
+            self._observe(st.sample)
+        if (j > 0 and self.replan_every and j % self.replan_every == 0
+                and st.sample + 1 <= self.T - 1):
+            self._replan(tau)
+        self._command(tau)
+        self.world.step(1)
+
+    def _replan(self, tau: float, initial: bool = False) -> None:
+        """Alg. 1 lines 8-11 at time ``tau``: frames -> global GMM; Viterbi (eq. 2);
+        transition check and prepend (eq. 9); LQT. The Viterbi comes first because the
+        transition check needs its current component ``s*_t``."""
+        t0 = time.perf_counter()
+        gmm_updated = self._frames_to_global_gmm()
+        s, logp = self._viterbi()
+        z_pose, z_twist = self._transition_start(initial)
+        d_y = self._transition_check(s[0], z_pose)
+        seq, mu = self._prepend_transition(s, d_y, z_pose)
+        res, reused = self._lqt(tau, seq, mu, d_y, z_pose, z_twist)
+        self.state.plan = Plan(tau, np.ascontiguousarray(res.pose), np.ascontiguousarray(res.vel),
+                               np.ascontiguousarray(res.acc), seq, _next_components(seq))
+        ms = 1e3 * (time.perf_counter() - t0)
+        self._record_replan(tau, ms, d_y, logp, res, reused, gmm_updated, seq, initial)
+
+    # ------------------------------------------------------------------------------------
+    # Frames -> global GMM (Alg. 1 line 8)
+    # ------------------------------------------------------------------------------------
+    def _frames_to_global_gmm(self) -> bool:
+        """Global GMM for the perceived frames; recomputed only if a frame moved (then the
+        observation model too, and the Riccati gains are invalid). Returns whether it was."""
+        st = self.state
+        poses = self._perceived()
         key = np.concatenate([np.asarray(poses[f], dtype=float).ravel()
                               for f in self.skill.frame_names])
-        if self._frame_key is not None and np.array_equal(key, self._frame_key):
+        if st.gmm is not None and np.array_equal(key, st.gmm.frame_key):
             return False
-        self._frame_key = key
         frames = self.skill.frames_from_poses(poses)
         means, covs = self.skill.global_gaussians(frames)
-        self.means = np.ascontiguousarray(means)
-        self.covs = covs
         P = np.linalg.inv(covs)
-        self.prec = np.ascontiguousarray(0.5 * (P + np.swapaxes(P, 1, 2)))
+        st.gmm = GlobalGMM(frame_key=key, means=np.ascontiguousarray(means), covs=covs,
+                           prec=np.ascontiguousarray(0.5 * (P + np.swapaxes(P, 1, 2))))
         self._set_observation_model()
-        self._gains = None
+        st.riccati = None
         return True
+
+    def _perceived(self) -> dict:
+        poses = dict(self.perceive())
+        if "robot" in self.skill.frame_names:
+            poses["robot"] = self.state.start_pose
+        return poses
 
     def _set_observation_model(self) -> None:
         """The Viterbi's observation densities ``N(y | mu_k, Sigma_k + R)`` (plus the outlier
         floor), the final observation, and the past observations under them. ``R`` is the
         residual of the initial synthesis' LQT around the means it tracks (zero before it)."""
-        C = self.covs + self._R_lqt
+        st = self.state
+        gmm = st.gmm
+        C = gmm.covs + st.R_lqt
         L = np.linalg.cholesky(C)
-        self.Linv = np.ascontiguousarray(np.linalg.inv(L))
-        self.logdet = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)
-        peak = -0.5 * (6.0 * np.log(2.0 * np.pi) + self.logdet)
+        gmm.Linv = np.ascontiguousarray(np.linalg.inv(L))
+        gmm.logdet = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)
+        peak = -0.5 * (6.0 * np.log(2.0 * np.pi) + gmm.logdet)
         c = self.cfg.outlier_sigma
-        self.floor = float(peak.min() - 0.5 * c * c) if c > 0 else -np.inf
+        gmm.floor = float(peak.min() - 0.5 * c * c) if c > 0 else -np.inf
         if self.cfg.final_observation:
-            fin = _log_gauss_row(self.means[self.terminal], self.means, self.Linv, self.logdet,
-                                 self.floor)
+            fin = _log_gauss_row(gmm.means[self.terminal], gmm.means, gmm.Linv, gmm.logdet,
+                                 gmm.floor)
             self.hsmm.set_final(fin)
         else:
             self.hsmm.set_final(None)
         self.hsmm.reset()
-        for y in self._obs_y:
-            self.hsmm.observe(_log_gauss_row(y, self.means, self.Linv, self.logdet, self.floor))
+        for y in st.observed:
+            self.hsmm.observe(_log_gauss_row(y, gmm.means, gmm.Linv, gmm.logdet, gmm.floor))
 
-    def _perceived(self) -> dict:
-        poses = dict(self.perceive())
-        if "robot" in self.skill.frame_names:
-            poses["robot"] = self.start_pose
-        return poses
+    # ------------------------------------------------------------------------------------
+    # Observe (Alg. 1 line 7): the virtual attractor, eq. 5
+    # ------------------------------------------------------------------------------------
+    def _observe(self, ell: int) -> None:
+        """Sample ``ell`` (t = ell * 10 ms): measurements, the virtual attractor, its
+        log-likelihoods (Viterbi step ``ell + 1``), and the trace row."""
+        st = self.state
+        o = self.world.observe()
+        x, v, f = o.tcp_pose, o.tcp_twist, o.wrench
+        k, K, D = st.component, st.K_cmd, st.D_cmd  # the gains eq. 8 used over the last interval
+        y = self._virtual_attractor(ell, x, v, f)
+        st.observed.append(y)
+        st.y_last, st.x_last, st.v_last = y, x, v
+        gmm = st.gmm
+        if ell + 1 <= self.T - 1 and gmm is not None:
+            self.hsmm.observe(_log_gauss_row(y, gmm.means, gmm.Linv, gmm.logdet, gmm.floor))
+        if self.inertia is not None:
+            st.Lam = self.inertia(o.q)
+        self._blend_stiffness()  # also refreshes the damping for the new Lambda
+        self._record_sample(ell, o, k, K, D, y)
+
+    def _virtual_attractor(self, ell: int, x: np.ndarray, v: np.ndarray,
+                           f: np.ndarray) -> np.ndarray:
+        """``y_l`` of the module docstring (``observation``) from the measured pose ``x``, twist
+        ``v`` and wrench ``f`` and what eq. 8 was given over the last interval."""
+        st = self.state
+        cmd = st.cmd  # what eq. 8 was given
+        a = (v - st.v_prev) / DT if ell > 0 else np.zeros(6)
+        ar = (cmd.twist - st.cmd_twist_prev) / DT if ell > 0 else np.zeros(6)
+        st.v_prev, st.cmd_twist_prev = v.copy(), cmd.twist.copy()
+        K, D = st.K_cmd, st.D_cmd
+        if not self.skill.use_force:
+            y = x.copy()
+        elif self.cfg.observation == "eq5":
+            u = self.skill.K_d @ v + a - f
+            y = R3S3.exp(x, np.linalg.solve(K, u))
+        elif self.cfg.observation == "controller":
+            u = D @ (v - cmd.twist) + st.Lam @ (a - ar) - f
+            y = R3S3.exp(x, np.linalg.solve(K, u))
+        else:  # eq. 8's closed loop under tracking (x' = y*', x'' = y*''): K (y - x) = -f
+            y = R3S3.exp(x, np.linalg.solve(K, -f))
+        if st.offset_cmd is not None:  # force_blend: the spring's anchor was y* + o
+            y = R3S3.exp(y, -st.offset_cmd)
+        y[3:] /= np.linalg.norm(y[3:])
+        return y
+
+    def _record_sample(self, ell: int, o, k: int, K: np.ndarray, D: np.ndarray,
+                       y: np.ndarray) -> None:
+        st = self.state
+        s = st.trace.samples
+        s["time"].append(ell * DT)
+        s["ref_pose"].append(st.ref.pose.copy())
+        s["anchor_pose"].append(st.cmd.pose.copy())
+        s["ref_twist"].append(st.ref.twist.copy())
+        s["ref_accel"].append(st.ref.accel.copy())
+        s["stiffness"].append(K.copy())
+        s["damping"].append(D.copy())
+        s["component"].append(k)
+        s["pose"].append(o.tcp_pose)
+        s["twist"].append(o.tcp_twist)
+        s["wrench"].append(o.wrench)
+        s["observation"].append(y)
+        s["gripper_width"].append(o.gripper_width)
+        s["gripper_command"].append(st.grip_cmd[0] if st.grip_cmd else np.nan)
+
+    # ------------------------------------------------------------------------------------
+    # Viterbi (eq. 2), transition (eq. 9), LQT (Alg. 1 lines 9-11)
+    # ------------------------------------------------------------------------------------
+    def _viterbi(self) -> tuple[np.ndarray, float]:
+        """Eq. 2 over the observed past and the unobserved future: ``s*_t..s*_T`` and the
+        log-probability of the whole best sequence (:meth:`OnlineViterbi.plan`)."""
+        s, logp, _ = self.hsmm.plan()
+        return s, logp
+
+    def _transition_start(self, initial: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The state ``z`` (pose, twist) the new reference starts from: the robot at rest for
+        the initial synthesis, then the measured state (``transition_start="measured"``) or the
+        current reference (``"reference"``, default; see the module docstring)."""
+        st = self.state
+        if initial or self.cfg.transition_start == "measured":
+            if initial:
+                return st.x_last.copy(), np.zeros(6)
+            o = self.world.observe()
+            return o.tcp_pose, o.tcp_twist
+        return st.ref.pose.copy(), st.ref.twist.copy()
+
+    def _transition_check(self, current: int, z_pose: np.ndarray) -> int:
+        """Eq. 9's trigger: the number ``d_y`` of steps of the transition ``k_y`` (0: none).
+
+        ``y_t`` must have been outside the current component's Gaussian (plus
+        :attr:`transition_noise_cov`) at the gate for ``transition_persistence`` consecutive
+        samples; ``d_y`` then grows with the distance from ``z`` (transition speed
+        ``1 / transition_steps_per_m``), at most :attr:`max_transition_steps`."""
+        st, cfg = self.state, self.cfg
+        e = R3S3.log(z_pose, st.y_last)
+        maha2 = float(e @ np.linalg.solve(st.gmm.covs[current] + self.transition_noise_cov, e))
+        dist = float(np.linalg.norm(e[:3]) + cfg.rotation_length * np.linalg.norm(e[3:]))
+        st.outside = st.outside + 1 if maha2 > cfg.transition_gate else 0
+        d_y = 0
+        if st.outside >= cfg.transition_persistence:
+            d_y = min(int(round(cfg.transition_steps_per_m * dist)), self.max_transition_steps)
+        return d_y
+
+    def _prepend_transition(self, s: np.ndarray, d_y: int,
+                            z_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 9: ``k_y`` (``d_y`` steps with ``s*_t``'s covariance and stiffness) before
+        ``s*_t..s*_T``. Returns the component of every step and the means tracked: the global
+        means, and for ``k_y`` a geodesic ramp from ``z`` to the via-point ``y_t``."""
+        gmm = self.state.gmm
+        seq = np.concatenate([np.full(d_y, s[0], dtype=np.int64), s]) if d_y else s
+        mu = gmm.means[seq]
+        if d_y:  # the transition: a geodesic ramp from z to the via-point y_t in d_y steps
+            y = self.state.y_last
+            ramp = (np.arange(1, d_y + 1) / d_y)[:, None]
+            mu[:d_y] = R3S3.exp(z_pose[None], ramp * R3S3.log(z_pose, y)[None])
+        return seq, mu
+
+    def _lqt(self, tau: float, seq: np.ndarray, mu: np.ndarray, d_y: int, z_pose: np.ndarray,
+             z_twist: np.ndarray):
+        """LQT on R^3 x S^3 from ``z`` through ``mu`` with the precisions of ``seq``:
+        (:class:`lfd.lqt.LQTPoseResult`, whether the Riccati gains were reused). The gains are
+        the tail of the previous ones if the sequence is unchanged from here on; the solve is
+        warm-started with the previous plan."""
+        st, cfg = self.state, self.cfg
+        H = len(seq)
+        G, reused = None, False
+        if st.riccati is not None and d_y == 0:
+            cached = st.riccati
+            off = int(round((tau - cached.t0) / DT))
+            if (abs(tau - cached.t0 - off * DT) < 1e-9 and 0 <= off < len(cached.seq)
+                    and len(cached.seq) - off == H and np.array_equal(cached.seq[off:], seq)):
+                G = cached.gains.tail(off) if off else cached.gains
+                reused = True
+        if G is None:
+            G = lqt_gains(st.gmm.prec[seq], DT, order=2, r=cfg.lqt_r)
+            st.riccati = CachedGains(tau, seq, G)
+        init = None
+        if st.plan is not None:
+            off = min(int(round((tau - st.plan.t0) / DT)), len(st.plan.pose) - 1)
+            prev = st.plan.pose[off:]
+            init = np.empty((H, 7))
+            m = min(H - d_y, len(prev))
+            init[d_y:d_y + m] = prev[:m]
+            init[d_y + m:] = prev[-1]
+            init[:d_y] = z_pose
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", LQTConvergenceWarning)
+            res = lqt_pose(mu, None, DT, gains=G, x0=z_pose, v0=z_twist, init=init,
+                           tol=cfg.lqt_tol, max_iter=cfg.lqt_max_iter)
+        st.lqt_warnings += sum(issubclass(w.category, LQTConvergenceWarning) for w in caught)
+        return res, reused
+
+    def _record_replan(self, tau, ms, d_y, logp, res, reused, gmm_updated, seq, initial):
+        trace = self.state.trace
+        r = trace.replans
+        r["replan_time"].append(tau)
+        r["replan_ms"].append(ms)
+        r["d_y"].append(d_y)
+        r["log_prob"].append(logp)
+        r["lqt_iterations"].append(res.iterations)
+        r["gains_reused"].append(reused)
+        r["gmm_updated"].append(gmm_updated)
+        if initial:
+            gmm = self.state.gmm
+            trace.initial_sequence = seq.copy()
+            trace.initial_pose = res.pose.copy()
+            trace.initial_twist = res.vel.copy()
+            trace.initial_accel = res.acc.copy()
+            trace.global_means = gmm.means.copy()
+            trace.global_covs = gmm.covs.copy()
+
+    # ------------------------------------------------------------------------------------
+    # Command (eq. 8)
+    # ------------------------------------------------------------------------------------
+    def _command(self, tau: float) -> None:
+        """Reference of the current plan at ``tau``; eq. 8 via ``world.command``."""
+        st = self.state
+        k = self._reference_at(tau)
+        ref, cmd = st.ref, st.cmd
+        # eq. 8 with the reference's derivatives scaled by the feed-forward gain (1: tracking;
+        # 0: the attractor as the anchor of the spring, damping w.r.t. the world, eq. 5's model)
+        g = st.ff
+        if g > 0.0:
+            cmd.twist[:] = g * ref.twist
+            cmd.accel[:] = g * ref.accel
+        else:
+            cmd.twist[:] = 0.0
+            cmd.accel[:] = 0.0
+        if k != st.component:
+            st.switch = SwitchBlend(st.S_cmd.copy(), ref.pose.copy(), tau, st.ff, st.component)
+            st.component = k
+            self._blend_stiffness()
+        elif self.cfg.force_blend and (st.offset is not None or st.next_component >= 0
+                                       or st.replan_blend is not None):
+            self._blend_forces()  # every control step: the offset follows the reference
+        # force_blend: the anchor is y* shifted by the stiffness-weighted attractor's offset
+        st.offset_cmd = st.offset
+        cmd.pose[:] = ref.pose if st.offset is None else R3S3.exp(ref.pose, st.offset)
+        self._gripper(k, tau)
+        if st.gains_changed:
+            self.world.command(cmd.pose, cmd.twist, cmd.accel, st.K_cmd, st.D_cmd)
+            st.gains_changed = False
+        else:
+            self.world.command(cmd.pose, cmd.twist, cmd.accel)
+
+    def _reference_at(self, tau: float) -> int:
+        """``st.ref`` = the plan's ``y*, y*', y*''`` at ``tau`` (at rest at its last pose after
+        its end); sets the plan's next component and returns the component at ``tau``."""
+        st = self.state
+        p = st.plan
+        x = (tau - p.t0) / DT
+        i = int(math.floor(x + 1e-9))
+        if i >= len(p.seq) - 1:
+            i = len(p.seq) - 1
+            _reference_at(p.pose, np.zeros_like(p.twist), np.zeros_like(p.accel), i, 0.0,
+                          st.ref.packed)
+        else:
+            h = max(0.0, (x - i) * DT)
+            _reference_at(p.pose, p.twist, p.accel, i, h, st.ref.packed)
+        st.next_component = int(p.next_component[i])
+        return int(p.seq[i])
 
     def _set_stiffness(self, S: np.ndarray, K: np.ndarray | None = None) -> None:
         """Command the compliance ``S`` (6x6): ``K = S^-1`` (or the given ``K``) and its damping
         for ``Lambda``. Nothing to do when ``S`` is the commanded array and ``Lambda`` has not
         changed since (the 1 kHz force blend calls it at every step)."""
-        Lam = self._eye6 if self.Lam is None else self.Lam
-        if S is self._S_cmd and Lam is self._Lam_cmd:
+        st = self.state
+        Lam = st.Lam
+        if S is st.S_cmd and Lam is st.Lam_cmd:
             return
         if K is None:
             K = np.linalg.inv(S)
             K = 0.5 * (K + K.T)
-        self._K_cmd = K
-        self._D_cmd = _critical_damping(np.ascontiguousarray(K), np.ascontiguousarray(Lam),
-                                        float(self.cfg.damping_ratio))
-        self._S_cmd = S
-        self._Lam_cmd = Lam
-        self._stiffness_dirty = True
+        st.K_cmd = K
+        st.D_cmd = _critical_damping(np.ascontiguousarray(K), np.ascontiguousarray(Lam),
+                                     float(self.cfg.damping_ratio))
+        st.S_cmd = S
+        st.Lam_cmd = Lam
+        st.gains_changed = True
 
     def _blend_stiffness(self) -> None:
         """Compliance between the one at the last component switch and the active component's,
         by the reference's progress from its pose at the switch towards the component's mean
         (force continuity: ``K (y* - x)`` does not jump when the stiffness changes)."""
-        k = self._cmd_k
-        S_k = self._S_model[k]
-        g_k = float(self._ff_model[k])
+        st = self.state
+        k = st.component
+        S_k = st.model.S[k]
+        g_k = float(st.model.ff[k])
         if self.cfg.force_blend:
             self._blend_forces()
             return
-        if not self.cfg.stiffness_blend or self._blend is None:
-            self._ff_cmd = g_k
-            self._set_stiffness(S_k, self._K_model[k])
+        if not self.cfg.stiffness_blend or st.switch is None:
+            st.ff = g_k
+            self._set_stiffness(S_k, st.model.K[k])
             return
-        S0, y0, t0, g0, _ = self._blend
-        alpha = self._progress(y0, self.means[k])
+        sw = st.switch
+        alpha = self._progress(sw.pose, st.gmm.means[k])
         if self.cfg.blend_max > 0:
-            alpha = max(alpha, min(1.0, (self._tau - t0) / self.cfg.blend_max))
+            alpha = max(alpha, min(1.0, (st.tau - sw.time) / self.cfg.blend_max))
         if alpha >= 1.0:
-            self._blend = None
-        self._ff_cmd = (1.0 - alpha) * g0 + alpha * g_k
-        self._set_stiffness((1.0 - alpha) * S0 + alpha * S_k)
+            st.switch = None
+        st.ff = (1.0 - alpha) * sw.ff + alpha * g_k
+        self._set_stiffness((1.0 - alpha) * sw.S + alpha * S_k)
 
     def _progress(self, y0: np.ndarray, y1: np.ndarray) -> float:
         """The reference's progress from ``y0`` towards ``y1``, in [0, 1]: its projection on the
         geodesic ``Log_{y0}(y1)`` (rotations weighted by ``rotation_length``)."""
-        return float(_progress_kernel(y0, y1, self._ref[:7], self._progress_w))
+        st = self.state
+        return float(_progress_kernel(y0, y1, st.ref.pose, st.progress_weights))
 
     def _blend_forces(self) -> None:
         """``force_blend``: eq. 8's spring force between two components ``a -> b`` is the blend
@@ -938,8 +1415,8 @@ class SkillExecutor:
         is still on its way from ``mu_a`` (at most ``blend_max`` after the switch), else (the
         active one, the plan's next one): the LQT leaves ``mu_a`` before ``s*`` switches, and a
         stiff ``K_a`` must not act on the way to an attractor ``mu_b`` learned with a softer
-        ``K_b`` (press_pcb with the stiffness prior: 2200 N/m towards a hold 60 mm below the
-        board). Both pairs give the same ``beta`` at the switch, so the command is continuous.
+        ``K_b`` (a stiff press onset before a soft hold below the surface). Both pairs give the
+        same ``beta`` at the switch, so the command is continuous.
         It is the command ``K = K_beta = (1 - beta) K_a + beta K_b`` at ``y*`` shifted by
         ``o = K_beta^-1 ((1 - beta) K_a d_a + beta K_b d_b) - ((1 - beta) d_a + beta d_b)``,
         ``d_k = Log_{y*}(mu_k)`` (the stiffness-weighted attractor minus the blended one, zero
@@ -950,212 +1427,51 @@ class SkillExecutor:
         at every control step while a blend is active; when a re-plan changes the pair (the
         plan's next component), the command moves from its last value to the new one within
         :data:`REPLAN_BLEND`."""
-        k = self._cmd_k
+        st, cfg, model = self.state, self.cfg, self.state.model
+        k = st.component
         a = b = k
         beta = 0.0
-        if self._blend is not None:
-            S0, y0, t0, g0, prev = self._blend
-            if prev != k and prev >= 0:
-                a, b = prev, k
-                beta = self._progress(self.means[a], self.means[b])
-                if self.cfg.blend_max > 0:
-                    beta = max(beta, min(1.0, (self._tau - t0) / self.cfg.blend_max))
+        if st.switch is not None:
+            sw = st.switch
+            if sw.previous != k and sw.previous >= 0:
+                a, b = sw.previous, k
+                beta = self._progress(st.gmm.means[a], st.gmm.means[b])
+                if cfg.blend_max > 0:
+                    beta = max(beta, min(1.0, (st.tau - sw.time) / cfg.blend_max))
             if a == b or beta >= 1.0:
-                self._blend = None
+                st.switch = None
                 a = b = k
         if a == b:
-            n = self._look_k
+            n = st.next_component
             if n >= 0 and n != k:
                 a, b = k, n
-                beta = self._progress(self.means[a], self.means[b])
+                beta = self._progress(st.gmm.means[a], st.gmm.means[b])
         pair = (a, b) if a != b else None
-        if pair != self._fb_pair:
+        if pair != st.blend_pair:
             # a re-plan changed the pair during a blend (e.g. the next component): move from the
             # last command within REPLAN_BLEND so that the anchor does not jump
-            if self._offset is not None and self.cfg.blend_max > 0:
-                self._fb_from = (self._offset, self._S_cmd.copy(), self._ff_cmd, self._tau)
-            self._fb_pair = pair
+            if st.offset is not None and cfg.blend_max > 0:
+                st.replan_blend = ReplanBlend(st.offset, st.S_cmd.copy(), st.ff, st.tau)
+            st.blend_pair = pair
         if a == b or beta <= 0.0 or beta >= 1.0:
             c = b if beta >= 1.0 else a
-            off, g, S, Kbeta = None, float(self._ff_model[c]), self._S_model[c], self._K_model[c]
+            off, g, S, Kbeta = None, float(model.ff[c]), model.S[c], model.K[c]
         else:
-            off, Kbeta, S = _force_blend_kernel(self._ref[:7], self.means[a], self.means[b],
-                                                self._K_model[a], self._K_model[b], beta)
-            g = (1.0 - beta) * float(self._ff_model[a]) + beta * float(self._ff_model[b])
-        if self._fb_from is not None:
-            o0, S0, g0, t0 = self._fb_from
-            gam = min(1.0, (self._tau - t0) / min(self.cfg.blend_max, REPLAN_BLEND))
+            off, Kbeta, S = _force_blend_kernel(st.ref.pose, st.gmm.means[a], st.gmm.means[b],
+                                                model.K[a], model.K[b], beta)
+            g = (1.0 - beta) * float(model.ff[a]) + beta * float(model.ff[b])
+        if st.replan_blend is not None:
+            rb = st.replan_blend
+            gam = min(1.0, (st.tau - rb.time) / min(cfg.blend_max, REPLAN_BLEND))
             if gam >= 1.0:
-                self._fb_from = None
+                st.replan_blend = None
             else:
-                off = (1.0 - gam) * o0 + gam * (np.zeros(6) if off is None else off)
-                S, g = (1.0 - gam) * S0 + gam * S, (1.0 - gam) * g0 + gam * g
+                off = (1.0 - gam) * rb.offset + gam * (np.zeros(6) if off is None else off)
+                S, g = (1.0 - gam) * rb.S + gam * S, (1.0 - gam) * rb.ff + gam * g
                 Kbeta = None
-        self._offset = off
-        self._ff_cmd = g
+        st.offset = off
+        st.ff = g
         self._set_stiffness(S, Kbeta)
-
-    # ------------------------------------------------------------------------------------
-    def _observe_sample(self, ell: int) -> None:
-        """Sample ``ell`` (t = ell * 10 ms): measurements, the virtual attractor, its
-        log-likelihoods (Viterbi step ``ell + 1``), and the trace row."""
-        o = self.world.observe()
-        x, v, f = o.tcp_pose, o.tcp_twist, o.wrench
-        ref = self._ref
-        cmd = self._cmd  # what eq. 8 was given
-        a = (v - self._v_prev) / DT if ell > 0 else np.zeros(6)
-        ar = (cmd[7:13] - self._rv_prev) / DT if ell > 0 else np.zeros(6)
-        self._v_prev, self._rv_prev = v.copy(), cmd[7:13].copy()
-        k = self._cmd_k
-        K, D = self._K_cmd, self._D_cmd  # the gains eq. 8 used over the last interval
-        if not self.skill.use_force:
-            y = x.copy()
-        elif self.cfg.observation == "eq5":
-            u = self.skill.K_d @ v + a - f
-            y = R3S3.exp(x, np.linalg.solve(K, u))
-        elif self.cfg.observation == "controller":
-            Lam = np.eye(6) if self.Lam is None else self.Lam
-            u = D @ (v - cmd[7:13]) + Lam @ (a - ar) - f
-            y = R3S3.exp(x, np.linalg.solve(K, u))
-        else:  # eq. 8's closed loop under tracking (x' = y*', x'' = y*''): K (y - x) = -f
-            y = R3S3.exp(x, np.linalg.solve(K, -f))
-        if self._offset_cmd is not None:  # force_blend: the spring's anchor was y* + o
-            y = R3S3.exp(y, -self._offset_cmd)
-        y[3:] /= np.linalg.norm(y[3:])
-        self._obs_y.append(y)
-        self._y_last, self._x_last, self._v_last = y, x, v
-        if ell + 1 <= self.T - 1 and self._frame_key is not None:
-            self.hsmm.observe(_log_gauss_row(y, self.means, self.Linv, self.logdet, self.floor))
-        if self.inertia is not None:
-            self.Lam = self.inertia(o.q)
-        self._blend_stiffness()  # also refreshes the damping for the new Lambda
-        s = self.trace.samples
-        s["time"].append(ell * DT)
-        s["ref_pose"].append(ref[:7].copy())
-        s["anchor_pose"].append(cmd[:7].copy())
-        s["ref_twist"].append(ref[7:13].copy())
-        s["ref_accel"].append(ref[13:19].copy())
-        s["stiffness"].append(K.copy())
-        s["damping"].append(D.copy())
-        s["component"].append(k)
-        s["pose"].append(x)
-        s["twist"].append(v)
-        s["wrench"].append(f)
-        s["observation"].append(y)
-        s["gripper_width"].append(o.gripper_width)
-        s["gripper_command"].append(self._grip_cmd[0] if self._grip_cmd else np.nan)
-
-    def _replan(self, tau: float, initial: bool = False) -> None:
-        """Alg. 1 lines 8-11 at time ``tau``: frames, GMM, Viterbi, transition, LQT."""
-        t0 = time.perf_counter()
-        cfg = self.cfg
-        gmm_updated = self._update_gmm(self._perceived())
-        s, logp, _ = self.hsmm.plan()
-        y = self._y_last
-        if initial or cfg.transition_start == "measured":
-            if initial:
-                z_pose, z_twist = self._x_last.copy(), np.zeros(6)
-            else:
-                o = self.world.observe()
-                z_pose, z_twist = o.tcp_pose, o.tcp_twist
-        else:
-            z_pose, z_twist = self._ref[:7].copy(), self._ref[7:13].copy()
-        e = R3S3.log(z_pose, y)
-        maha2 = float(e @ np.linalg.solve(self.covs[s[0]] + self._R_obs, e))
-        dist = float(np.linalg.norm(e[:3]) + cfg.rotation_length * np.linalg.norm(e[3:]))
-        self._outside = self._outside + 1 if maha2 > cfg.transition_gate else 0
-        d_y = 0
-        if self._outside >= cfg.transition_persistence:
-            d_y = min(int(round(cfg.transition_steps_per_m * dist)), self._max_dy)
-        seq = np.concatenate([np.full(d_y, s[0], dtype=np.int64), s]) if d_y else s
-        H = len(seq)
-        mu = self.means[seq]
-        if d_y:  # the transition: a geodesic ramp from z to the via-point y_t in d_y steps
-            ramp = (np.arange(1, d_y + 1) / d_y)[:, None]
-            mu[:d_y] = R3S3.exp(z_pose[None], ramp * R3S3.log(z_pose, y)[None])
-        # Riccati gains: the tail of the previous ones if the sequence is unchanged from here on
-        G, reused = None, False
-        if self._gains is not None and d_y == 0:
-            g_t0, g_seq, g = self._gains
-            off = int(round((tau - g_t0) / DT))
-            if (abs(tau - g_t0 - off * DT) < 1e-9 and 0 <= off < len(g_seq)
-                    and len(g_seq) - off == H and np.array_equal(g_seq[off:], seq)):
-                G = g.tail(off) if off else g
-                reused = True
-        if G is None:
-            G = lqt_gains(self.prec[seq], DT, order=2, r=cfg.lqt_r)
-            self._gains = (tau, seq, G)
-        init = None
-        if self._plan is not None:
-            p_t0, p_pose = self._plan[0], self._plan[1]
-            off = min(int(round((tau - p_t0) / DT)), len(p_pose) - 1)
-            prev = p_pose[off:]
-            init = np.empty((H, 7))
-            m = min(H - d_y, len(prev))
-            init[d_y:d_y + m] = prev[:m]
-            init[d_y + m:] = prev[-1]
-            init[:d_y] = z_pose
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", LQTConvergenceWarning)
-            res = lqt_pose(mu, None, DT, gains=G, x0=z_pose, v0=z_twist, init=init,
-                           tol=cfg.lqt_tol, max_iter=cfg.lqt_max_iter)
-        self._lqt_warnings += sum(issubclass(w.category, LQTConvergenceWarning) for w in caught)
-        self._plan = (tau, np.ascontiguousarray(res.pose), np.ascontiguousarray(res.vel),
-                      np.ascontiguousarray(res.acc), seq)
-        self._plan_next = _next_components(seq)
-        ms = 1e3 * (time.perf_counter() - t0)
-        r = self.trace.replans
-        r["replan_time"].append(tau)
-        r["replan_ms"].append(ms)
-        r["d_y"].append(d_y)
-        r["log_prob"].append(logp)
-        r["lqt_iterations"].append(res.iterations)
-        r["gains_reused"].append(reused)
-        r["gmm_updated"].append(gmm_updated)
-        if initial:
-            self.trace.initial_sequence = seq.copy()
-            self.trace.initial_pose = res.pose.copy()
-            self.trace.initial_twist = res.vel.copy()
-            self.trace.initial_accel = res.acc.copy()
-            self.trace.global_means = self.means.copy()
-            self.trace.global_covs = self.covs.copy()
-
-    def _command(self, tau: float) -> None:
-        """Reference of the current plan at ``tau``; eq. 8 via ``world.command``."""
-        t_p, pose, vel, acc, seq = self._plan
-        x = (tau - t_p) / DT
-        i = int(math.floor(x + 1e-9))
-        if i >= len(seq) - 1:
-            i, h = len(seq) - 1, 0.0
-            _reference_at(pose, np.zeros_like(vel), np.zeros_like(acc), i, 0.0, self._ref)
-        else:
-            h = max(0.0, (x - i) * DT)
-            _reference_at(pose, vel, acc, i, h, self._ref)
-        k = int(seq[i])
-        self._look_k = int(self._plan_next[i])
-        ref = self._ref
-        # eq. 8 with the reference's derivatives scaled by the feed-forward gain (1: tracking;
-        # 0: the attractor as the anchor of the spring, damping w.r.t. the world, eq. 5's model)
-        g = self._ff_cmd
-        self._cmd[7:19] = g * ref[7:19] if g > 0.0 else 0.0
-        if k != self._cmd_k:
-            self._blend = (self._S_cmd.copy(), self._ref[:7].copy(), tau, self._ff_cmd,
-                           self._cmd_k)
-            self._cmd_k = k
-            self._blend_stiffness()
-        elif self.cfg.force_blend and (self._offset is not None or self._look_k >= 0
-                                       or self._fb_from is not None):
-            self._blend_forces()  # every control step: the offset follows the reference
-        # force_blend: the anchor is y* shifted by the stiffness-weighted attractor's offset
-        self._offset_cmd = self._offset
-        self._cmd[:7] = ref[:7] if self._offset is None else R3S3.exp(ref[:7], self._offset)
-        ref = self._cmd
-        self._gripper(k, tau)
-        if self._stiffness_dirty:
-            self.world.command(ref[:7], ref[7:13], ref[13:19], self._K_cmd, self._D_cmd)
-            self._stiffness_dirty = False
-        else:
-            self.world.command(ref[:7], ref[7:13], ref[13:19])
 
     def _gripper(self, k: int, tau: float) -> None:
         """The gripper channel of component ``k`` (:mod:`lfd.skill`): "move" to the learned
@@ -1164,7 +1480,7 @@ class SkillExecutor:
         :attr:`ExecutionConfig.gripper_debounce` seconds: near a component boundary two
         consecutive re-plans may place the boundary on either side of the current time, and a
         discrete command must not follow every such flip."""
-        sk = self.skill
+        sk, st = self.skill, self.state
         if not sk.uses_gripper:
             return
         w = float(sk.gripper_width[k])
@@ -1172,112 +1488,54 @@ class SkillExecutor:
             cmd = (max(w - self.cfg.grasp_margin, 0.0), self.cfg.grasp_force)
         else:
             cmd = (min(max(w, 0.0), 0.08), self.cfg.move_force)
-        same = (self._grip_cmd is not None and abs(cmd[0] - self._grip_cmd[0]) <= 5e-4
-                and cmd[1] == self._grip_cmd[1])
+        same = (st.grip_cmd is not None and abs(cmd[0] - st.grip_cmd[0]) <= 5e-4
+                and cmd[1] == st.grip_cmd[1])
         if same:
-            self._grip_pending = None
+            st.grip_pending = None
             return
-        if (self._grip_pending is None or abs(cmd[0] - self._grip_pending[0][0]) > 5e-4
-                or cmd[1] != self._grip_pending[0][1]):
-            self._grip_pending = (cmd, tau)
-        waited = tau - self._grip_pending[1]
-        if self._grip_cmd is None or waited >= self.cfg.gripper_debounce - 1e-9:
+        if (st.grip_pending is None or abs(cmd[0] - st.grip_pending[0][0]) > 5e-4
+                or cmd[1] != st.grip_pending[0][1]):
+            st.grip_pending = (cmd, tau)
+        waited = tau - st.grip_pending[1]
+        if st.grip_cmd is None or waited >= self.cfg.gripper_debounce - 1e-9:
             self.world.set_gripper(*cmd)
-            self._grip_cmd = cmd
-            self._grip_pending = None
+            st.grip_cmd = cmd
+            st.grip_pending = None
 
     # ------------------------------------------------------------------------------------
-    def run(self, progress: bool = False) -> Trace:
-        """Execute for :attr:`duration` seconds; returns the :class:`Trace`."""
-        w = self.world
-        self.trace = Trace(meta={"skill": self.skill.skill, "duration": self.duration,
-                                 "horizon_steps": self.T, "replan_every": self.replan_every,
-                                 "use_force": self.skill.use_force,
-                                 **{f"config.{k}": v for k, v in vars(self.cfg).items()},
-                                 **self.meta})
-        o = w.observe()
-        self.start_pose = o.tcp_pose.copy()
+    def _start(self) -> RunState:
+        """A fresh :class:`RunState`: the start pose and inertia observed now, the Viterbi's
+        past forgotten, the initial component's gains commanded."""
+        cfg, skill = self.cfg, self.skill
+        trace = ExecutionTrace(meta={"skill": skill.skill, "duration": self.duration,
+                                     "horizon_steps": self.T, "replan_every": self.replan_every,
+                                     "use_force": skill.use_force,
+                                     **{f"config.{k}": v for k, v in vars(cfg).items()},
+                                     **self.meta})
+        o = self.world.observe()
+        start_pose = o.tcp_pose.copy()
         self.hsmm.reset()
-        self._frame_key = None
-        self._obs_y: list[np.ndarray] = []
-        self._plan = None
-        self._gains = None
-        self._lqt_warnings = 0
-        self._grip_cmd = None
-        self._grip_pending = None
-        self._outside = 0
-        self.Lam = None if self.inertia is None else self.inertia(o.q)
-        # per component: compliance and stiffness (K = sym(inv(S)), as _set_stiffness computes
-        # it), one array each, so that re-commanding a component is recognised as no change
-        self._S_model = [np.ascontiguousarray(S) for S in np.linalg.inv(self.skill.K)]
-        self._K_model = [np.ascontiguousarray(0.5 * (K + K.T))
-                         for K in np.linalg.inv(np.array(self._S_model))]
-        self._S_cmd = self._Lam_cmd = None
-        self._eye6 = np.eye(6)
-        ff = self.cfg.feedforward
-        N = self.skill.n_components
-        free = self.skill.motion_term > self.cfg.free_motion_ratio * self.skill.force_term
-        self._ff_model = (np.ones(N) if ff == "always" else np.zeros(N) if ff == "never"
-                          else free.astype(float))
-        self._ff_cmd = 0.0
-        self._blend = None
-        self._look_k = -1
-        self._offset = self._offset_cmd = None
-        self._fb_pair = self._fb_from = None
-        self._progress_w = np.array([1.0] * 3 + [self.cfg.rotation_length ** 2] * 3)
-        self._tau = 0.0
-        self._ref = np.zeros(19)
-        self._ref[:7] = self.start_pose
-        self._cmd = np.zeros(19)  # the command when the reference's derivatives are not fed
-        self._cmd[:7] = self.start_pose
-        self._v_prev = np.zeros(6)
-        self._rv_prev = np.zeros(6)
-        self._cmd_k = int(self.skill.initial_component[0])
-        self._ff_cmd = float(self._ff_model[self._cmd_k])
-        self._set_stiffness(self._S_model[self._cmd_k], self._K_model[self._cmd_k])
-        # initial synthesis: frames, GMM, the observation of step 1, Viterbi, LQT
-        self._R_lqt = np.zeros((6, 6))
-        self._update_gmm(self._perceived())
-        self._observe_sample(0)
-        self._replan(0.0, initial=True)
-        if self.cfg.lqt_residual_noise:
-            # a perfectly executed plan is observed along Y*, which reaches each component's
-            # mean only after the LQT's smoothing: that residual is part of the observation noise
-            seq, Y = self.trace.initial_sequence, self.trace.initial_pose
-            r = R3S3.log(self.means[seq], Y)
-            R = r.T @ r / len(r)
-            self._R_lqt = 0.5 * (R + R.T)
-            self._set_observation_model()
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=self.n_ctrl, desc=f"run {self.skill.skill or ''}", unit="ms",
-                       mininterval=0.5)
-        last_obs = 0
-        for j in range(self.n_ctrl):
-            tau = j * self.dt
-            self._tau = tau
-            if j > 0 and j % self.spc == 0:
-                last_obs = j // self.spc
-                self._observe_sample(last_obs)
-            if (j > 0 and self.replan_every and j % self.replan_every == 0
-                    and last_obs + 1 <= self.T - 1):
-                self._replan(tau)
-            self._command(tau)
-            w.step(1)
-            if bar is not None and j % 100 == 0:
-                bar.update(100)
-        if bar is not None:
-            bar.close()
-        self.trace.meta["lqt_convergence_warnings"] = int(self._lqt_warnings)
-        self.trace.meta["replan"] = self.trace.replan_stats()
-        return self.trace.finish()
+        S_model = [np.ascontiguousarray(S) for S in np.linalg.inv(skill.K)]
+        K_model = [np.ascontiguousarray(0.5 * (K + K.T)) for K in np.linalg.inv(np.array(S_model))]
+        ff = cfg.feedforward
+        N = skill.n_components
+        free = skill.motion_term > cfg.free_motion_ratio * skill.force_term
+        ff_model = (np.ones(N) if ff == "always" else np.zeros(N) if ff == "never"
+                    else free.astype(float))
+        k0 = int(skill.initial_component[0])
+        self.state = st = RunState(
+            trace=trace, start_pose=start_pose, model=ComponentGains(S_model, K_model, ff_model),
+            ref=Reference(start_pose), cmd=Reference(start_pose),
+            Lam=np.eye(6) if self.inertia is None else self.inertia(o.q),
+            component=k0, ff=float(ff_model[k0]),
+            progress_weights=np.array([1.0] * 3 + [cfg.rotation_length ** 2] * 3))
+        self._set_stiffness(st.model.S[k0], st.model.K[k0])
+        return st
 
 
 def execute_skill(skill: ForcefulSkill, task, config: ExecutionConfig | None = None, *,
-                  progress: bool = False, meta: dict | None = None) -> Trace:
+                  progress: bool = False, meta: dict | None = None) -> ExecutionTrace:
     """Run ``skill`` on a task scene (:func:`lfd.sim.tasks.make`) for ``task.T`` seconds with
-    the task's perceived frames (:meth:`Task.frames`); returns the :class:`Trace`."""
+    the task's perceived frames (:meth:`Task.frames`); returns the :class:`ExecutionTrace`."""
     ex = SkillExecutor(skill, task.world, task.frames, task.T, config, meta=meta)
     return ex.run(progress=progress)

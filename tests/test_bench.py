@@ -13,7 +13,7 @@ import pytest
 
 import lfd.cli.bench as bench
 from lfd.eval.baselines import demo_root
-from lfd.execution import Trace
+from lfd.execution import ExecutionTrace
 
 pytestmark = pytest.mark.skipif(not (demo_root() / "pick_shaft").is_dir(),
                                 reason="the shipped demonstrations (data/demos) are missing")
@@ -66,7 +66,7 @@ class _FakeTask:
 
 def _fake_run(times):
     def run(method, task):
-        tr = Trace()
+        tr = ExecutionTrace()
         tr.replans = {"replan_ms": np.asarray(times[task.name], dtype=float)}
         return {}, tr
 

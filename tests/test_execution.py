@@ -12,9 +12,9 @@ from test_skill import synthetic_demos
 import lfd.execution as ex_mod
 from lfd.execution import (
     ExecutionConfig,
+    ExecutionTrace,
     OnlineViterbi,
     SkillExecutor,
-    Trace,
     critical_damping_inertia,
 )
 from lfd.manifolds import R3S3
@@ -293,7 +293,7 @@ def test_trace_round_trip(stub_skill, tmp_path):
     tr = SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 0.5,
                        inertia=None).run()
     tr.save(tmp_path / "trace.npz")
-    back = Trace.load(tmp_path / "trace.npz")
+    back = ExecutionTrace.load(tmp_path / "trace.npz")
     for k, v in tr.samples.items():
         np.testing.assert_array_equal(back.samples[k], v)
     for k, v in tr.replans.items():
@@ -405,8 +405,8 @@ def test_press_pcb_force_blend_keeps_the_board_force_in_the_window():
     changes by at most 5.4 N per 10 ms, the anchor is up to 34 mm off y*); switching the
     compliance at the component boundary instead (``force_blend=False``) gives 63-67 N and
     20 N steps (board_damaged here, a missed pin on one of the two other scenes)."""
-    from lfd.eval.trials import trial_seed
     from lfd.eval.methods import learned_skill, run_skill_method
+    from lfd.eval.trials import trial_seed
     from lfd.sim.tasks import make
 
     skill = learned_skill("press_pcb", "ours")

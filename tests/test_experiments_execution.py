@@ -108,11 +108,11 @@ def press_fit():
 def _fake_execution(fit, seed=5):
     """A PressExecution from demonstration 1 of ``fit`` as if it had been executed (the trace
     holds the demonstration's motion and force; the reference is its model attractor)."""
-    from lfd.execution import Trace
+    from lfd.execution import ExecutionTrace
 
     d = fit.demos[1]
     att = E.model_attractors(fit)[1]
-    tr = Trace()
+    tr = ExecutionTrace()
     tr.samples = {"time": d.t - d.t[0], "pose": d.pose, "ref_pose": att, "wrench": d.wrench,
                   "component": fit.model.model.responsibilities[1].argmax(axis=1)}
     stage = E.component_stages(fit)[tr.samples["component"]]

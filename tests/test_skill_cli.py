@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from lfd.execution import Trace
+from lfd.execution import ExecutionTrace
 from lfd.skill import ForcefulSkill
 from lfd.cli.skill import DISTURBANCES, learn_main, make_disturbance, run_main
 
@@ -46,7 +46,7 @@ def test_run_ours_with_a_trace_and_a_disturbance(capsys, tmp_path):
     assert code == (0 if js["success"] else 1)
     assert js["disturbance"] == "push-x" and js["method"] == "ours" and js["seed"] == 4
     assert "re-plans:" in out and js["method_out"]["replan"]["n"] > 50
-    tr = Trace.load(path)
+    tr = ExecutionTrace.load(path)
     assert tr.meta["disturbance"] == "push-x" and tr.meta["success"] == js["success"]
     assert tr.samples["anchor_pose"].shape == tr.samples["ref_pose"].shape
 

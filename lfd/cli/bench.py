@@ -22,7 +22,7 @@ caches):
 ``replan_exec_ms``         re-plan wall times inside real executions (:mod:`lfd.eval.methods`,
                            :class:`lfd.execution.SkillExecutor`, method ``ours``) on task scenes
                            with a fixed seed, the initial synthesis excluded
-                           (``Trace.replan_stats``); median, p90, max and count, per skill too
+                           (``ExecutionTrace.replan_stats``); median, p90, max, count, per skill
 ``sim_rtf``                simulation real-time factor with the controller in the loop, one core
 =========================  ========================================================================
 
@@ -222,7 +222,7 @@ def benchmark_replan_exec(skills: Sequence[str] = REPLAN_EXEC_SKILLS,
     :func:`lfd.eval.methods.run_skill_method` and checked (``task.check()``, reported with the
     timings: a failing run is still a real execution). The re-plans of all runs are pooled
     for ``replan_exec_ms`` (median), ``..._p90_ms``, ``..._max_ms`` and ``..._n``; the
-    initial synthesis of each run is excluded (:meth:`lfd.execution.Trace.replan_stats`).
+    initial synthesis of each run is excluded (:meth:`lfd.execution.ExecutionTrace.replan_stats`).
     """
     from lfd.eval.methods import VARIANTS, run_skill_method
     from lfd.sim.tasks import SKILLS, make

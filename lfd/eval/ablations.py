@@ -350,7 +350,7 @@ def learned_ablation(skill: str, name: str, root: str | os.PathLike | None = Non
 
 def run_ablation(name: str, task, config=None, *, progress: bool = False):
     """Execute variant ``name`` on ``task`` for ``task.T`` seconds, as ``ours`` is executed
-    (:func:`lfd.eval.methods.run_skill_method`). Returns ``(summary dict, Trace)``."""
+    (:func:`lfd.eval.methods.run_skill_method`). Returns ``(summary dict, ExecutionTrace)``."""
     from lfd.eval.methods import run_skill_method
 
     skill = learned_ablation(task.name, name)

@@ -695,7 +695,7 @@ class SkillOutcome:
 class AssemblyResult:
     """The outcome of :func:`run_assembly`: per-skill outcomes in chain order, the chain's
     draws, timings, the video path and the stills (skill -> RGB array of its close-up at its
-    check), the execution traces (skill -> :class:`~lfd.execution.Trace`) and the scene in its
+    check), the execution traces (skill -> :class:`~lfd.execution.ExecutionTrace`) and the scene in its
     final state (neither saved)."""
 
     seed: int

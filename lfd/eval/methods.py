@@ -27,7 +27,7 @@ import os
 import threading
 from pathlib import Path
 
-from lfd.execution import ExecutionConfig, SkillExecutor, Trace
+from lfd.execution import ExecutionConfig, ExecutionTrace, SkillExecutor
 from lfd.paths import data_dir
 from lfd.skill import ForcefulSkill
 
@@ -80,13 +80,14 @@ def clear_cache() -> None:
 
 def run_skill_method(method: str, task, config: ExecutionConfig | None = None, *,
                      progress: bool = False,
-                     skill: ForcefulSkill | None = None) -> tuple[dict, Trace]:
+                     skill: ForcefulSkill | None = None) -> tuple[dict, ExecutionTrace]:
     """Execute ``method`` (``ours`` or ``pose``) on ``task`` for ``task.T`` seconds.
 
     ``skill``: an already learned skill to execute under the name ``method`` (e.g. an
     ablation variant, :mod:`lfd.eval.ablations`); default: :func:`learned_skill` of ``method``.
     Returns ``(summary, trace)``: the summary holds the re-plan timing statistics, the
-    learning times and the number of transitions; the :class:`~lfd.execution.Trace` the run.
+    learning times and the number of transitions; the
+    :class:`~lfd.execution.ExecutionTrace` the run.
     """
     if skill is None:
         skill = learned_skill(task.name, method)

@@ -6,8 +6,8 @@ lives in the pages. Every run is a real execution of Alg. 1 (:class:`lfd.executi
 SkillExecutor`) on a fresh scene ``make(skill, seed)``; success is the scene's physical check.
 
 Fig. 6 (:func:`fig6_run`, :func:`draw_fig6_scheme`, :func:`draw_fig6_timeline`)
-    The :class:`lfd.execution.Trace` records one row per re-plan (time, wall time, ``d_y``) but
-    not the re-planned sequence itself. :class:`RecordingExecutor` is a
+    The :class:`lfd.execution.ExecutionTrace` records one row per re-plan (time, wall time,
+    ``d_y``) but not the re-planned sequence itself. :class:`RecordingExecutor` is a
     :class:`~lfd.execution.SkillExecutor` that, after selected re-plans, keeps the complete
     plan (:class:`ReplanSnapshot`): the virtual attractor ``y_t`` (eq. 5), the pose ``x_t``,
     the start state of the LQT, the whole Viterbi sequence ``s*_1..s*_T`` (eq. 2, the past
@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lfd.execution import ExecutionConfig, SkillExecutor, Trace
+from lfd.execution import ExecutionConfig, ExecutionTrace, SkillExecutor
 from lfd.manifolds import R3S3
 from lfd.sim.disturbances import ContactForce, Push
 from lfd.skill import DT, ForcefulSkill
@@ -240,7 +240,7 @@ class RecordingExecutor(SkillExecutor):
         self._max_snap = int(max_snapshots)
         self.snapshots: list[ReplanSnapshot] = []
 
-    def run(self, progress: bool = False) -> Trace:
+    def run(self, progress: bool = False) -> ExecutionTrace:
         self.snapshots = []
         self._snap_next = 0
         return super().run(progress=progress)
@@ -249,7 +249,7 @@ class RecordingExecutor(SkillExecutor):
         super()._replan(tau, initial)
         if initial:
             return
-        d_y = int(self.trace.replans["d_y"][-1])
+        d_y = int(self.state.trace.replans["d_y"][-1])
         want = False
         while self._snap_next < len(self._snap_at) and tau >= self._snap_at[self._snap_next] - 1e-9:
             self._snap_next += 1
@@ -259,19 +259,20 @@ class RecordingExecutor(SkillExecutor):
                 self.snapshots.append(self._snapshot(tau, d_y))
 
     def _snapshot(self, tau: float, d_y: int) -> ReplanSnapshot:
-        _, pose, vel, acc, seq = self._plan
-        seq = np.asarray(seq, dtype=np.int64).copy()
-        means = self.means[seq].copy()
-        y = np.asarray(self._y_last, dtype=float).copy()
+        st = self.state
+        pose, vel, acc = st.plan.pose, st.plan.twist, st.plan.accel
+        seq = np.asarray(st.plan.seq, dtype=np.int64).copy()
+        means = st.gmm.means[seq].copy()
+        y = np.asarray(st.y_last, dtype=float).copy()
         start = pose[0].copy()
         if d_y:  # the ramp of the transition, as the executor builds it (eq. 9)
             ramp = (np.arange(1, d_y + 1) / d_y)[:, None]
             means[:d_y] = R3S3.exp(start[None], ramp * R3S3.log(start, y)[None])
         return ReplanSnapshot(
-            time=float(tau), d_y=d_y, x=np.asarray(self._x_last, dtype=float).copy(), y=y,
+            time=float(tau), d_y=d_y, x=np.asarray(st.x_last, dtype=float).copy(), y=y,
             start=start, full_sequence=self.hsmm.full_sequence(), sequence=seq, means=means,
-            covs=self.covs[seq].copy(), pose=pose.copy(), twist=vel.copy(), accel=acc.copy(),
-            replan_ms=float(self.trace.replans["replan_ms"][-1]))
+            covs=st.gmm.covs[seq].copy(), pose=pose.copy(), twist=vel.copy(), accel=acc.copy(),
+            replan_ms=float(st.trace.replans["replan_ms"][-1]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,7 +282,7 @@ class RecordingExecutor(SkillExecutor):
 class AdaptationRun:
     """One execution of a skill under disturbances.
 
-    ``trace``: the :class:`~lfd.execution.Trace`; ``snapshots``: the kept re-plans;
+    ``trace``: the :class:`~lfd.execution.ExecutionTrace`; ``snapshots``: the kept re-plans;
     ``applied``: the external force applied to the robot (n, 3) at the trace's samples;
     ``sensed_applied``: the part of it that acts below the wrist sensor (all but
     :class:`UnsensedPush`); ``windows``: per disturbance name, ``(start, end)`` [s] of the
@@ -292,7 +293,7 @@ class AdaptationRun:
     method: str
     seed: int
     disturbances: tuple[str, ...]
-    trace: Trace
+    trace: ExecutionTrace
     snapshots: list[ReplanSnapshot]
     applied: np.ndarray
     sensed_applied: np.ndarray

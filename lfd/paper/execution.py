@@ -229,7 +229,7 @@ def _stage_names(fit: SkillFit) -> list[str]:
 class PressExecution:
     """One execution of press_pcb by ``ours`` on the scene of ``seed``.
 
-    ``trace``: the :class:`lfd.execution.Trace` (100 Hz: ``time``, ``ref_pose`` = y*,
+    ``trace``: the :class:`lfd.execution.ExecutionTrace` (100 Hz: ``time``, ``ref_pose`` = y*,
     ``pose``, ``wrench``, ``component``, ...); ``success``, ``reason``, ``metrics``: the scene's
     check after the evaluator's settling time; ``info``: the scene's random draws;
     ``board_top``: world z of the seated board top at the press sites; ``breakaway``: the
