@@ -8,10 +8,10 @@ R^3 x S^3 (Sec. V-A.3: pose differences become logarithmic maps)::
 with ``S_k = K_k^-1`` the compliance to optimise (the residual is affine in it, so the problem is
 convex), ``p_{t,k}`` the responsibilities of the attractor model (a by-product of EM), and
 ``mu_{k,m}`` the global mean of component ``k`` **for demonstration m's frames** (the product of
-Gaussians over frames depends on the frames, which differ between demonstrations; DESIGN.md
-section 4). ``u_t`` is :func:`lfd.attractor.control_input`; the damping stays fixed, as in the
-paper. If ``mu_{k,m}`` is an attractor pose of the virtual system of eq. 5, every term vanishes
-for the true compliance: ``Log_{x_t}(y) = K^-1 u_t``.
+Gaussians over frames depends on the frames, which differ between demonstrations; see the
+book's Implementation notes). ``u_t`` is :func:`lfd.attractor.control_input`; the damping stays
+fixed, as in the paper. If ``mu_{k,m}`` is an attractor pose of the virtual system of eq. 5,
+every term vanishes for the true compliance: ``Log_{x_t}(y) = K^-1 u_t``.
 
 Two objectives (``objective=``):
 
@@ -30,7 +30,8 @@ Two objectives (``objective=``):
     the sum of the squared residuals of eq. 6 term by term. Strictly convex (unique) as soon as
     the control inputs ``u_t`` seen by component ``k`` span each block's 3 dimensions (in free
     space or against a rigid surface they do not, and the data say little about ``K``; the
-    bounds then decide, see DESIGN.md section 6). :attr:`StiffnessResult.excitation` reports it.
+    bounds then decide, see the book's Implementation notes). :attr:`StiffnessResult.excitation`
+    reports it.
 
 Constraints (both objectives): ``S_k = blkdiag(S_trans, S_rot)``, each block a full symmetric
 3x3 matrix with ``K_max^-1 I <= S_block <= K_min^-1 I``, i.e. every eigenvalue of the stiffness
@@ -46,18 +47,19 @@ rotational (rad) residuals decouple: each objective's minimisers are the product
 blocks' minimisers, so mixing metres and radians in one norm does not change the result. We use
 this to scale each block separately for the solver.
 
-Sensitivity (measured in ``tests/test_stiffness.py`` on data that obey the model exactly). With
+Sensitivity (``tests/test_stiffness.py`` checks it on data that obey the model exactly). With
 one-hot responsibilities the stiffness comes back to solver precision. Soft responsibilities at
 component boundaries attribute samples driven by one attractor (and stiffness) to the neighbour,
-where the residual is of the order of the deflection times the ratio of the two stiffnesses: at
-1 kHz with 1.5 s components a hand-over of 1-3 samples gives errors up to 2-6 %; at the paper's
-100 Hz with 0.25 s components, 10-20 %. Finite-difference velocities and accelerations at 100 Hz
-add 3-6 %. The fixed damping ``K_d = 40`` also makes the virtual system overdamped for soft
-components (time constant ``K_d / K``: 0.5 s at 80 Nm/rad), so short contacts barely deflect it
-and excite ``K`` little.
+where the residual is of the order of the deflection times the ratio of the two stiffnesses: the
+error grows with the share of hand-over samples in a component (short components at a low
+sample rate), and finite-difference velocities and accelerations add to it. The fixed damping
+``K_d = 40`` also makes the virtual system overdamped for soft components (time constant
+``K_d / K``: 0.5 s at 80 Nm/rad), so short contacts barely deflect it and excite ``K`` little.
 
 The paper computes the attractor model with the initial gains and optimises the stiffness once,
-without iterating; so does this module (a caller may iterate).
+without iterating; so does this module. Re-estimation (attractors recomputed with the learned
+compliance, then the stiffness again, until a fixed number of iterations) is the caller's:
+:class:`lfd.skill.ForcefulSkill` (``attractor_iterations``).
 
 MAP prior (``prior=StiffnessPrior(...)``, wls only). Directions that the data do not excite
 (free space, a steady push) should be decided by a stated prior, not by an accident of the
@@ -67,13 +69,10 @@ and ``lambda_kb = w_k var_b`` with ``w_k`` the component's weight: it counts as 
 of variance ``var_b`` (N^2, Nm^2) along every direction, so that along a direction whose inputs
 vary by ``v`` (:attr:`StiffnessResult.excitation`) the compliance is the average
 ``(v c_data + var_b c0) / (v + var_b)``. The term is folded into the statistics
-(``C += lambda I``, ``B += lambda S0``), so the program is the same convex SDP. Measured on the
-dataset (``lfd.paper.learning``, ``book/fig5_stiffness.md``): with ``var = 3`` the
-paper's Fig. 5 pattern appears without stage labels (towards 400 N/m: insert_shaft's push
-~1160 N/m along z against ~450 N/m elsewhere, slide_peg's twist ~180 Nm/rad against 75-85;
-towards 1000 N/m, the skills' default :data:`lfd.skill.DEFAULT_PRIOR`: the push's largest
-eigenvalue 1730 N/m against at most 1250 in the other stages, the twist 169 Nm/rad against at
-most 85); without the prior nearly every stage sits near the upper bounds.
+(``C += lambda I``, ``B += lambda S0``), so the program is the same convex SDP. The book's
+Fig. 5 page (``lfd.paper.learning``) shows its effect on the dataset with the skills' default
+:data:`lfd.skill.DEFAULT_PRIOR`: the stages that push or twist come out stiffer in those
+directions without stage labels, while without the prior the bounds decide most directions.
 
 Solving. One cvxpy problem (Parameters, DPP) holds **all** components and blocks; it is
 compiled once per (objective, block sizes, number of components) and cached, and each call
@@ -81,8 +80,9 @@ is a single Clarabel solve (the components share no variable, so the joint minim
 tuple of the per-component ones; ``tests/test_stiffness.py`` checks it against solving each
 component alone). If the joint solve is not ``optimal`` the components are re-solved one by
 one only to name the failing one: :class:`StiffnessError` with ``.component``; there is no
-fallback to another method. Measured here: ~0.06 s per call for 23-24 components (was
-0.12 s with one solve per component), plus ~0.5-1 s once per process to compile.
+fallback to another method. One joint solve is faster than one solve per component (each
+Clarabel call has a fixed overhead); compiling the program costs once per process
+(:attr:`StiffnessResult.build_time`; ``lfd bench`` times both).
 
 Computation. The wls objective is reduced to sufficient statistics per component and block,
 ``C = sum w u u^T``, ``B = sum w e u^T``, ``c = sum w e^T e`` (``w = p_{t,k}``,
@@ -90,6 +90,15 @@ Computation. The wls objective is reduced to sufficient statistics per component
 SDP's size does not depend on ``T``; the paper objective needs only ``E = sum w e`` and
 ``U = sum w u`` (with ``centre_inputs``, ``u`` is replaced by ``u_t - ubar_{k,m}``), solved
 with ``solver=cp.CLARABEL`` as described under "Solving".
+
+The fit in pieces (:func:`optimize_stiffness` calls them in this order). Initialisation:
+:func:`_check_options`, :func:`_blocks`, :func:`_validate`, :func:`_component_bounds`.
+Statistics: :func:`_statistics` (compiled on R^3 x S^3, :func:`_statistics_numpy` its
+reference), :func:`_check_weights`, :func:`_add_prior`. The SDP per component (eq. 7):
+:func:`_solve_sdp` (:func:`_normalised_data`, the cached :class:`_Program`,
+:func:`_into_bounds`), then :func:`_stiffness_from_compliance`. Evaluation (eq. 6):
+:func:`_evaluate`, :func:`_prior_value`, :func:`_excitation`. There is no convergence loop here
+(see the paragraph on iterating above).
 """
 
 from __future__ import annotations
@@ -101,6 +110,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import clarabel
 import cvxpy as cp
 import numba
 import numpy as np
@@ -657,8 +667,6 @@ class _Program:
 
     def options(self, user: dict) -> dict:
         """Clarabel options for one solve: defaults for previously changed keys, then ``user``."""
-        import clarabel
-
         self.touched |= set(user)
         defaults = clarabel.DefaultSettings()
         opts = {key: getattr(defaults, key) for key in self.touched if hasattr(defaults, key)}
@@ -803,6 +811,63 @@ def optimize_stiffness(
         status is not optimal; ``.component`` names the component.
     """
     t_start = time.perf_counter()
+    # initialisation: options, blocks, data, bounds
+    bounds = _check_options(objective, bounds, prior)
+    slices, kinds = _blocks(manifold)
+    data, n_comp = _validate(manifold, x_list, u_list, resp_list, mu_list)
+    kmin, kmax = _component_bounds(bounds, n_comp, kinds)
+    # statistics of eq. 6 (and the prior folded into them)
+    centre = bool(centre_inputs)
+    stats = _statistics(manifold, data, centre)
+    weight = stats["weight"]
+    _check_weights(weight, min_weight)
+    lam = np.zeros((n_comp, len(slices)))
+    solve_stats = stats
+    if prior is not None:
+        solve_stats, lam = _add_prior(stats, prior, slices, kinds)
+    t_setup = time.perf_counter() - t_start
+    # the SDP of every component (eq. 7), one joint solve
+    sol = _solve_sdp(objective, solve_stats, slices, kinds, kmin, kmax, manifold.tdim,
+                     dict(solver_options or {}))
+    S = sol.S
+    K = _stiffness_from_compliance(S, slices)
+    # evaluation: the residuals of eq. 6 at the solution
+    wls_value, paper_value, rms = _evaluate(manifold, data, S, slices, weight, centre)
+    prior_value = _prior_value(S, prior, lam, slices, kinds)
+    return StiffnessResult(
+        K=K,
+        S=S,
+        objective=objective,
+        objective_value=wls_value + prior_value if objective == "wls" else paper_value,
+        wls_value=wls_value,
+        paper_value=paper_value,
+        rms_residual=rms,
+        weight=weight,
+        excitation=_excitation(stats, weight, slices),
+        status=[cp.OPTIMAL] * n_comp,
+        solve_time=np.full(n_comp, sol.joint_time / n_comp),
+        solver_time=np.full(n_comp, sol.solver_time / n_comp),
+        setup_time=t_setup,
+        build_time=sol.build_time,
+        total_time=time.perf_counter() - t_start,
+        block_slices=list(slices),
+        block_kinds=list(kinds),
+        K_min=kmin,
+        K_max=kmax,
+        prior=prior,
+        prior_weight=lam,
+        prior_value=prior_value,
+        joint_solve_time=sol.joint_time,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# The pieces of optimize_stiffness: initialisation
+# ---------------------------------------------------------------------------------------------
+def _check_options(objective: str, bounds: StiffnessBounds | None,
+                   prior: StiffnessPrior | None) -> StiffnessBounds:
+    """Validate the objective, bounds and prior of :func:`optimize_stiffness`; returns the
+    bounds (default :class:`StiffnessBounds()`)."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     bounds = StiffnessBounds() if bounds is None else bounds
@@ -814,8 +879,13 @@ def optimize_stiffness(
                              f"{type(prior).__name__}")
         if objective != "wls":
             raise ValueError("prior: a stiffness prior is defined for the wls objective only")
-    slices, kinds = _blocks(manifold)
-    data, n_comp = _validate(manifold, x_list, u_list, resp_list, mu_list)
+    return bounds
+
+
+def _component_bounds(bounds: StiffnessBounds, n_comp: int,
+                      kinds: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-component eigenvalue bounds ``(K_min, K_max)`` (n_comp, n_blocks);
+    :class:`StiffnessError` naming the first component with ``K_min > K_max``."""
     kmin, kmax = bounds.resolve(n_comp, kinds)
     for k in range(n_comp):
         for b, kind in enumerate(kinds):
@@ -827,10 +897,13 @@ def optimize_stiffness(
                     component=k,
                     status="infeasible_bounds",
                 )
-    centre = bool(centre_inputs)
-    stats = _statistics(manifold, data, centre)
-    weight = stats["weight"]
-    for k in range(n_comp):
+    return kmin, kmax
+
+
+def _check_weights(weight: np.ndarray, min_weight: float) -> None:
+    """:class:`StiffnessError` naming the first component whose total responsibility is below
+    ``min_weight`` (no data to learn its stiffness from)."""
+    for k in range(weight.shape[0]):
         if not weight[k] >= min_weight:
             raise StiffnessError(
                 f"component {k}: total responsibility {weight[k]:.3g} < min_weight = "
@@ -838,22 +911,37 @@ def optimize_stiffness(
                 component=k,
                 status="no_data",
             )
-    lam = np.zeros((n_comp, len(slices)))
-    solve_stats = stats
-    if prior is not None:
-        solve_stats, lam = _add_prior(stats, prior, slices, kinds)
+
+
+# ---------------------------------------------------------------------------------------------
+# The SDP per component (eq. 7)
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _Solution:
+    """The compliances ``S`` (n_comp, d, d) of one joint solve and its times [s]: the whole
+    solve, Clarabel's own, and building + compiling the program (0 when cached)."""
+
+    S: np.ndarray
+    joint_time: float
+    solver_time: float
+    build_time: float
+
+
+def _solve_sdp(objective, stats, slices, kinds, kmin, kmax, d, user_opts) -> _Solution:
+    """Eq. 7 for every component in one Clarabel call on the cached program: each block's
+    compliance ``K_max^-1 I <= S_b <= K_min^-1 I``, scaled by ``s = sqrt(lo hi)`` and its data
+    normalised (:func:`_normalised_data`). If the joint solve is not optimal, the components
+    are solved one by one to name the failing one (:func:`_solve_one_by_one`). The solved
+    blocks are symmetrised and clipped onto the bounds within the solver's tolerance
+    (:func:`_into_bounds`)."""
+    n_comp = kmin.shape[0]
     # compliance bounds: K_max^-1 I <= S_b <= K_min^-1 I
     s_lo, s_hi = 1.0 / kmax, 1.0 / kmin
     scale = np.sqrt(s_lo * s_hi)
-
-    pdata = _normalised_data(objective, solve_stats, slices, scale)
+    pdata = _normalised_data(objective, stats, slices, scale)
     sizes = tuple(sl.stop - sl.start for sl in slices)
     prog = _program(objective, sizes, n_comp)
-    d = manifold.tdim
-    S = np.zeros((n_comp, d, d))
     build_time = 0.0
-    t_setup = time.perf_counter() - t_start
-    user_opts = dict(solver_options or {})
     with prog.lock:
         opts = prog.options(user_opts)
         first = not prog.compiled
@@ -868,8 +956,7 @@ def optimize_stiffness(
             # problem is separable, so if each alone is optimal these are the joint optimum.)
             blocks = _solve_one_by_one(objective, sizes, pdata, n_comp, s_lo, s_hi, scale,
                                        user_opts, st, err)
-    solve_time = np.full(n_comp, dt / n_comp)
-    solver_time = np.full(n_comp, solver_dt / n_comp)
+    S = np.zeros((n_comp, d, d))
     for k in range(n_comp):
         for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
             Sb = blocks[k][b]
@@ -881,50 +968,16 @@ def optimize_stiffness(
                 )
             S[k, sl, sl] = _into_bounds(scale[k, b] * Sb, s_lo[k, b], s_hi[k, b], k, kind,
                                         cp.OPTIMAL)
-    status = [cp.OPTIMAL] * n_comp
+    return _Solution(S, dt, solver_dt, build_time)
 
+
+def _stiffness_from_compliance(S: np.ndarray, slices: Sequence[slice]) -> np.ndarray:
+    """``K = S^-1`` block by block (eigen-decomposition of each SPD block), symmetrised."""
     K = np.zeros_like(S)
     for sl in slices:
         ev, V = np.linalg.eigh(S[:, sl, sl])
         K[:, sl, sl] = (V / ev[:, None, :]) @ np.swapaxes(V, -1, -2)
-    K = 0.5 * (K + np.swapaxes(K, -1, -2))
-
-    wls_value, paper_value, rms = _evaluate(manifold, data, S, slices, weight, centre)
-    prior_value = np.zeros(n_comp)
-    if prior is not None:
-        for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
-            k0 = prior.block(kind)[0]
-            dev = S[:, sl, sl] - np.eye(sl.stop - sl.start) / k0
-            prior_value += lam[:, b] * np.sum(dev * dev, axis=(-2, -1))
-    excitation = np.stack(
-        [np.linalg.eigvalsh(stats["C"][:, sl, sl] / weight[:, None, None]) for sl in slices],
-        axis=1,
-    )
-    return StiffnessResult(
-        K=K,
-        S=S,
-        objective=objective,
-        objective_value=wls_value + prior_value if objective == "wls" else paper_value,
-        wls_value=wls_value,
-        paper_value=paper_value,
-        rms_residual=rms,
-        weight=weight,
-        excitation=excitation,
-        status=status,
-        solve_time=solve_time,
-        solver_time=solver_time,
-        setup_time=t_setup,
-        build_time=build_time,
-        total_time=time.perf_counter() - t_start,
-        block_slices=list(slices),
-        block_kinds=list(kinds),
-        K_min=kmin,
-        K_max=kmax,
-        prior=prior,
-        prior_weight=lam,
-        prior_value=prior_value,
-        joint_solve_time=dt,
-    )
+    return 0.5 * (K + np.swapaxes(K, -1, -2))
 
 
 def _solve_one_by_one(objective, sizes, pdata, n_comp, s_lo, s_hi, scale, user_opts, joint_status,
@@ -1024,3 +1077,29 @@ def _evaluate_numpy(manifold, data, S, slices, weight, centre=False):
             wls_blocks[:, b] += np.einsum("tk,tki->k", p, r[:, :, sl] ** 2)
     rms = np.sqrt(wls_blocks / weight[:, None])
     return wls_blocks.sum(axis=1), np.linalg.norm(eps_sum, axis=1), rms
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation at the solution: the residuals of eq. 6, the prior term, the excitation
+# ---------------------------------------------------------------------------------------------
+def _prior_value(S: np.ndarray, prior: StiffnessPrior | None, lam: np.ndarray,
+                 slices: Sequence[slice], kinds: Sequence[str]) -> np.ndarray:
+    """The MAP term ``sum_b lambda_kb ||S_kb - S0_b||_F^2`` per component (zeros without a
+    prior)."""
+    value = np.zeros(S.shape[0])
+    if prior is not None:
+        for b, (sl, kind) in enumerate(zip(slices, kinds, strict=True)):
+            k0 = prior.block(kind)[0]
+            dev = S[:, sl, sl] - np.eye(sl.stop - sl.start) / k0
+            value += lam[:, b] * np.sum(dev * dev, axis=(-2, -1))
+    return value
+
+
+def _excitation(stats: dict, weight: np.ndarray, slices: Sequence[slice]) -> np.ndarray:
+    """Eigenvalues (ascending) of each block of the responsibility-weighted second moment of
+    the inputs, ``C / weight`` (n_comp, n_blocks, block size): :attr:`StiffnessResult.excitation`
+    (the data's own statistics, without the prior)."""
+    return np.stack(
+        [np.linalg.eigvalsh(stats["C"][:, sl, sl] / weight[:, None, None]) for sl in slices],
+        axis=1,
+    )
