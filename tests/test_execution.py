@@ -433,3 +433,66 @@ def test_next_components_equals_a_loop():
             nxt = next((k for k in range(i, len(seq) - 1) if seq[k + 1] != seq[k]), None)
             want[i] = -1 if nxt is None else seq[nxt + 1]
         np.testing.assert_array_equal(ex_mod._next_components(seq), want)
+
+
+# ---------------------------------------------------------------------------------------------
+# The run state: the packed reference, a fresh state per run, the transition check (eq. 9)
+# ---------------------------------------------------------------------------------------------
+def test_reference_views_are_the_packed_buffer_the_kernel_fills():
+    """``Reference.pose/twist/accel`` are views of ``packed``; ``_reference_at`` writes through
+    them the closed form of a plan that holds the acceleration over the step."""
+    rng = np.random.default_rng(6)
+    H = 5
+    pose = np.stack([_random_pose(rng) for _ in range(H)])
+    vel, acc = rng.normal(size=(2, H, 6))
+    ref = ex_mod.Reference(pose[0])
+    np.testing.assert_array_equal(ref.pose, pose[0])
+    np.testing.assert_array_equal(ref.packed[7:], 0.0)
+    for view in (ref.pose, ref.twist, ref.accel):
+        assert np.shares_memory(view, ref.packed)
+    for i in range(H):
+        h = float(rng.uniform(0.0, DT))
+        ex_mod._reference_at(pose, vel, acc, i, h, ref.packed)
+        np.testing.assert_allclose(ref.pose, R3S3.exp(pose[i], h * vel[i] + 0.5 * h * h * acc[i]),
+                                   atol=1e-12)
+        np.testing.assert_allclose(ref.twist, vel[i] + h * acc[i], rtol=1e-14, atol=1e-15)
+        np.testing.assert_array_equal(ref.accel, acc[i])
+
+
+def test_each_run_starts_from_a_fresh_state(stub_skill):
+    """Two runs of one executor give the same trace: nothing of the first leaks into the
+    second (the state is rebuilt by ``_start``)."""
+    demo = synthetic_demos(M=1, seed=16)[0]
+    start = demo.parts["robot"][0]
+    ex = SkillExecutor(stub_skill, StubWorld(start), _perceive(demo), 0.5, inertia=None)
+    a = ex.run()
+    assert ex.state.trace is a and ex.state.plan is not None
+    ex.world = StubWorld(start)
+    b = ex.run()
+    assert ex.state.trace is b and b is not a
+    for k, v in a.samples.items():
+        np.testing.assert_array_equal(b.samples[k], v)
+    for k, v in a.replans.items():
+        if k != "replan_ms":  # wall time
+            np.testing.assert_array_equal(b.replans[k], v)
+
+
+def test_transition_check_needs_persistent_evidence(stub_skill):
+    """Eq. 9's trigger: ``d_y > 0`` only after ``transition_persistence`` consecutive samples
+    outside the gate, then ``round(steps_per_m * distance)`` capped at ``max_transition``; one
+    sample inside resets the count."""
+    demo = synthetic_demos(M=1, seed=17)[0]
+    cfg = ExecutionConfig(transition_persistence=3, max_transition=4.0)
+    ex = SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 0.5, cfg,
+                       inertia=None)
+    ex.run()
+    st = ex.state
+    z = st.gmm.means[0].copy()
+    far = R3S3.exp(z, np.r_[0.15, 0.0, 0.0, 0.0, 0.0, 0.0])  # 15 cm: 300 steps at 5 cm/s
+    very_far = R3S3.exp(z, np.r_[0.0, 0.0, 0.0, 0.0, 3.0, 0.0])  # 0.3 m-equivalent: 600 > 400
+    st.outside = 0
+    got = []
+    for y in (far, far, far, far, z, far, very_far, very_far):
+        st.y_last = y
+        got.append(ex._transition_check(0, z))
+    assert got == [0, 0, 300, 300, 0, 0, 0, 400]

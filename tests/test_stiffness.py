@@ -1,10 +1,10 @@
 """Tests of the stiffness optimisation, paper eqs. 6-7 (``lfd.stiffness``).
 
-The key test generates data from the attractor model's own assumption (DESIGN.md section 6): a
-virtual unit-mass / unit-inertia mass-spring-damper ``xdd = K_k Log_x(y_k) - K_d xd + f`` pulled
-towards per-component attractor poses ``y_k`` with known, anisotropic, non-diagonal stiffness
-``K_k``, pushed by contact-like wrenches, integrated on R^3 x S^3 with the Exp map, in several
-demonstrations whose frames differ. The optimiser has to give the stiffness back.
+The key test generates data from the attractor model's own assumption (see the book's
+Implementation notes): a virtual unit-mass / unit-inertia mass-spring-damper ``xdd = K_k
+Log_x(y_k) - K_d xd + f`` pulled towards per-component attractor poses ``y_k`` with known,
+anisotropic, non-diagonal stiffness ``K_k``, pushed by contact-like wrenches, integrated on
+R^3 x S^3 with the Exp map, in several demonstrations whose frames differ. The optimiser has to give the stiffness back.
 """
 
 from __future__ import annotations
@@ -564,3 +564,49 @@ def test_karcher_means_equal_weighted_mean(seed):
     np.testing.assert_allclose(p[:, k] @ R3S3.log(got[k][None], x), 0.0, atol=1e-10)
     with pytest.raises(ValueError, match="expected x"):
         karcher_means(x[:, :3], p)
+
+
+# --- the pieces of the fit ---------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(5))
+def test_stiffness_from_compliance_is_the_blockwise_inverse(seed):
+    import lfd.stiffness as st
+
+    rng = np.random.default_rng(seed)
+    S = np.zeros((4, 6, 6))
+    for k in range(4):
+        for sl, lo, hi in ((slice(0, 3), *K_TRANS), (slice(3, 6), *K_ROT)):
+            S[k, sl, sl] = np.linalg.inv(true_block(rng, lo, hi))
+    K = st._stiffness_from_compliance(S, [slice(0, 3), slice(3, 6)])
+    np.testing.assert_allclose(K, np.linalg.inv(S), rtol=1e-10, atol=1e-9)
+    np.testing.assert_array_equal(K, np.swapaxes(K, -1, -2))
+    np.testing.assert_array_equal(K[:, :3, 3:], 0.0)
+
+
+def test_prior_value_and_excitation_equal_loops(small):
+    """The evaluation pieces against loops: ``sum_b lambda_kb ||S_kb - I / K0_b||_F^2`` and
+    the eigenvalues of ``sum_t p_tk u_t u_t^T / sum_t p_tk`` per block."""
+    import lfd.stiffness as st
+
+    x_list, u_list, resp_list, mu_list = small
+    rng = np.random.default_rng(8)
+    slices, kinds = [slice(0, 3), slice(3, 6)], ["translational", "rotational"]
+    K = resp_list[0].shape[1]
+    S = np.stack([np.diag(1.0 / rng.uniform(50, 3000, size=6)) for _ in range(K)])
+    prior = StiffnessPrior(K_trans=500.0, K_rot=30.0, var_trans=2.0, var_rot=0.5)
+    lam = rng.uniform(1.0, 10.0, size=(K, 2))
+    got = st._prior_value(S, prior, lam, slices, kinds)
+    for k in range(K):
+        want = 0.0
+        for b, (sl, k0) in enumerate(zip(slices, (500.0, 30.0), strict=True)):
+            want += lam[k, b] * sum((S[k, sl, sl][i, j] - (i == j) / k0) ** 2
+                                    for i in range(3) for j in range(3))
+        assert got[k] == pytest.approx(want, rel=1e-12)
+    np.testing.assert_array_equal(st._prior_value(S, None, lam, slices, kinds), 0.0)
+    stats = sufficient_statistics(x_list, u_list, resp_list, mu_list)
+    exc = st._excitation(stats, stats["weight"], slices)
+    for k in range(K):
+        C = sum(p[t, k] * np.outer(u[t], u[t]) for u, p in zip(u_list, resp_list, strict=True)
+                for t in range(len(u)))
+        w = sum(p[:, k].sum() for p in resp_list)
+        for b, sl in enumerate(slices):
+            np.testing.assert_allclose(exc[k, b], np.linalg.eigvalsh(C[sl, sl] / w), rtol=1e-9)
