@@ -4,7 +4,8 @@ The key test generates data from the attractor model's own assumption (see the b
 Implementation notes): a virtual unit-mass / unit-inertia mass-spring-damper ``xdd = K_k
 Log_x(y_k) - K_d xd + f`` pulled towards per-component attractor poses ``y_k`` with known,
 anisotropic, non-diagonal stiffness ``K_k``, pushed by contact-like wrenches, integrated on
-R^3 x S^3 with the Exp map, in several demonstrations whose frames differ. The optimiser has to give the stiffness back.
+R^3 x S^3 with the Exp map, in several demonstrations whose frames differ. The optimiser has
+to give the stiffness back.
 """
 
 from __future__ import annotations
