@@ -12,9 +12,9 @@ from test_skill import synthetic_demos
 import lfd.execution as ex_mod
 from lfd.execution import (
     ExecutionConfig,
+    ExecutionTrace,
     OnlineViterbi,
     SkillExecutor,
-    Trace,
     critical_damping_inertia,
 )
 from lfd.manifolds import R3S3
@@ -293,7 +293,7 @@ def test_trace_round_trip(stub_skill, tmp_path):
     tr = SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 0.5,
                        inertia=None).run()
     tr.save(tmp_path / "trace.npz")
-    back = Trace.load(tmp_path / "trace.npz")
+    back = ExecutionTrace.load(tmp_path / "trace.npz")
     for k, v in tr.samples.items():
         np.testing.assert_array_equal(back.samples[k], v)
     for k, v in tr.replans.items():
@@ -405,8 +405,8 @@ def test_press_pcb_force_blend_keeps_the_board_force_in_the_window():
     changes by at most 5.4 N per 10 ms, the anchor is up to 34 mm off y*); switching the
     compliance at the component boundary instead (``force_blend=False``) gives 63-67 N and
     20 N steps (board_damaged here, a missed pin on one of the two other scenes)."""
-    from lfd.eval.trials import trial_seed
     from lfd.eval.methods import learned_skill, run_skill_method
+    from lfd.eval.trials import trial_seed
     from lfd.sim.tasks import make
 
     skill = learned_skill("press_pcb", "ours")
@@ -433,3 +433,66 @@ def test_next_components_equals_a_loop():
             nxt = next((k for k in range(i, len(seq) - 1) if seq[k + 1] != seq[k]), None)
             want[i] = -1 if nxt is None else seq[nxt + 1]
         np.testing.assert_array_equal(ex_mod._next_components(seq), want)
+
+
+# ---------------------------------------------------------------------------------------------
+# The run state: the packed reference, a fresh state per run, the transition check (eq. 9)
+# ---------------------------------------------------------------------------------------------
+def test_reference_views_are_the_packed_buffer_the_kernel_fills():
+    """``Reference.pose/twist/accel`` are views of ``packed``; ``_reference_at`` writes through
+    them the closed form of a plan that holds the acceleration over the step."""
+    rng = np.random.default_rng(6)
+    H = 5
+    pose = np.stack([_random_pose(rng) for _ in range(H)])
+    vel, acc = rng.normal(size=(2, H, 6))
+    ref = ex_mod.Reference(pose[0])
+    np.testing.assert_array_equal(ref.pose, pose[0])
+    np.testing.assert_array_equal(ref.packed[7:], 0.0)
+    for view in (ref.pose, ref.twist, ref.accel):
+        assert np.shares_memory(view, ref.packed)
+    for i in range(H):
+        h = float(rng.uniform(0.0, DT))
+        ex_mod._reference_at(pose, vel, acc, i, h, ref.packed)
+        np.testing.assert_allclose(ref.pose, R3S3.exp(pose[i], h * vel[i] + 0.5 * h * h * acc[i]),
+                                   atol=1e-12)
+        np.testing.assert_allclose(ref.twist, vel[i] + h * acc[i], rtol=1e-14, atol=1e-15)
+        np.testing.assert_array_equal(ref.accel, acc[i])
+
+
+def test_each_run_starts_from_a_fresh_state(stub_skill):
+    """Two runs of one executor give the same trace: nothing of the first leaks into the
+    second (the state is rebuilt by ``_start``)."""
+    demo = synthetic_demos(M=1, seed=16)[0]
+    start = demo.parts["robot"][0]
+    ex = SkillExecutor(stub_skill, StubWorld(start), _perceive(demo), 0.5, inertia=None)
+    a = ex.run()
+    assert ex.state.trace is a and ex.state.plan is not None
+    ex.world = StubWorld(start)
+    b = ex.run()
+    assert ex.state.trace is b and b is not a
+    for k, v in a.samples.items():
+        np.testing.assert_array_equal(b.samples[k], v)
+    for k, v in a.replans.items():
+        if k != "replan_ms":  # wall time
+            np.testing.assert_array_equal(b.replans[k], v)
+
+
+def test_transition_check_needs_persistent_evidence(stub_skill):
+    """Eq. 9's trigger: ``d_y > 0`` only after ``transition_persistence`` consecutive samples
+    outside the gate, then ``round(steps_per_m * distance)`` capped at ``max_transition``; one
+    sample inside resets the count."""
+    demo = synthetic_demos(M=1, seed=17)[0]
+    cfg = ExecutionConfig(transition_persistence=3, max_transition=4.0)
+    ex = SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 0.5, cfg,
+                       inertia=None)
+    ex.run()
+    st = ex.state
+    z = st.gmm.means[0].copy()
+    far = R3S3.exp(z, np.r_[0.15, 0.0, 0.0, 0.0, 0.0, 0.0])  # 15 cm: 300 steps at 5 cm/s
+    very_far = R3S3.exp(z, np.r_[0.0, 0.0, 0.0, 0.0, 3.0, 0.0])  # 0.3 m-equivalent: 600 > 400
+    st.outside = 0
+    got = []
+    for y in (far, far, far, far, z, far, very_far, very_far):
+        st.y_last = y
+        got.append(ex._transition_check(0, z))
+    assert got == [0, 0, 300, 300, 0, 0, 0, 400]
