@@ -102,6 +102,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numba
@@ -442,6 +443,49 @@ def _manifold_from_name(name: str) -> Manifold:
 
 
 # ---------------------------------------------------------------------------------------------
+# The pieces of EM (TPHSMM.fit)
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _EMData:
+    """What EM sees, fixed during the fit.
+
+    ``X`` (P, dim, N): the local observations of eq. 1, all demonstrations concatenated (demo
+    m on columns ``bounds[m] .. bounds[m+1] - 1``). ``Xk`` (P, K, dim, n): for the chain, the
+    samples component k can explain (``idx`` (K, n) their columns, ``wb`` the start of each
+    demonstration's window, ``d_min`` / ``d_arr`` the minimum stays); for the mixture
+    ``X[:, None]`` (every sample, ``n = N``). ``c_reg = N / K`` is the covariance prior's weight.
+    """
+
+    X: np.ndarray
+    Xk: np.ndarray
+    idx: np.ndarray | None
+    wb: np.ndarray | None
+    d_min: list[int]
+    d_arr: np.ndarray | None
+    lengths: list[int]
+    bounds: np.ndarray
+    N: int
+    M: int
+    chain: bool
+    euclid: bool
+    c_reg: float
+
+
+@dataclass
+class _EMParams:
+    """The parameters EM iterates on: local means ``mu`` (P, K, dim) and covariances ``covs``
+    (P, K, d, d) of eq. 1, mixing weights ``priors`` (K,), the chain's stay probabilities
+    ``stay`` (K,), and ``E`` (P, K, d, n), the tangent vectors ``Log_mu(xi^(p))`` of the samples
+    at the current means (the M-step updates it in place)."""
+
+    mu: np.ndarray
+    covs: np.ndarray
+    priors: np.ndarray
+    stay: np.ndarray
+    E: np.ndarray
+
+
+# ---------------------------------------------------------------------------------------------
 class TPHSMM:
     """Task-parameterized HSMM (paper eq. 1) on a manifold, learned by EM in log space.
 
@@ -621,26 +665,69 @@ class TPHSMM:
         *,
         init: TPHSMM | None = None,
     ) -> TPHSMM:
-        """Learn the TP-HSMM from M demonstrations seen from P frames (paper Sec. III-A).
+        """Learn the TP-HSMM from M demonstrations seen from P frames (paper Sec. III-A, eq. 1).
 
         ``data``: M arrays (T_m, dim) of world-frame points; ``frames``: M lists of P
         :class:`~lfd.frames.Frame` (the task parameters of each demonstration, constant within
         it). ``init``: a fitted TPHSMM (same K, manifold and number of frames) whose local
         Gaussians, mixing weights and (chain) stay probabilities start EM instead of the
         time-based initialisation (a warm start, module docstring). Returns ``self``.
+
+        The steps, each its own method: :meth:`_em_data` (the local observations and the
+        windows of the chain), :meth:`_initial_params` or :meth:`_warm_params` (the start of
+        EM), then :meth:`_e_step` and :meth:`_m_step` in turn until :meth:`_em_converged` or
+        ``max_iter``, and :meth:`_fit_hsmm` (transitions, durations) on the result.
         """
         demos, frame_lists = self._check_data(data, frames)
+        if init is not None:
+            self._check_init(init, len(frame_lists[0]))
+        em = self._em_data(demos, frame_lists)
+        params = self._initial_params(em) if init is None else self._warm_params(em, init)
+
+        history: list[float] = []
+        converged = False
+        n_iter = 0
+        while True:
+            ll, penalty, gw, stays = self._e_step(em, params)
+            # the objective EM increases: log-likelihood + log prior of the covariances
+            history.append(ll - penalty)
+            if self._em_converged(history):
+                converged = True
+                break
+            if n_iter >= self.max_iter:
+                break
+            n_iter += 1
+            params = self._m_step(em, params, gw, stays)
+        if not converged:
+            warnings.warn(
+                f"TPHSMM.fit: EM did not converge in {self.max_iter} iterations (relative change "
+                f"{abs(history[-1] - history[-2]) / abs(history[-2]):.2g} > tol {self.tol:g})",
+                TPHSMMWarning,
+                stacklevel=2,
+            )
+
+        self.priors = params.priors
+        self.local_means = params.mu
+        self.local_covs = params.covs
+        self.log_likelihood_history = np.array(history)
+        self.n_iter = n_iter
+        self.converged = converged
+        self.stay = params.stay if em.chain else None
+        self.warm_started = init is not None
+        self.responsibilities = self._responsibilities(em, gw)
+        self._fit_hsmm()
+        self._fitted = True
+        return self
+
+    def _em_data(self, demos: list[np.ndarray], frame_lists: list[list[Frame]]) -> _EMData:
+        """What EM sees: the local observations ``xi_t^(p) = A^(p)^-1 (xi_t - b^(p))`` of eq. 1
+        and, for the chain, the steps every component can occupy (:class:`_EMData`)."""
         man, K = self.manifold, self.n_components
         P = len(frame_lists[0])
-        if init is not None:
-            self._check_init(init, P)
         lengths = [len(x) for x in demos]
         bounds = np.concatenate([[0], np.cumsum(lengths)])
         N = int(bounds[-1])
-        M = len(lengths)
         chain = self.topology == "left-to-right"
-        euclid = isinstance(man, Euclidean)
-        c_reg = N / K  # prior weight: a component of average occupancy gets exactly `reg`
 
         # local observations xi_t^(p) = A^(p)^-1 (xi_t - b^(p)), stacked: X (P, dim, N)
         X = np.empty((P, man.dim, N))
@@ -663,124 +750,149 @@ class TPHSMM:
                 ]
             )  # fmt: skip
             Xk = np.ascontiguousarray(np.moveaxis(X[:, :, idx], 2, 1))
-            rows = np.arange(K)[:, None]
             wb = np.concatenate([[0], np.cumsum([T - (K - 1) * d for T, d in
                                                  zip(lengths, d_min, strict=True)])])
             d_arr = np.array(d_min, dtype=np.int64)
         else:
-            idx = None
+            idx = wb = d_arr = None
             Xk = X[:, None]
-        n = Xk.shape[-1]
+        return _EMData(
+            X=X,
+            Xk=Xk,
+            idx=idx,
+            wb=wb,
+            d_min=d_min,
+            d_arr=d_arr,
+            lengths=lengths,
+            bounds=bounds,
+            N=N,
+            M=len(lengths),
+            chain=chain,
+            euclid=isinstance(man, Euclidean),
+            c_reg=N / K,  # prior weight: a component of average occupancy gets exactly `reg`
+        )
 
-        E = np.empty((P, K, man.tdim, n))
+    def _initial_params(self, em: _EMData) -> _EMParams:
+        """The time-based initialisation: every demonstration cut into K segments of equal
+        duration; each segment's Karcher mean and scatter per frame (eq. 1's local Gaussians),
+        its share of the samples (``pi_k``) and, for the chain, ``a_kk`` from its length."""
+        man, K, N, X = self.manifold, self.n_components, em.N, em.X
+        P = X.shape[0]
+        E = np.empty((P, K, man.tdim, em.Xk.shape[-1]))
         gamma = np.zeros((K, N))
-        if init is None:
-            # time-based initialisation: K segments of equal duration per demonstration
-            labels = np.concatenate([(np.arange(T) * K) // T for T in lengths])
-            gamma[labels, np.arange(N)] = 1.0
-            Nk = gamma.sum(axis=1)
-            # the segments' Karcher means and scatters on the segments' samples only (the
-            # other samples of the windows have weight 0): sidx (K, ns), padded with weight 0
-            seg = [np.flatnonzero(labels == k) for k in range(K)]
-            ns = max(len(sk) for sk in seg)
-            sidx = np.stack([np.pad(sk, (0, ns - len(sk)), mode="edge") for sk in seg])
-            Ws = np.zeros((K, ns))
-            for k, sk in enumerate(seg):
-                Ws[k, : len(sk)] = 1.0 / Nk[k]
-            Xs = np.ascontiguousarray(np.moveaxis(X[:, :, sidx], 2, 1))  # (P, K, dim, ns)
-            Es = np.empty((P, K, man.tdim, ns))
-            mid = np.array([sk[len(sk) // 2] for sk in seg])
-            mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
-            for _ in range(1 if euclid else _INIT_KARCHER_ITER):
-                _batch_log(man, mu, Xs, out=Es)
-                delta = (Es @ Ws[None, :, :, None])[..., 0]
-                mu = man.exp(mu, delta)
-                if np.abs(delta).max() < _INIT_KARCHER_TOL:
-                    break
+        labels = np.concatenate([(np.arange(T) * K) // T for T in em.lengths])
+        gamma[labels, np.arange(N)] = 1.0
+        Nk = gamma.sum(axis=1)
+        # the segments' Karcher means and scatters on the segments' samples only (the
+        # other samples of the windows have weight 0): sidx (K, ns), padded with weight 0
+        seg = [np.flatnonzero(labels == k) for k in range(K)]
+        ns = max(len(sk) for sk in seg)
+        sidx = np.stack([np.pad(sk, (0, ns - len(sk)), mode="edge") for sk in seg])
+        Ws = np.zeros((K, ns))
+        for k, sk in enumerate(seg):
+            Ws[k, : len(sk)] = 1.0 / Nk[k]
+        Xs = np.ascontiguousarray(np.moveaxis(X[:, :, sidx], 2, 1))  # (P, K, dim, ns)
+        Es = np.empty((P, K, man.tdim, ns))
+        mid = np.array([sk[len(sk) // 2] for sk in seg])
+        mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
+        for _ in range(1 if em.euclid else _INIT_KARCHER_ITER):
             _batch_log(man, mu, Xs, out=Es)
-            covs = self._covariances(Es, Ws, c_reg / Nk)
-            _batch_log(man, mu, Xk, out=E)  # on the windows, for the first E-step
-            priors = Nk / N
-            # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
-            extra = np.maximum(Nk - sum(d_min), 0.0)
-            stay = extra / (extra + M)
-            stay[-1] = 1.0
-        else:  # warm start: EM goes on from the parameters of `init` (on the new data)
-            mu = np.array(init.local_means, dtype=float)
-            covs = np.array(init.local_covs, dtype=float)
-            priors = np.array(init.priors, dtype=float)
-            stay = self._init_stay(init, float(np.mean(d_min)))
-            _batch_log(man, mu, Xk, out=E)
-        gw = np.empty((K, n))  # chain: the posteriors on the windows (all of their mass)
-
-        history: list[float] = []
-        converged = False
-        n_iter = 0
-        while True:
-            # E-step: log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))  (eq. 1)
-            log_n, trace = _log_gauss(E, covs, self.reg)
-            if chain:
-                with np.errstate(divide="ignore"):
-                    log_stay, log_adv = np.log(stay), np.log1p(-stay)
-                ll, stays = _chain_estep(log_n.sum(axis=0), wb, d_arr, log_stay, log_adv, gw)
-            else:  # mixture: log pi_k + log b_k, normalised with log-sum-exp over k
-                log_joint = np.log(np.maximum(priors, np.finfo(float).tiny))[:, None]
-                log_joint = log_joint + log_n.sum(axis=0)
-                lse = _logsumexp0(log_joint)
-                ll = float(lse.sum())
-                gamma = gw = np.exp(log_joint - lse[None, :])
-            # the objective EM increases: log-likelihood + log prior of the covariances
-            history.append(float(ll) - 0.5 * c_reg * float(trace.sum()))
-            if len(history) > 1:
-                change = abs(history[-1] - history[-2])
-                if change <= self.tol * max(abs(history[-2]), np.finfo(float).tiny):
-                    converged = True
-                    break
-            if n_iter >= self.max_iter:
+            delta = (Es @ Ws[None, :, :, None])[..., 0]
+            mu = man.exp(mu, delta)
+            if np.abs(delta).max() < _INIT_KARCHER_TOL:
                 break
-            n_iter += 1
-            # M-step: priors, per-frame weighted Karcher means (warm start), tangent covariances
-            Nk = gw.sum(axis=1)
-            starved = Nk < _STARVED
-            Nk_safe = np.maximum(Nk, _STARVED)
-            W = gw / Nk_safe[:, None]
-            for _ in range(1 if euclid else self.karcher_iter):
-                delta = (E @ W[None, :, :, None])[..., 0]
-                delta[:, starved] = 0.0
-                mu = man.exp(mu, delta)
-                _batch_log(man, mu, Xk, out=E)
-            new_covs = self._covariances(E, W, c_reg / Nk_safe)
-            new_covs[:, starved] = covs[:, starved]
-            covs = new_covs
-            priors = Nk / N
-            if chain:  # a_kk = expected extra steps / (extra steps + one advance per demo)
-                stay = np.ones(K)
-                stay[:-1] = stays[:-1] / (stays[:-1] + M)
-        if not converged:
-            warnings.warn(
-                f"TPHSMM.fit: EM did not converge in {self.max_iter} iterations (relative change "
-                f"{abs(history[-1] - history[-2]) / abs(history[-2]):.2g} > tol {self.tol:g})",
-                TPHSMMWarning,
-                stacklevel=2,
-            )
+        _batch_log(man, mu, Xs, out=Es)
+        covs = self._covariances(Es, Ws, em.c_reg / Nk)
+        _batch_log(man, mu, em.Xk, out=E)  # on the windows, for the first E-step
+        priors = Nk / N
+        # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
+        extra = np.maximum(Nk - sum(em.d_min), 0.0)
+        stay = extra / (extra + em.M)
+        stay[-1] = 1.0
+        return _EMParams(mu=mu, covs=covs, priors=priors, stay=stay, E=E)
 
-        self.priors = priors
-        self.local_means = mu
-        self.local_covs = covs
-        self.log_likelihood_history = np.array(history)
-        self.n_iter = n_iter
-        self.converged = converged
-        self.stay = stay if chain else None
-        self.warm_started = init is not None
-        if chain:  # back from the windows to all steps (zero where k cannot be)
-            gamma = np.zeros((K, N))
-            gamma[rows, idx] = gw
-        self.responsibilities = [
-            np.ascontiguousarray(gamma[:, bounds[m] : bounds[m + 1]].T) for m in range(len(lengths))
-        ]
-        self._fit_hsmm()
-        self._fitted = True
-        return self
+    def _warm_params(self, em: _EMData, init: TPHSMM) -> _EMParams:
+        """A warm start: EM goes on from the parameters of ``init`` (on the new data)."""
+        man, K = self.manifold, self.n_components
+        E = np.empty((em.X.shape[0], K, man.tdim, em.Xk.shape[-1]))
+        mu = np.array(init.local_means, dtype=float)
+        covs = np.array(init.local_covs, dtype=float)
+        priors = np.array(init.priors, dtype=float)
+        stay = self._init_stay(init, float(np.mean(em.d_min)))
+        _batch_log(man, mu, em.Xk, out=E)
+        return _EMParams(mu=mu, covs=covs, priors=priors, stay=stay, E=E)
+
+    def _e_step(
+        self, em: _EMData, params: _EMParams
+    ) -> tuple[float, float, np.ndarray, np.ndarray | None]:
+        """E-step: responsibilities ``p_tk`` under eq. 1's observation density
+        ``log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))``.
+
+        Returns the log-likelihood, the covariance prior's penalty ``N/(2K) sum tr(diag(reg)
+        Sigma^-1)``, the posteriors (K, n) (on the chain's windows, or on all N samples for
+        the mixture) and, for the chain, the expected extra steps of each component.
+        """
+        log_n, trace = _log_gauss(params.E, params.covs, self.reg)
+        if em.chain:
+            with np.errstate(divide="ignore"):
+                log_stay, log_adv = np.log(params.stay), np.log1p(-params.stay)
+            gw = np.empty((self.n_components, em.Xk.shape[-1]))
+            ll, stays = _chain_estep(log_n.sum(axis=0), em.wb, em.d_arr, log_stay, log_adv, gw)
+        else:  # mixture: log pi_k + log b_k, normalised with log-sum-exp over k
+            log_joint = np.log(np.maximum(params.priors, np.finfo(float).tiny))[:, None]
+            log_joint = log_joint + log_n.sum(axis=0)
+            lse = _logsumexp0(log_joint)
+            ll = float(lse.sum())
+            gw = np.exp(log_joint - lse[None, :])
+            stays = None
+        return float(ll), 0.5 * em.c_reg * float(trace.sum()), gw, stays
+
+    def _m_step(
+        self, em: _EMData, params: _EMParams, gw: np.ndarray, stays: np.ndarray | None
+    ) -> _EMParams:
+        """M-step of eq. 1's parameters: mixing weights ``pi_k = N_k / N``, per-frame weighted
+        Karcher means (warm-started at the previous mean, :attr:`karcher_iter` steps), MAP
+        tangent covariances at the new means (:meth:`_covariances`) and, for the chain,
+        ``a_kk`` = expected extra steps / (extra steps + one advance per demonstration). A
+        component with (almost) no responsibility keeps its previous Gaussians."""
+        man, K, N = self.manifold, self.n_components, em.N
+        E, mu = params.E, params.mu
+        Nk = gw.sum(axis=1)
+        starved = Nk < _STARVED
+        Nk_safe = np.maximum(Nk, _STARVED)
+        W = gw / Nk_safe[:, None]
+        for _ in range(1 if em.euclid else self.karcher_iter):
+            delta = (E @ W[None, :, :, None])[..., 0]
+            delta[:, starved] = 0.0
+            mu = man.exp(mu, delta)
+            _batch_log(man, mu, em.Xk, out=E)
+        covs = self._covariances(E, W, em.c_reg / Nk_safe)
+        covs[:, starved] = params.covs[:, starved]
+        priors = Nk / N
+        stay = params.stay
+        if em.chain:
+            stay = np.ones(K)
+            stay[:-1] = stays[:-1] / (stays[:-1] + em.M)
+        return _EMParams(mu=mu, covs=covs, priors=priors, stay=stay, E=E)
+
+    def _em_converged(self, history: list[float]) -> bool:
+        """Convergence: the relative change of the penalised log-likelihood is below ``tol``."""
+        if len(history) < 2:
+            return False
+        change = abs(history[-1] - history[-2])
+        return change <= self.tol * max(abs(history[-2]), np.finfo(float).tiny)
+
+    def _responsibilities(self, em: _EMData, gw: np.ndarray) -> list[np.ndarray]:
+        """The last E-step's posteriors as one (T_m, K) array per demonstration (for the chain:
+        back from the windows to all steps, zero where k cannot be)."""
+        K = self.n_components
+        if em.chain:
+            gamma = np.zeros((K, em.N))
+            gamma[np.arange(K)[:, None], em.idx] = gw
+        else:
+            gamma = gw
+        b = em.bounds
+        return [np.ascontiguousarray(gamma[:, b[m] : b[m + 1]].T) for m in range(em.M)]
 
     def _check_init(self, init: Any, P: int) -> None:
         """A warm start needs a fitted TPHSMM of the same size, manifold and frames."""
