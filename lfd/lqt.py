@@ -47,14 +47,28 @@ one-off compilation). When every precision is diagonal the axes are exactly inde
 problems, solved by a per-axis kernel (``O(T n^2 D)``); block-diagonal precisions (e.g.
 translation and rotation uncorrelated) keep their zero blocks exactly in the coupled recursion.
 
+Covariances or precisions: every function takes the Gaussians' weights either as
+``covariances=`` (``Sigma_t``; inverted here, ``Q_t = Sigma_t^-1`` with :func:`numpy.linalg.inv`,
+so the result equals the one for ``precisions=np.linalg.inv(Sigma)`` bit for bit) or as
+``precisions=`` (``Q_t``, the matrices of the cost, PSD: a zero precision is a step without
+tracking), exactly one of the two. ``precisions`` is also the second positional parameter.
+
 Defaults: ``x0 = mu_0``, ``v0 = 0`` (and ``a0 = 0``). ``r`` (:func:`default_r`) is ``10^(4 - 3n)``
-(``1e-2`` for order 2, ``1e-5`` for order 3): a target with 1 cm standard deviation
-(``Q = 1e4 m^-2``) is then tracked with the closed-loop bandwidth ``(Q/r)^(1/2n) = 31.6 rad/s``
-(the LQR poles of an ``n``-integrator chain lie on a Butterworth circle of that radius). Because
-both sums of ``J`` have one term per step, the trade-off, hence the trajectory, does not depend on
-``dt`` (it converges to the continuous-time LQT as ``dt -> 0``): the same ``r`` serves the 100 Hz
-demonstrations and the 1 kHz re-planning. For orientations (rad) the same ``r`` gives a lower
-bandwidth for the usual, smaller precisions (``sigma = 0.05 rad``: 13 rad/s).
+(``1e-2`` for order 2, ``1e-5`` for order 3) for data in metres: a target with 1 cm standard
+deviation (``Q = 1e4 m^-2``) is then tracked with the closed-loop bandwidth ``(Q/r)^(1/2n) =
+31.6 rad/s`` (the LQR poles of an ``n``-integrator chain lie on a Butterworth circle of that
+radius). Because both sums of ``J`` have one term per step, the trade-off, hence the
+trajectory, does not depend on ``dt`` (it converges to the continuous-time LQT as ``dt -> 0``):
+the same ``r`` serves the 100 Hz demonstrations and the 1 kHz re-planning. For orientations
+(rad) the same ``r`` gives a lower bandwidth for the usual, smaller precisions (``sigma = 0.05
+rad``: 13 rad/s).
+
+Units: ``r`` weighs squared controls against squared tracking errors, so its right value depends
+on the unit of ``mu``. The Euclidean functions take ``scale``, the data's units per metre (1 for
+metres, the default; 1000 for millimetres): the default ``r`` becomes ``default_r(order) /
+scale^2``, which gives the same trajectory, in the data's units, as the problem in metres (the
+precisions of data in mm are ``1e-6`` times those in m). An explicit ``r`` is used as given.
+:func:`lqt_pose` mixes metres and radians under one ``r`` and has no ``scale``: give it metres.
 
 Outputs for ``t = 0..T-1``: ``pos``, ``vel``, ``acc`` and ``control`` (``u_t``; zero at
 ``t = T-1``, where no later state is tracked). For ``order=2``, ``acc = control`` is the constant
@@ -159,10 +173,11 @@ class LQTPoseResult(NamedTuple):
 # ---------------------------------------------------------------------------------------------
 # Model
 # ---------------------------------------------------------------------------------------------
-def default_r(order: int) -> float:
-    """Default control weight ``r = 10^(4 - 3 order)``: bandwidth 31.6 rad/s at ``Q = 1e4``."""
+def default_r(order: int, scale: float = 1.0) -> float:
+    """Default control weight ``r = 10^(4 - 3 order) / scale^2``: bandwidth 31.6 rad/s at
+    ``Q = 1e4 m^-2``; ``scale`` is the data's units per metre (1: metres; module docstring)."""
     _check_order(order)
-    return 10.0 ** (4 - 3 * order)
+    return 10.0 ** (4 - 3 * order) / _check_scale(scale) ** 2
 
 
 def integrator_chain(order: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -560,9 +575,21 @@ def _check_dt(dt):
     return dt
 
 
-def _check_r(r, order):
+def _check_scale(scale):
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"scale must be a positive number (data units per metre), got {scale!r}"
+        ) from None
+    if not (scale > 0.0 and math.isfinite(scale)):
+        raise ValueError(f"scale must be positive and finite (data units per metre), got {scale!r}")
+    return scale
+
+
+def _check_r(r, order, scale=1.0):
     if r is None:
-        return default_r(order)
+        return default_r(order, scale)
     try:
         r = float(r)
     except (TypeError, ValueError):
@@ -583,6 +610,26 @@ def _finite(name, x, shape=None):
         idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
         raise ValueError(f"{name}: NaN or infinite value at index {idx}")
     return a
+
+
+def _precisions(covariances, precisions, where):
+    """The precisions from exactly one of ``covariances`` (inverted) and ``precisions``."""
+    if (covariances is None) == (precisions is None):
+        both = "both" if covariances is not None else "neither"
+        raise ValueError(
+            f"{where}: give exactly one of covariances= (Sigma_t) and precisions= (Q_t = "
+            f"Sigma_t^-1), got {both}"
+        )
+    if precisions is not None:
+        return precisions
+    C = _finite("covariances", covariances)
+    if C.ndim != 3 or C.shape[1] != C.shape[2]:
+        raise ValueError(f"covariances: expected shape (T, D, D), got {C.shape}")
+    try:
+        return np.linalg.inv(C)
+    except np.linalg.LinAlgError:
+        bad = next(t for t in range(len(C)) if np.linalg.matrix_rank(C[t]) < C.shape[1])
+        raise ValueError(f"covariances[{bad}] is singular (not invertible)") from None
 
 
 def _check_prec(name, prec, T, D, coupled):
@@ -690,18 +737,28 @@ class LQTGains:
 
 
 def lqt_gains(
-    prec, dt: float, *, order: int = 2, r: float | None = None, vel_prec=None
+    precisions=None,
+    dt: float | None = None,
+    *,
+    covariances=None,
+    order: int = 2,
+    r: float | None = None,
+    scale: float = 1.0,
+    vel_prec=None,
 ) -> LQTGains:
-    """Riccati gains for the precisions ``prec`` (T, D, D) (see :func:`lqt`)."""
+    """Riccati gains for the precisions ``Q_t`` (T, D, D), given as ``precisions`` or as
+    ``covariances`` (exactly one; see :func:`lqt`, whose other parameters these are)."""
+    if dt is None:
+        raise ValueError("lqt_gains: dt (the step in seconds) is required")
     n = _check_order(order)
     dt = _check_dt(dt)
-    r = _check_r(r, n)
-    P = np.asarray(prec)
+    r = _check_r(r, n, scale)
+    P = np.asarray(_precisions(covariances, precisions, "lqt_gains"))
     if P.ndim != 3 or P.shape[1] != P.shape[2] or P.shape[0] < 1 or P.shape[1] < 1:
-        raise ValueError(f"prec: expected shape (T, D, D) with T, D >= 1, got {P.shape}")
+        raise ValueError(f"precisions: expected shape (T, D, D) with T, D >= 1, got {P.shape}")
     T, D = P.shape[0], P.shape[1]
     coupled = np.zeros((D, D), dtype=np.bool_)
-    Qp = _check_prec("prec", P, T, D, coupled)
+    Qp = _check_prec("precisions", P, T, D, coupled)
     if vel_prec is None:
         Qv = np.zeros((T, D, D))
     else:
@@ -720,25 +777,34 @@ def lqt_gains(
 
 def lqt(
     mu,
-    prec,
-    dt: float,
+    precisions=None,
+    dt: float | None = None,
     *,
+    covariances=None,
     order: int = 2,
     r: float | None = None,
+    scale: float = 1.0,
     x0=None,
     v0=None,
     a0=None,
     vel_prec=None,
 ) -> LQTResult:
-    """Track the Gaussians ``N(mu_t, prec_t^-1)`` with a chain of ``order`` integrators.
+    """Track the Gaussians ``N(mu_t, Sigma_t)`` with a chain of ``order`` integrators.
+
+    ``lqt(mu, dt=dt, covariances=Sigma)`` or ``lqt(mu, Q, dt)`` (``Q = Sigma^-1``).
 
     Parameters
     ----------
     mu : (T, D) target means.
-    prec : (T, D, D) symmetric positive semi-definite precisions ``Q_t`` of the positions.
-    dt : step in seconds (> 0).
+    precisions : (T, D, D) symmetric positive semi-definite precisions ``Q_t`` of the
+        positions (the weights of the cost); or give
+    covariances : (T, D, D) covariances ``Sigma_t`` instead (inverted here); exactly one of
+        the two.
+    dt : step in seconds (> 0), required.
     order : 2 (state ``[y, y']``, control ``y''``) or 3 (state ``[y, y', y'']``, control jerk).
-    r : control weight, ``R = r I``; default :func:`default_r` (see the module docstring).
+    r : control weight, ``R = r I``; default :func:`default_r` ``(order, scale)``.
+    scale : units of ``mu`` per metre (1: metres, 1000: millimetres); it only sets the default
+        ``r`` so that the trajectory does not depend on the unit (module docstring).
     x0, v0, a0 : (D,) initial position (default ``mu[0]``), velocity (default 0), acceleration
         (order 3 only; default 0).
     vel_prec : optional (T, D, D) PSD weight ``W_t`` of ``y_t'^T W_t y_t'`` (velocity towards 0).
@@ -750,11 +816,17 @@ def lqt(
     mu_arr = _finite("mu", mu)
     if mu_arr.ndim != 2 or mu_arr.shape[0] < 1 or mu_arr.shape[1] < 1:
         raise ValueError(f"mu: expected shape (T, D) with T, D >= 1, got {mu_arr.shape}")
+    if dt is None:
+        raise ValueError("lqt: dt (the step in seconds) is required")
     T, D = mu_arr.shape
-    P = np.asarray(prec, dtype=float)
-    if P.shape != (T, D, D):
-        raise ValueError(f"prec: expected shape ({T}, {D}, {D}) to match mu, got {P.shape}")
-    gains = lqt_gains(P, dt, order=order, r=r, vel_prec=vel_prec)
+    name = "precisions" if covariances is None else "covariances"
+    given = precisions if covariances is None else covariances
+    if given is not None and np.shape(given) != (T, D, D):
+        raise ValueError(
+            f"{name}: expected shape ({T}, {D}, {D}) to match mu, got {np.shape(given)}"
+        )
+    P = np.asarray(_precisions(covariances, precisions, "lqt"), dtype=float)
+    gains = lqt_gains(P, dt, order=order, r=r, scale=scale, vel_prec=vel_prec)
     return gains.track(mu_arr, x0=x0, v0=v0, a0=a0)
 
 
@@ -927,9 +999,10 @@ def _check_poses(name, x, T=None, *, one=False):
 
 def lqt_pose(
     mu_pose,
-    prec,
-    dt: float,
+    precisions=None,
+    dt: float | None = None,
     *,
+    covariances=None,
     order: int = 2,
     r: float | None = None,
     x0=None,
@@ -947,9 +1020,12 @@ def lqt_pose(
     ----------
     mu_pose : (T, 7) target poses ``[x, y, z, qw, qx, qy, qz]`` (unit quaternions; the sign of
         each is irrelevant).
-    prec : (T, 6, 6) PSD precisions in the world-frame tangent space (linear, angular), or None
-        when ``gains`` is given.
-    dt, order, r, vel_prec : as in :func:`lqt` (``vel_prec`` weights the world twist).
+    precisions : (T, 6, 6) PSD precisions in the world-frame tangent space (linear, angular);
+    covariances : (T, 6, 6) covariances instead (inverted here). Exactly one of the two, or
+        neither when ``gains`` is given.
+    dt, order, r, vel_prec : as in :func:`lqt` (``vel_prec`` weights the world twist); ``dt``
+        is required. Positions in metres, rotations in radians (one ``r`` for both: no
+        ``scale``, module docstring).
     x0 : (7,) initial pose (default ``mu_pose[0]`` with ``qw >= 0``); v0 : (6,) initial world
         twist (default 0); a0 : (6,) initial world acceleration (order 3 only).
     gains : precomputed :func:`lqt_gains` for ``prec`` (``D = 6``), to skip the Riccati pass;
@@ -971,12 +1047,18 @@ def lqt_pose(
         raise ValueError(f"tol must be a positive number, got {tol!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if dt is None:
+        raise ValueError("lqt_pose: dt (the step in seconds) is required")
     if gains is None:
-        if prec is None:
-            raise ValueError("prec is required unless precomputed gains are given")
-        P = np.asarray(prec, dtype=float)
-        if P.shape != (T, 6, 6):
-            raise ValueError(f"prec: expected shape ({T}, 6, 6) to match mu_pose, got {P.shape}")
+        if precisions is None and covariances is None:
+            raise ValueError("lqt_pose: give covariances= or precisions= (or precomputed gains=)")
+        name = "precisions" if covariances is None else "covariances"
+        given = precisions if covariances is None else covariances
+        if np.shape(given) != (T, 6, 6):
+            raise ValueError(
+                f"{name}: expected shape ({T}, 6, 6) to match mu_pose, got {np.shape(given)}"
+            )
+        P = np.asarray(_precisions(covariances, precisions, "lqt_pose"), dtype=float)
         gains = lqt_gains(P, dt, order=order, r=r, vel_prec=vel_prec)
     else:
         if not isinstance(gains, LQTGains):
@@ -985,8 +1067,12 @@ def lqt_pose(
             raise ValueError(
                 f"gains are for T = {gains.T}, D = {gains.D}; mu_pose needs T = {T}, D = 6"
             )
-        if prec is not None or vel_prec is not None or r is not None:
-            raise ValueError("give either prec (with r, vel_prec) or gains, not both")
+        if precisions is not None or covariances is not None or vel_prec is not None or (
+            r is not None
+        ):
+            raise ValueError(
+                "lqt_pose: give either precisions/covariances (with r, vel_prec) or gains, not both"
+            )
         if _check_dt(dt) != gains.dt or _check_order(order) != gains.order:
             raise ValueError(
                 f"gains were computed for dt = {gains.dt:g}, order = {gains.order}; got dt = "

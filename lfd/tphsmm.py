@@ -112,14 +112,26 @@ from lfd.frames import Frame
 from lfd.frames import global_gmm as _global_gmm
 from lfd.gaussians import LOG2PI
 from lfd.io import FormatError, load_archive, save_archive
+from lfd.lqt import lqt, lqt_pose
 from lfd.manifolds import R3S3, Euclidean, Manifold, Product, Sphere3, quat_conj
+from lfd.viterbi import hsmm_viterbi, segments
 
-__all__ = ["TPHSMM", "TPHSMMWarning", "TPHSMM_KIND", "TPHSMM_VERSION", "DEFAULT_REG"]
+__all__ = [
+    "TPHSMM",
+    "TPHSMMWarning",
+    "Reproduction",
+    "TPHSMM_KIND",
+    "TPHSMM_VERSION",
+    "DEFAULT_REG",
+    "DEFAULT_DT",
+]
 
 TPHSMM_KIND = "lfd.tphsmm"
 TPHSMM_VERSION = 1
 #: Default covariance regulariser (tangent units squared: 1 mm / 1 mrad standard deviation).
 DEFAULT_REG = 1e-6
+#: Default step of :meth:`TPHSMM.reproduce`, seconds: the paper's 100 Hz demonstrations.
+DEFAULT_DT = 0.01
 
 #: E-step structures: a left-to-right chain (HMM forward-backward) or an unordered mixture.
 TOPOLOGIES = ("left-to-right", "mixture")
@@ -426,6 +438,81 @@ def _as_float_vector(value: Any, n: int, name: str, manifold: Manifold) -> np.nd
     return v
 
 
+def _length_dims(manifold: Manifold) -> np.ndarray:
+    """Which tangent dimensions of ``manifold`` are lengths (R^n) and which rotations (S^3)."""
+    if isinstance(manifold, Euclidean):
+        return np.ones(manifold.tdim, dtype=bool)
+    if isinstance(manifold, Sphere3):
+        return np.zeros(manifold.tdim, dtype=bool)
+    if isinstance(manifold, Product):
+        return np.concatenate([_length_dims(m) for m in manifold.parts])
+    raise ValueError(f"scale: the length dimensions of {manifold} are unknown; use scale=1")
+
+
+def _check_scale(scale: Any) -> float:
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"scale must be a positive number (units per metre), got {scale!r}"
+        ) from None
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be positive and finite (units per metre), got {scale!r}")
+    return scale
+
+
+def _param_array(value: Any, shape: tuple, name: str) -> np.ndarray:
+    """``value`` as a finite float array of ``shape``, or a one-line error naming ``name``."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name}: not a numeric array ({e})") from None
+    if a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name}: NaN or infinite value at index {idx}")
+    return a
+
+
+def _probabilities(value: Any, shape: tuple, name: str, *, normalised: bool) -> np.ndarray:
+    """Probabilities in [0, 1] (summing to 1 if ``normalised``), or an error naming ``name``."""
+    a = _param_array(value, shape, name)
+    if ((a < 0) | (a > 1)).any():
+        idx = tuple(int(i) for i in np.argwhere((a < 0) | (a > 1))[0])
+        raise ValueError(f"{name}: probabilities must be in [0, 1], got {a[idx]!r} at {idx}")
+    if normalised and abs(a.sum() - 1.0) > 1e-6:
+        raise ValueError(f"{name}: must sum to 1, got {a.sum():.6g}")
+    return a
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """A reference trajectory for new frames (:meth:`TPHSMM.reproduce`).
+
+    Attributes
+    ----------
+    states : (T,) int, the most likely component sequence ``s*`` of eq. 2 (0-based).
+    pos : (T, dim) the reference points: positions on R^n, poses ``[x, y, z, qw, qx, qy, qz]``
+        on R^3 x S^3 (the LQT's ``y*``).
+    vel, acc : (T, tdim) the reference velocities and accelerations (world-frame twists and
+        their derivatives on R^3 x S^3).
+    means, covs : (K, dim), (K, d, d) the global GMM of the frames (the Gaussians tracked).
+    """
+
+    states: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+
+    @property
+    def segments(self) -> list[tuple[int, int, int]]:
+        """Run-length encoding of ``states``: ``[(component, start, length), ...]``."""
+        return segments(self.states)
+
+
 def _manifold_from_name(name: str) -> Manifold:
     """Rebuild a manifold from its ``name`` (``R^n``, ``S^3`` and products of them)."""
     parts = []
@@ -496,6 +583,12 @@ class TPHSMM:
         ``[x, y, z, qw, qx, qy, qz]``) by default, ``Euclidean(n)`` for teaching and ablations.
     reg : the covariance regulariser, tangent units squared (m^2, rad^2), scalar or (tdim,):
         a component of average occupancy gets ``Sigma = S + reg`` (MAP; module docstring).
+        Given in metres whatever ``scale``; the attribute :attr:`reg` holds it in data units.
+    scale : units of the data's lengths per metre (1: metres, the default; 1000: millimetres).
+        The defaults are tuned for metres: ``reg`` is multiplied by ``scale^2`` on the length
+        dimensions (the R^n factors; rotations stay in rad^2), and :meth:`reproduce` divides
+        the LQT's default control weight by ``scale^2`` (:func:`lfd.lqt.default_r`), so that
+        the same data in other units gives the same model and reference, in those units.
     max_iter, tol : EM stops after ``max_iter`` iterations or when the relative change of the
         (penalised) log-likelihood drops below ``tol``.
     min_duration_std : floor of the duration standard deviations ``sigma_k^D`` (steps).
@@ -539,6 +632,7 @@ class TPHSMM:
         karcher_iter: int = 1,
         topology: str = "left-to-right",
         min_stay: float = 0.5,
+        scale: float = 1.0,
     ):
         if isinstance(n_components, bool) or int(n_components) != n_components or n_components < 1:
             raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
@@ -547,6 +641,9 @@ class TPHSMM:
         self.n_components = int(n_components)
         self.manifold = manifold
         self.reg = _as_float_vector(reg, manifold.tdim, "reg", manifold)
+        self.scale = _check_scale(scale)
+        if self.scale != 1.0:  # reg is given in metres; the data (and the fit) use `scale`
+            self.reg = np.where(_length_dims(manifold), self.reg * self.scale**2, self.reg)
         if not (np.isfinite(self.reg).all() and (self.reg > 0).all()):
             raise ValueError(
                 f"reg must be positive and finite (it keeps covariances invertible), got {self.reg}"
@@ -1006,6 +1103,160 @@ class TPHSMM:
         return _log_gauss(E, covs[None], self.reg)[0][0].T
 
     # ----------------------------------------------------------------------------------------
+    def reproduce(
+        self,
+        frames: Sequence[Frame],
+        x0: np.ndarray,
+        T: int,
+        *,
+        final: np.ndarray | None = None,
+        dt: float = DEFAULT_DT,
+        order: int = 2,
+        r: float | None = None,
+        max_duration: int | None = None,
+        final_segment: str = "complete",
+    ) -> Reproduction:
+        """A reference trajectory of ``T`` steps from ``x0`` for new frames (paper Sec. III-B,
+        V-B): the global GMM of ``frames`` (:meth:`global_gmm`), the most likely component
+        sequence ``s*`` of eq. 2 (:func:`lfd.viterbi.hsmm_viterbi`) given the observation
+        ``x0`` at step 1 and, optionally, the desired ``final`` observation at step ``T``
+        (in between, the observation probability is 1), and the LQT of the Gaussians of
+        ``s*`` from ``x0`` at rest (:func:`lfd.lqt.lqt` on R^n, :func:`lfd.lqt.lqt_pose` on
+        R^3 x S^3).
+
+        Parameters
+        ----------
+        frames : the P frames of the new situation.
+        x0 : (dim,) the start point; final : (dim,) or None, the desired end point.
+        T : the horizon in steps (of ``dt``; the durations are in the demonstrations' steps).
+        dt, order, r : the LQT's step (s), integrator order (2: acceleration, 3: jerk) and
+            control weight (default :func:`lfd.lqt.default_r` for the model's ``scale``).
+        max_duration, final_segment : passed to :func:`lfd.viterbi.hsmm_viterbi`.
+
+        Returns
+        -------
+        :class:`Reproduction` (states ``s*``, reference ``pos``/``vel``/``acc``, global GMM).
+        """
+        self._require_fitted()
+        man = self.manifold
+        if not (isinstance(man, Euclidean) or man == R3S3):
+            raise ValueError(f"reproduce: the LQT needs R^n or R^3 x S^3, the model is on {man}")
+        if man == R3S3 and self.scale != 1.0 and r is None:
+            raise ValueError(
+                "reproduce: give r for scale != 1 on R^3 x S^3 (the pose LQT has one control "
+                "weight for lengths and radians)"
+            )
+        if isinstance(T, bool) or int(T) != T or T < 1:
+            raise ValueError(f"reproduce: T must be a positive integer number of steps, got {T!r}")
+        x0 = man.check(np.asarray(x0, dtype=float), "x0")
+        if x0.shape != (man.dim,):
+            raise ValueError(f"x0: expected one point of shape ({man.dim},), got {x0.shape}")
+        means, covs = self.global_gmm(frames)
+        log_obs = self.log_obs(x0[None], means, covs)  # step 1 observed
+        log_final = None
+        if final is not None:
+            final = man.check(np.asarray(final, dtype=float), "final")
+            if final.shape != (man.dim,):
+                raise ValueError(
+                    f"final: expected one point of shape ({man.dim},), got {final.shape}"
+                )
+            if T < 2:
+                raise ValueError("reproduce: a final observation needs T >= 2 (step 1 is x0)")
+            log_final = self.log_obs(final[None], means, covs)[0]
+        s = hsmm_viterbi(self.log_pi, self.log_trans, self.dur_mean, self.dur_std, log_obs,
+                         int(T), log_obs_final=log_final, max_duration=max_duration,
+                         final_segment=final_segment)  # fmt: skip
+        prec = np.linalg.inv(covs)
+        if isinstance(man, Euclidean):
+            ref = lqt(means[s], prec[s], dt, order=order, r=r, scale=self.scale, x0=x0)
+            pos = ref.pos
+        else:
+            ref = lqt_pose(means[s], prec[s], dt, order=order, r=r, x0=x0)
+            pos = ref.pose
+        return Reproduction(states=s, pos=pos, vel=ref.vel, acc=ref.acc, means=means, covs=covs)
+
+    # ----------------------------------------------------------------------------------------
+    @classmethod
+    def from_params(
+        cls,
+        priors: np.ndarray,
+        means: np.ndarray,
+        covs: np.ndarray,
+        trans: np.ndarray,
+        dur_mean: np.ndarray,
+        dur_std: np.ndarray,
+        manifold: Manifold = R3S3,
+        *,
+        initial: np.ndarray | None = None,
+        **options: Any,
+    ) -> TPHSMM:
+        """A model from given parameters (eq. 1), e.g. from another library, ready for
+        :meth:`global_gmm`, :meth:`log_obs`, :meth:`reproduce`, :meth:`save` and as ``init``
+        of a fit.
+
+        Parameters
+        ----------
+        priors : (K,) mixing weights ``pi_k`` (sum 1).
+        means : (P, K, dim) local means ``mu_k^(p)`` on ``manifold``.
+        covs : (P, K, d, d) local covariances ``Sigma_k^(p)`` (symmetric positive definite).
+        trans : (K, K) transition probabilities ``a_hk`` (row h = from; the diagonal is
+            ignored: staying is the durations' business; a zero is an impossible transition).
+        dur_mean, dur_std : (K,) duration means and standard deviations in steps
+            (``dur_std > 0``).
+        manifold : the manifold of the points (default R^3 x S^3).
+        initial : (K,) initial state distribution of eq. 2 (default: ``priors``).
+        options : the constructor's other parameters (``reg``, ``scale``, ...; they matter for
+            a later fit, not for the model given here).
+        """
+        K = int(np.shape(priors)[0]) if np.ndim(priors) == 1 else -1
+        if K < 1:
+            raise ValueError(f"priors: expected shape (K,) with K >= 1, got {np.shape(priors)}")
+        model = cls(K, manifold, **options)
+        man = model.manifold
+        priors = _probabilities(priors, (K,), "priors", normalised=True)
+        if np.ndim(means) != 3:
+            raise ValueError(f"means: expected shape (P, {K}, {man.dim}), got {np.shape(means)}")
+        P = int(np.shape(means)[0])
+        means = man.check(_param_array(means, (P, K, man.dim), "means"), "means")
+        covs = _param_array(covs, (P, K, man.tdim, man.tdim), "covs")
+        for p in range(P):
+            for k in range(K):
+                c = covs[p, k]
+                if np.abs(c - c.T).max() > 1e-9 * max(np.abs(c).max(), 1e-300):
+                    raise ValueError(f"covs[{p}, {k}] is not symmetric")
+                if np.linalg.eigvalsh(c).min() <= 0:
+                    raise ValueError(f"covs[{p}, {k}] is not positive definite")
+        trans = _probabilities(trans, (K, K), "trans", normalised=False)
+        if initial is None:
+            initial = priors
+        initial = _probabilities(initial, (K,), "initial", normalised=True)
+        dur_mean = _param_array(dur_mean, (K,), "dur_mean")
+        dur_std = _param_array(dur_std, (K,), "dur_std")
+        if (dur_std <= 0).any():
+            k = int(np.argmax(dur_std <= 0))
+            raise ValueError(f"dur_std: must be > 0 (steps), got {dur_std[k]!r} for component {k}")
+        with np.errstate(divide="ignore"):
+            log_trans = np.log(trans)
+            log_pi = np.log(initial)
+        np.fill_diagonal(log_trans, -np.inf)
+        model.priors = priors
+        model.local_means = means
+        model.local_covs = covs
+        model.log_pi = log_pi
+        model.log_trans = log_trans
+        model.dur_mean = dur_mean
+        model.dur_std = dur_std
+        model.visited = np.ones(K, dtype=bool)
+        model.responsibilities = []
+        model.log_likelihood_history = np.zeros(0)
+        model.n_iter = 0
+        model.converged = False
+        model.stay = None
+        model.warm_started = False
+        model._fitted = True
+        return model
+
+    # ----------------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the fitted model as an ``lfd.tphsmm`` version 1 archive (see :mod:`lfd.io`)."""
         self._require_fitted()
@@ -1019,7 +1270,9 @@ class TPHSMM:
             "dur_std": self.dur_std,
             "reg": self.reg,
             "log_likelihood_history": self.log_likelihood_history,
-            "responsibilities": np.concatenate(self.responsibilities, axis=0),
+            "responsibilities": np.concatenate(
+                [np.zeros((0, self.n_components))] + list(self.responsibilities), axis=0
+            ),
             "lengths": np.array([len(r) for r in self.responsibilities], dtype=np.int64),
             "visited": self.visited,
         }
@@ -1039,6 +1292,8 @@ class TPHSMM:
             "converged": self.converged,
             "warm_started": bool(getattr(self, "warm_started", False)),
         }
+        if self.scale != 1.0:  # only then: files of models in metres stay as they were
+            meta["scale"] = self.scale
         save_archive(path, TPHSMM_KIND, TPHSMM_VERSION, arrays, meta)
 
     @classmethod
@@ -1086,7 +1341,10 @@ class TPHSMM:
             setattr(model, name, arrays[name])
         model.reg = arrays["reg"]
         model.log_likelihood_history = arrays["log_likelihood_history"]
-        model.responsibilities = list(np.split(resp, np.cumsum(lengths)[:-1], axis=0))
+        model.responsibilities = (
+            list(np.split(resp, np.cumsum(lengths)[:-1], axis=0)) if len(lengths) else []
+        )
+        model.scale = _check_scale(meta.get("scale", 1.0))  # `reg` is stored in data units
         model.n_iter = int(meta["n_iter"])
         model.converged = bool(meta["converged"])
         model.warm_started = bool(meta.get("warm_started", False))

@@ -4,7 +4,6 @@ angle, translations), plus conventions, invariances and input validation."""
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import numpy as np
@@ -28,63 +27,12 @@ from lfd.lqt import (
     lqt_pose,
 )
 from lfd.manifolds import R3S3, quat_exp, quat_mul
-
+from lfd.reference import lqt_batch
 
 # ---------------------------------------------------------------------------------------------
-# The oracle: the whole trajectory as one least-squares problem
+# The oracle: the whole trajectory as one least-squares problem (lfd.reference.lqt_batch)
 # ---------------------------------------------------------------------------------------------
-def batch_lqt(mu, Qp, dt, order, r, x0, Qv=None):
-    """Stack x = Sx x0 + Su u and minimise |W (C x - mu)|^2 + |Wv (Cv x)|^2 + r |u|^2 at once.
-
-    Solved as a stacked linear least-squares problem (QR/SVD) rather than through the normal
-    equations, whose condition number is the square of this one (they lose up to 1e-7 here).
-    """
-    T, D = mu.shape
-    n = order
-    N = n * D
-    A1 = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i, n):
-            A1[i, j] = dt ** (j - i) / math.factorial(j - i)
-    B1 = np.array([dt ** (n - i) / math.factorial(n - i) for i in range(n)])
-    A = np.kron(A1, np.eye(D))
-    B = np.kron(B1[:, None], np.eye(D))
-    powers = [np.eye(N)]
-    for _ in range(T):
-        powers.append(A @ powers[-1])
-    Sx = np.vstack(powers[:T])
-    Su = np.zeros((T * N, max(T - 1, 0) * D))
-    for t in range(1, T):
-        for s in range(t):
-            Su[t * N : (t + 1) * N, s * D : (s + 1) * D] = powers[t - 1 - s] @ B
-
-    def sqrtm_psd(M):
-        w, U = np.linalg.eigh(M)
-        return (U * np.sqrt(np.clip(w, 0, None))) @ U.T
-
-    rows, rhs = [], []
-    for t in range(T):
-        W = sqrtm_psd(Qp[t])
-        sel = np.zeros((D, T * N))
-        sel[:, t * N : t * N + D] = np.eye(D)
-        rows.append(W @ sel @ Su)
-        rhs.append(W @ (mu[t] - sel @ Sx @ x0))
-        if Qv is not None:
-            Wv = sqrtm_psd(Qv[t])
-            selv = np.zeros((D, T * N))
-            selv[:, t * N + D : t * N + 2 * D] = np.eye(D)
-            rows.append(Wv @ selv @ Su)
-            rhs.append(-Wv @ (selv @ Sx @ x0))
-    if T > 1:
-        rows.append(np.sqrt(r) * np.eye((T - 1) * D))
-        rhs.append(np.zeros((T - 1) * D))
-        u = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
-    else:
-        u = np.zeros(0)
-    X = (Sx @ x0 + Su @ u).reshape(T, n, D)
-    U = np.zeros((T, D))
-    U[: T - 1] = u.reshape(T - 1, D)
-    return X, U
+batch_lqt = lqt_batch
 
 
 def rel_err(a, b):
@@ -297,7 +245,8 @@ def test_single_step_horizon():
 # ---------------------------------------------------------------------------------------------
 def _ok():
     T, D = 5, 2
-    return dict(mu=np.zeros((T, D)), prec=np.broadcast_to(np.eye(D), (T, D, D)).copy(), dt=0.01)
+    prec = np.broadcast_to(np.eye(D), (T, D, D)).copy()
+    return dict(mu=np.zeros((T, D)), precisions=prec, dt=0.01)
 
 
 @pytest.mark.parametrize(
@@ -313,15 +262,21 @@ def _ok():
         (dict(r=np.inf), "r .control weight. must be positive"),
         (dict(mu=np.zeros(5)), r"mu: expected shape \(T, D\)"),
         (dict(mu=np.full((5, 2), np.nan)), "mu: NaN or infinite"),
-        (dict(prec=np.zeros((5, 2, 3))), r"prec: expected shape \(5, 2, 2\)"),
-        (dict(prec=np.zeros((4, 2, 2))), r"prec: expected shape \(5, 2, 2\)"),
-        (dict(prec=np.array([[[1.0, 0.5], [0.0, 1.0]]] * 5)), r"prec\[0\] is not symmetric"),
+        (dict(precisions=np.zeros((5, 2, 3))), r"precisions: expected shape \(5, 2, 2\)"),
+        (dict(precisions=np.zeros((4, 2, 2))), r"precisions: expected shape \(5, 2, 2\)"),
         (
-            dict(prec=np.array([[[1.0, 0.0], [0.0, -1.0]]] * 5)),
-            r"prec\[0\] is not positive semi-definite \(smallest eigenvalue -1",
+            dict(precisions=np.array([[[1.0, 0.5], [0.0, 1.0]]] * 5)),
+            r"precisions\[0\] is not symmetric",
         ),
-        (dict(prec=np.array([[[1.0, 2.0], [2.0, 1.0]]] * 5)), "not positive semi-definite"),
-        (dict(prec=np.array([[[1.0, 0.0], [0.0, np.nan]]] * 5)), r"prec\[0\] has a NaN"),
+        (
+            dict(precisions=np.array([[[1.0, 0.0], [0.0, -1.0]]] * 5)),
+            r"precisions\[0\] is not positive semi-definite \(smallest eigenvalue -1",
+        ),
+        (dict(precisions=np.array([[[1.0, 2.0], [2.0, 1.0]]] * 5)), "not positive semi-definite"),
+        (
+            dict(precisions=np.array([[[1.0, 0.0], [0.0, np.nan]]] * 5)),
+            r"precisions\[0\] has a NaN",
+        ),
         (dict(x0=np.zeros(3)), r"x0: expected shape \(2,\)"),
         (dict(v0=np.array([0.0, np.inf])), "v0: NaN or infinite"),
         (dict(a0=np.zeros(2)), "a0 .initial acceleration. is a state only for order=3"),
@@ -337,12 +292,12 @@ def test_validation(change, match):
 
 def test_validation_reports_the_offending_step():
     kw = _ok()
-    kw["prec"][3] = np.diag([1.0, -0.5])
-    with pytest.raises(ValueError, match=r"prec\[3\]"):
+    kw["precisions"][3] = np.diag([1.0, -0.5])
+    with pytest.raises(ValueError, match=r"precisions\[3\]"):
         lqt(**kw)
     kw = _ok()
-    kw["prec"][4, 0, 0] = np.nan
-    with pytest.raises(ValueError, match=r"prec\[4\] has a NaN"):
+    kw["precisions"][4, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"precisions\[4\] has a NaN"):
         lqt(**kw)
 
 
@@ -535,7 +490,7 @@ def test_gains_reuse_and_warm_start():
     c = lqt_pose(mu, None, dt, gains=g, init=a.pose, tol=1e-11)
     assert c.iterations < a.iterations
     np.testing.assert_allclose(R3S3.log(a.pose, c.pose), 0.0, atol=1e-9)
-    with pytest.raises(ValueError, match="either prec"):
+    with pytest.raises(ValueError, match="either precisions"):
         lqt_pose(mu, prec, dt, gains=g)
     with pytest.raises(ValueError, match="gains were computed for dt"):
         lqt_pose(mu, None, 0.02, gains=g)
@@ -574,8 +529,8 @@ def test_pose_helpers_match_lfd_manifolds():
         (dict(mu_pose=np.zeros((5, 6))), r"mu_pose: expected shape \(T, 7\)"),
         (dict(mu_pose=np.tile([0, 0, 0, 1.0, 0.1, 0, 0], (5, 1))), "not a unit quaternion"),
         (dict(mu_pose=np.tile([0, 0, np.nan, 1.0, 0, 0, 0], (5, 1))), "NaN or infinite"),
-        (dict(prec=np.zeros((5, 3, 3))), r"prec: expected shape \(5, 6, 6\)"),
-        (dict(prec=None), "prec is required"),
+        (dict(precisions=np.zeros((5, 3, 3))), r"precisions: expected shape \(5, 6, 6\)"),
+        (dict(precisions=None), "give covariances= or precisions="),
         (dict(x0=np.array([0, 0, 0, 2.0, 0, 0, 0])), "x0 .quaternion part"),
         (dict(x0=np.zeros(6)), r"x0: expected shape \(7,\)"),
         (dict(v0=np.zeros(3)), r"v0: expected shape \(6,\)"),
@@ -584,14 +539,14 @@ def test_pose_helpers_match_lfd_manifolds():
         (dict(tol=0.0), "tol must be a positive number"),
         (dict(max_iter=0), "max_iter must be an integer >= 1"),
         (dict(dt=0.0), "dt must be positive"),
-        (dict(gains="g", prec=None), "gains must be an LQTGains"),
+        (dict(gains="g", precisions=None), "gains must be an LQTGains"),
     ],
 )
 def test_pose_validation(change, match):
     T = 5
     kw = dict(
         mu_pose=np.tile([0, 0, 0, 1.0, 0, 0, 0], (T, 1)),
-        prec=np.broadcast_to(np.eye(6), (T, 6, 6)).copy(),
+        precisions=np.broadcast_to(np.eye(6), (T, 6, 6)).copy(),
         dt=0.01,
     )
     kw.update(change)

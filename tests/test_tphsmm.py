@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import warnings
 
 import numpy as np
@@ -12,6 +11,7 @@ from lfd.frames import Frame, global_gmm
 from lfd.gaussians import logpdf
 from lfd.io import FormatError, save_archive
 from lfd.manifolds import R3S3, Euclidean, Product, Sphere3, quat_exp, rotvec_to_matrix
+from lfd.reference import chain_posteriors_brute_force
 from lfd.tphsmm import (
     TPHSMM,
     TPHSMM_KIND,
@@ -167,27 +167,6 @@ def test_batch_log_equals_manifold_log(manifold):
     np.testing.assert_allclose(_batch_log(manifold, mu, Xk), E, atol=1e-15)
 
 
-def _brute_force_chain(logb, log_stay, log_adv, D):
-    T, K = logb.shape
-    lps, seqs, extras = [], [], []
-    for durs in itertools.product(range(D, T + 1), repeat=K):
-        if sum(durs) != T:
-            continue
-        seq = np.repeat(np.arange(K), durs)
-        lp = logb[np.arange(T), seq].sum() + sum((d - D) * log_stay[k] for k, d in enumerate(durs))
-        lps.append(lp + log_adv[: K - 1].sum())
-        seqs.append(seq)
-        extras.append(np.array(durs) - D)
-    lps = np.array(lps)
-    logz = np.logaddexp.reduce(lps)
-    post = np.zeros((T, K))
-    stays = np.zeros(K)
-    for lp, seq, ex in zip(lps, seqs, extras, strict=True):
-        post[np.arange(T), seq] += np.exp(lp - logz)
-        stays += np.exp(lp - logz) * ex
-    return post, logz, stays
-
-
 @pytest.mark.parametrize("D, T, K, seed", [(1, 8, 3, 0), (2, 9, 3, 1), (3, 10, 3, 2), (1, 7, 4, 3)])
 def test_chain_forward_backward_matches_brute_force(D, T, K, seed):
     rng = np.random.default_rng(seed)
@@ -197,7 +176,7 @@ def test_chain_forward_backward_matches_brute_force(D, T, K, seed):
     with np.errstate(divide="ignore"):
         log_stay, log_adv = np.log(stay), np.log1p(-stay)
     post, logz, stays = _chain_forward_backward(logb, log_stay, log_adv, D)
-    post_ref, logz_ref, stays_ref = _brute_force_chain(logb, log_stay, log_adv, D)
+    post_ref, logz_ref, stays_ref = chain_posteriors_brute_force(logb, log_stay, log_adv, D)
     np.testing.assert_allclose(logz, logz_ref, atol=1e-10)
     np.testing.assert_allclose(post, post_ref, atol=1e-12)
     np.testing.assert_allclose(stays[:-1], stays_ref[:-1], atol=1e-10)
@@ -735,8 +714,8 @@ def test_warm_start_errors(fitted_pose, fitted_2d):
 def test_forceful_skill_warm_start_option_uses_init_from_the_second_refit():
     """ForcefulSkill(warm_start=True) starts the refits after the first one warm (off by
     default, see lfd.skill.ForcefulSkill.fit for the measured reason)."""
-    from lfd.eval.baselines import demo_root
     from lfd.demo import load_demos
+    from lfd.eval.baselines import demo_root
     from lfd.skill import ForcefulSkill
 
     path = demo_root() / "pick_shaft"

@@ -1,21 +1,19 @@
 """Tests of lfd.viterbi (paper eq. 2) against brute-force enumeration of all sequences.
 
-The oracle enumerates *every* component sequence of length T (K**T of them), splits each into its
-runs and scores it straight from the definition (module docstring of lfd.viterbi, eq. (*)),
-with its own duration table from scipy. Nothing of the dynamic programme is shared with it.
+The oracle, :func:`lfd.reference.hsmm_sequence_scores`, enumerates *every* component sequence of
+length T (K**T of them), splits each into its runs and scores it straight from the definition
+(module docstring of lfd.viterbi, eq. (*)), with its own duration table. Nothing of the dynamic
+programme is shared with it.
 """
 
 from __future__ import annotations
-
-import itertools
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.special import logsumexp
-from scipy.stats import norm
 
+from lfd.reference import duration_log_probs, hsmm_sequence_scores, hsmm_viterbi_literal
 from lfd.viterbi import (
     default_max_duration,
     hsmm_viterbi,
@@ -28,45 +26,15 @@ NEG = -np.inf
 
 
 # ---------------------------------------------------------------------------------------------
-# The oracle
+# The oracle: lfd.reference (every sequence scored from the definition; the literal eq. 2)
 # ---------------------------------------------------------------------------------------------
 def oracle_durations(mu, sd, D):
-    d = np.arange(1, D + 1)
-    lp = norm.logpdf(d[None, :], mu[:, None], sd[:, None])
-    lp = lp - logsumexp(lp, axis=1, keepdims=True)
-    # survival S(d) = sum_{d' >= d} p(d')
-    ls = np.logaddexp.accumulate(lp[:, ::-1], axis=1)[:, ::-1]
-    return lp, np.minimum(ls, 0.0)  # column d-1 is duration d
+    return duration_log_probs(mu, sd, D)
 
 
 def brute_force(log_pi, log_trans, mu, sd, log_obs, T, final=None, D=None, censored=False):
     """Scores of all K**T sequences (rows of ``S``, in itertools.product order)."""
-    K = len(log_pi)
-    if D is None:
-        D = default_max_duration(mu, sd, T)
-    lp, ls = oracle_durations(np.asarray(mu, float), np.asarray(sd, float), D)
-    last_tab = ls if censored else lp
-    B = np.zeros((T, K))
-    B[: len(log_obs)] = log_obs
-    if final is not None:
-        B[T - 1] = final
-    S = np.array(list(itertools.product(range(K), repeat=T)), dtype=int).reshape(-1, T)
-    N = S.shape[0]
-    score = log_pi[S[:, 0]] + B[np.arange(T)[None, :], S].sum(axis=1)
-    run = np.ones(N, dtype=int)
-
-    def dur_term(tab, k, length):
-        ok = length <= D
-        return np.where(ok, tab[k, np.minimum(length, D) - 1], NEG)
-
-    for l in range(1, T):
-        prev, cur = S[:, l - 1], S[:, l]
-        ch = prev != cur
-        add = np.where(ch, dur_term(lp, prev, run) + log_trans[prev, cur], 0.0)
-        score = score + add
-        run = np.where(ch, 1, run + 1)
-    score = score + dur_term(last_tab, S[:, T - 1], run)
-    return S, score
+    return hsmm_sequence_scores(log_pi, log_trans, mu, sd, log_obs, T, final, D, censored)
 
 
 def random_problem(rng, K, T, t, with_final, p_neginf=0.15):
@@ -191,28 +159,8 @@ def test_t_equals_one_is_papers_delta_1():
 
 
 # ---------------------------------------------------------------------------------------------
-# A literal O(T K^2 D) implementation of eq. 2, for problems too big to enumerate
+# The literal O(T K^2 D) recursion of eq. 2 (lfd.reference), for problems too big to enumerate
 # ---------------------------------------------------------------------------------------------
-def literal_eq2(log_pi, log_trans, mu, sd, B, D):
-    T, K = B.shape
-    lp, _ = oracle_durations(mu, sd, D)
-    ltr = log_trans.copy()
-    np.fill_diagonal(ltr, NEG)
-    delta = np.full((T + 1, K), NEG)
-    for t in range(1, T + 1):
-        for k in range(K):
-            cands = []
-            for d in range(1, min(D, t) + 1):
-                obs = B[t - d : t, k].sum()
-                if d == t:
-                    prev = log_pi[k]
-                else:
-                    prev = np.max(delta[t - d] + ltr[:, k])
-                cands.append(prev + lp[k, d - 1] + obs)
-            delta[t, k] = max(cands)
-    return delta[T].max()
-
-
 @pytest.mark.parametrize("scale", [1.0, 1e4])
 def test_long_sequence_matches_literal_recursion(scale):
     """T = 120, K = 6 with -inf observations and large log-densities (accuracy of the shifts)."""
@@ -226,7 +174,7 @@ def test_long_sequence_matches_literal_recursion(scale):
     B[:t] = log_obs
     B[T - 1] = final
     D = default_max_duration(mu, sd, T)
-    ref = literal_eq2(log_pi, log_trans, mu, sd, B, D)
+    ref = hsmm_viterbi_literal(log_pi, log_trans, mu, sd, B, D)
     s, logp = hsmm_viterbi(
         log_pi, log_trans, mu, sd, log_obs, T, log_obs_final=final, return_log_prob=True
     )
