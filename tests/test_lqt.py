@@ -559,3 +559,87 @@ def test_pose_validation(change, match):
 def test_gains_object_is_reusable_type():
     g = lqt_gains(np.broadcast_to(np.eye(6), (4, 6, 6)), 0.01, order=3)
     assert isinstance(g, LQTGains) and g.order == 3 and g.T == 4 and g.D == 6
+
+
+# ---------------------------------------------------------------------------------------------
+# Covariances or precisions; units
+# ---------------------------------------------------------------------------------------------
+def random_spd(rng, T, D, scale):
+    G = rng.normal(size=(T, D, D))
+    return G @ np.swapaxes(G, 1, 2) * scale / D + np.eye(D) * scale * 0.1
+
+
+def test_covariances_keyword_equals_inverted_precisions_bit_for_bit():
+    rng = np.random.default_rng(90)
+    T, D, dt = 60, 3, 0.01
+    mu = rng.normal(size=(T, D))
+    C = random_spd(rng, T, D, 1e-4)
+    a = lqt(mu, dt=dt, covariances=C)
+    b = lqt(mu, np.linalg.inv(C), dt)
+    c = lqt(mu, dt=dt, precisions=np.linalg.inv(C))
+    for f in a._fields:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+        np.testing.assert_array_equal(getattr(a, f), getattr(c, f))
+    g = lqt_gains(dt=dt, covariances=C)
+    np.testing.assert_array_equal(g.K, lqt_gains(np.linalg.inv(C), dt).K)
+    mu_pose = precessing_targets(T, dt, 1.0, rng)
+    C6 = random_spd(rng, T, 6, 1e-3)
+    p = lqt_pose(mu_pose, dt=dt, covariances=C6)
+    q = lqt_pose(mu_pose, np.linalg.inv(C6), dt)
+    np.testing.assert_array_equal(p.pose, q.pose)
+
+
+@pytest.mark.parametrize("fn", ["lqt", "lqt_gains", "lqt_pose"])
+def test_exactly_one_of_covariances_and_precisions(fn):
+    T = 5
+    D = 6 if fn == "lqt_pose" else 2
+    eye = np.broadcast_to(np.eye(D), (T, D, D)).copy()
+    mu = np.tile([0, 0, 0, 1.0, 0, 0, 0], (T, 1)) if fn == "lqt_pose" else np.zeros((T, D))
+    call = {
+        "lqt": lambda **kw: lqt(mu, **kw),
+        "lqt_gains": lambda **kw: lqt_gains(**kw),
+        "lqt_pose": lambda **kw: lqt_pose(mu, **kw),
+    }[fn]
+    with pytest.raises(ValueError, match="exactly one of covariances= .* got both"):
+        call(dt=0.01, covariances=eye, precisions=eye)
+    if fn != "lqt_pose":  # lqt_pose names its third option, precomputed gains
+        with pytest.raises(ValueError, match="exactly one of covariances= .* got neither"):
+            call(dt=0.01)
+    else:
+        with pytest.raises(ValueError, match="give covariances= or precisions="):
+            call(dt=0.01)
+    with pytest.raises(ValueError, match="dt .the step in seconds. is required"):
+        call(covariances=eye)
+    with pytest.raises(ValueError, match=r"covariances\[2\] is singular"):
+        bad = eye.copy()
+        bad[2] = 0.0
+        call(dt=0.01, covariances=bad)
+
+
+def test_covariances_shape_is_checked_against_mu():
+    with pytest.raises(ValueError, match=r"covariances: expected shape \(5, 2, 2\) to match mu"):
+        lqt(np.zeros((5, 2)), dt=0.01, covariances=np.broadcast_to(np.eye(2), (4, 2, 2)))
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_same_problem_in_millimetres_with_scale_1000_gives_the_same_trajectory(order):
+    """default_r is for metres; scale = 1000 (mm) divides it by 1e6, the precisions of mm data
+    are 1e-6 those of m data: the trajectory in mm is the one in m times 1000."""
+    rng = np.random.default_rng(91 + order)
+    T, D, dt = 80, 2, 0.01
+    mu = np.cumsum(rng.normal(size=(T, D)), axis=0) * 0.01
+    C = random_spd(rng, T, D, 1e-4)
+    x0, v0 = rng.normal(size=D) * 0.01, rng.normal(size=D) * 0.1
+    m = lqt(mu, dt=dt, covariances=C, order=order, x0=x0, v0=v0)
+    mm = lqt(mu * 1e3, dt=dt, covariances=C * 1e6, order=order, x0=x0 * 1e3, v0=v0 * 1e3,
+             scale=1000.0)  # fmt: skip
+    np.testing.assert_allclose(mm.pos, m.pos * 1e3, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(mm.vel, m.vel * 1e3, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(mm.acc, m.acc * 1e3, rtol=1e-7, atol=1e-6)
+    # without the scale, the defaults (tuned for metres) track mm data much more loosely
+    loose = lqt(mu * 1e3, dt=dt, covariances=C * 1e6, order=order, x0=x0 * 1e3, v0=v0 * 1e3)
+    assert np.abs(loose.pos - mu * 1e3).mean() > 2 * np.abs(mm.pos - mu * 1e3).mean()
+    assert default_r(order, 1000.0) == default_r(order) / 1e6
+    assert default_r(order, 1.0) == default_r(order)
+    with pytest.raises(ValueError, match="scale must be positive"):
+        default_r(order, -1.0)

@@ -730,3 +730,173 @@ def test_forceful_skill_warm_start_option_uses_init_from_the_second_refit():
     assert not cold.model.warm_started and warm.model.warm_started
     assert not single.model.warm_started  # the first refit always starts cold
     assert np.isfinite(warm.K).all() and warm.model.converged
+
+
+# ---------------------------------------------------------------------------------------------
+# The surface: from_params, reproduce, units (scale)
+# ---------------------------------------------------------------------------------------------
+def _params_of(m):
+    trans = np.exp(m.log_trans)
+    return dict(priors=m.priors, means=m.local_means, covs=m.local_covs, trans=trans,
+                dur_mean=m.dur_mean, dur_std=m.dur_std, manifold=m.manifold,
+                initial=np.exp(m.log_pi))  # fmt: skip
+
+
+@pytest.mark.parametrize("which", ["2d", "pose"])
+def test_from_params_rebuilds_a_fitted_model(tmp_path, fitted_2d, fitted_pose, which):
+    fitted = fitted_2d if which == "2d" else fitted_pose
+    m = fitted[0]["left-to-right"]
+    frames = fitted[2][0]
+    m2 = TPHSMM.from_params(**_params_of(m))
+    assert m2.is_fitted and m2.n_frames == m.n_frames and m2.responsibilities == []
+    np.testing.assert_array_equal(m2.log_trans, m.log_trans)
+    np.testing.assert_array_equal(m2.log_pi, m.log_pi)
+    for a, b in zip(m.global_gmm(frames), m2.global_gmm(frames), strict=True):
+        np.testing.assert_array_equal(a, b)
+    x0 = fitted[1][0][0]
+    r1, r2 = m.reproduce(frames, x0, 60), m2.reproduce(frames, x0, 60)
+    np.testing.assert_array_equal(r1.states, r2.states)
+    np.testing.assert_array_equal(r1.pos, r2.pos)
+    # it saves and loads (no demonstrations: no responsibilities) and warm-starts a fit
+    m2.save(tmp_path / "m.npz")
+    m3 = TPHSMM.load(tmp_path / "m.npz")
+    assert m3.responsibilities == [] and m3.is_fitted
+    np.testing.assert_array_equal(m3.local_covs, m.local_covs)
+    data, frs = fitted[1], fitted[2]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TPHSMMWarning)
+        w = TPHSMM(m.n_components, m.manifold).fit(data, frs, init=m2)
+    assert w.warm_started and w.is_fitted
+
+
+def test_from_params_default_initial_is_the_priors(fitted_2d):
+    m = fitted_2d[0]["mixture"]
+    p = _params_of(m)
+    p.pop("initial")
+    np.testing.assert_allclose(np.exp(TPHSMM.from_params(**p).log_pi), m.priors)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(priors=np.ones(3) / 3), r"means: expected shape \(2, 3, 2\)"),
+        (dict(priors=np.full(4, 0.3)), "priors: must sum to 1"),
+        (dict(priors=np.array([1.2, -0.2, 0, 0])), r"priors: probabilities must be in \[0, 1\]"),
+        (dict(priors=np.ones((2, 2)) / 4), r"priors: expected shape \(K,\)"),
+        (dict(means=np.zeros((2, 4, 3))), r"means: expected shape \(2, 4, 2\)"),
+        (dict(means=np.full((2, 4, 2), np.nan)), "means: NaN or infinite"),
+        (dict(covs=np.zeros((2, 4, 2, 2))), r"covs\[0, 0\] is not positive definite"),
+        (dict(covs=np.tile([[1.0, 0.5], [0.0, 1.0]], (2, 4, 1, 1))), r"covs\[0, 0\] is not symm"),
+        (dict(covs=np.zeros((2, 4, 3, 3))), r"covs: expected shape \(2, 4, 2, 2\)"),
+        (dict(trans=np.full((4, 4), 2.0)), r"trans: probabilities must be in \[0, 1\]"),
+        (dict(trans=np.zeros((3, 3))), r"trans: expected shape \(4, 4\)"),
+        (dict(dur_mean=np.zeros(3)), r"dur_mean: expected shape \(4,\)"),
+        (dict(dur_std=np.zeros(4)), "dur_std: must be > 0"),
+        (dict(initial=np.zeros(4)), "initial: must sum to 1"),
+        (dict(manifold="R^2"), "manifold must be an lfd.manifolds.Manifold"),
+        (dict(reg=-1.0), "reg must be positive"),
+    ],
+)
+def test_from_params_errors_name_the_field(fitted_2d, change, match):
+    p = _params_of(fitted_2d[0]["left-to-right"])
+    p.update(change)
+    with pytest.raises(ValueError, match=match):
+        TPHSMM.from_params(**p)
+
+
+@pytest.mark.parametrize("which", ["2d", "pose"])
+def test_reproduce_is_global_gmm_then_viterbi_then_lqt(fitted_2d, fitted_pose, which):
+    """One call equals the pipeline of the primer (same numbers, bit for bit)."""
+    from lfd.lqt import lqt, lqt_pose
+    from lfd.viterbi import hsmm_viterbi
+
+    fitted = fitted_2d if which == "2d" else fitted_pose
+    m = fitted[0]["left-to-right"]
+    frames = fitted[2][1]
+    x0, goal = fitted[1][1][0], fitted[1][1][-1]
+    T = len(fitted[1][1])
+    rep = m.reproduce(frames, x0, T, final=goal)
+    means, covs = m.global_gmm(frames)
+    s = hsmm_viterbi(m.log_pi, m.log_trans, m.dur_mean, m.dur_std,
+                     m.log_obs(x0[None], means, covs), T,
+                     log_obs_final=m.log_obs(goal[None], means, covs)[0])  # fmt: skip
+    prec = np.linalg.inv(covs)
+    if which == "2d":
+        ref = lqt(means[s], prec[s], 0.01, x0=x0)
+        pos = ref.pos
+    else:
+        ref = lqt_pose(means[s], prec[s], 0.01, x0=x0)
+        pos = ref.pose
+    np.testing.assert_array_equal(rep.states, s)
+    np.testing.assert_array_equal(rep.pos, pos)
+    np.testing.assert_array_equal(rep.vel, ref.vel)
+    np.testing.assert_array_equal(rep.acc, ref.acc)
+    np.testing.assert_array_equal(rep.means, means)
+    np.testing.assert_array_equal(rep.covs, covs)
+    assert rep.segments[0][1] == 0 and sum(seg[2] for seg in rep.segments) == T
+    assert rep.pos.shape == (T, m.manifold.dim) and rep.vel.shape == (T, m.manifold.tdim)
+
+
+def test_reproduce_errors(fitted_2d):
+    m = fitted_2d[0]["left-to-right"]
+    frames = fitted_2d[2][0]
+    x0 = fitted_2d[1][0][0]
+    with pytest.raises(ValueError, match="T must be a positive integer"):
+        m.reproduce(frames, x0, 0)
+    with pytest.raises(ValueError, match=r"x0: expected one point of shape \(2,\)"):
+        m.reproduce(frames, np.zeros((3, 2)), 10)
+    with pytest.raises(ValueError, match=r"final: expected"):
+        m.reproduce(frames, x0, 10, final=np.zeros(3))
+    with pytest.raises(ValueError, match="needs T >= 2"):
+        m.reproduce(frames, x0, 1, final=x0)
+    with pytest.raises(ValueError, match="frames given, expected 2"):
+        m.reproduce(frames[:1], x0, 10)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        TPHSMM(3, Euclidean(2)).reproduce(frames, x0, 10)
+    s3 = TPHSMM.from_params(np.ones(1), quat_exp(np.zeros((1, 1, 3))), np.eye(3)[None, None],
+                            np.zeros((1, 1)), [5.0], [1.0], Sphere3())  # fmt: skip
+    with pytest.raises(ValueError, match="the LQT needs R\\^n or R\\^3 x S\\^3"):
+        s3.reproduce([Frame(np.zeros(4), np.eye(3))], np.array([1.0, 0, 0, 0]), 10)
+    pose_mm = TPHSMM(2, scale=1000.0)
+    assert pose_mm.reg[0] == pytest.approx(1.0) and pose_mm.reg[3] == 1e-6  # (1 mm)^2, rad^2
+
+
+def test_same_data_in_millimetres_with_scale_1000_gives_the_same_model_and_reference(fitted_2d):
+    """The defaults are in metres; `scale` converts them: the fit and the reference of data in mm
+    are those of the data in m, times 1000 (up to rounding). EM runs a fixed number of
+    iterations (tol=0): the log-likelihood differs by a constant, so a relative stopping test
+    could stop one iteration apart."""
+    _, data, frames, _ = fitted_2d
+    data_mm = [x * 1000.0 for x in data]
+    frames_mm = [[Frame(f.b * 1000.0, f.A) for f in frs] for frs in frames]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TPHSMMWarning)  # no convergence at tol = 0
+        m = TPHSMM(4, Euclidean(2), tol=0.0, max_iter=15).fit(data, frames)
+        mm = TPHSMM(4, Euclidean(2), tol=0.0, max_iter=15, scale=1000.0).fit(data_mm, frames_mm)
+    np.testing.assert_allclose(mm.reg, m.reg * 1e6)
+    np.testing.assert_allclose(mm.local_means, m.local_means * 1e3, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(mm.local_covs, m.local_covs * 1e6, rtol=1e-7, atol=1e-9)
+    np.testing.assert_array_equal(mm.dur_mean, m.dur_mean)
+    x0, goal = data[0][0], data[0][-1]
+    rep = m.reproduce(frames[0], x0, 120, final=goal)
+    rep_mm = mm.reproduce(frames_mm[0], x0 * 1000.0, 120, final=goal * 1000.0)
+    np.testing.assert_array_equal(rep_mm.states, rep.states)
+    np.testing.assert_allclose(rep_mm.pos, rep.pos * 1e3, rtol=1e-7, atol=1e-6)
+    np.testing.assert_allclose(rep_mm.vel, rep.vel * 1e3, rtol=1e-6, atol=1e-5)
+
+
+def test_scale_survives_save_load(tmp_path):
+    rng = np.random.default_rng(3)
+    data, frames, _ = sample_2d(rng)
+    data_mm = [x * 1000.0 for x in data]
+    frames_mm = [[Frame(f.b * 1000.0, f.A) for f in frs] for frs in frames]
+    m = TPHSMM(4, Euclidean(2), scale=1000.0).fit(data_mm, frames_mm)
+    m.save(tmp_path / "mm.npz")
+    m2 = TPHSMM.load(tmp_path / "mm.npz")
+    assert m2.scale == 1000.0
+    np.testing.assert_array_equal(m2.reg, m.reg)
+    x0 = data_mm[0][0]
+    np.testing.assert_array_equal(m2.reproduce(frames_mm[0], x0, 50).pos,
+                                  m.reproduce(frames_mm[0], x0, 50).pos)  # fmt: skip
+    with pytest.raises(ValueError, match="scale must be positive"):
+        TPHSMM(4, Euclidean(2), scale=0.0)
