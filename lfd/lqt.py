@@ -42,8 +42,8 @@ Implementation: the Kronecker structure of ``A`` and ``B`` is used throughout (p
 are sums of ``D``-blocks, never dense ``N x N`` products), ``P B S^-1 B^T P = V^T V`` with ``V =
 L^-1 B^T P`` (``S = L L^T``), and the gains ``K_t``, ``S_t^-1`` are stored so that the target pass
 and the roll-out are plain matrix-vector products; the recursion runs under numba,
-with kernels specialised for the pose problem (``D = 6``; each specialisation costs seconds of
-one-off compilation). When every precision is diagonal the axes are exactly independent
+with kernels specialised for the pose problem (``D = 6``; each specialisation costs a one-off
+compilation). When every precision is diagonal the axes are exactly independent
 problems, solved by a per-axis kernel (``O(T n^2 D)``); block-diagonal precisions (e.g.
 translation and rotation uncorrelated) keep their zero blocks exactly in the coupled recursion.
 
@@ -102,8 +102,8 @@ lifted targets; the Riccati gains depend only on ``Q_t`` and are computed once, 
 costs one :meth:`LQTGains.track`. For rotations about a fixed axis (and for pure translations)
 the first solve is already the exact 1-D (3-D) Euclidean solution of the unwrapped angle
 (positions) and the loop stops after it; in general convergence is linear, faster the smaller
-``|omega|`` times the tracking time constant and the tracking errors (typically 4-20 solves to
-``1e-9``; a warm start ``init`` from the previous plan saves most of them). Targets are assumed
+``|omega|`` times the tracking time constant and the tracking errors (a warm start ``init``
+from the previous plan saves most of the solves). Targets are assumed
 to move by less than pi between consecutive steps and to stay within pi of the trajectory
 (``Log`` takes the shorter way).
 """
@@ -138,7 +138,7 @@ __all__ = [
 
 SUPPORTED_ORDERS = (2, 3)
 
-# Fused multiply-add (and x/y -> x*(1/y)) in the Riccati and tracking kernels: ~15% faster, as
+# Fused multiply-add (and x/y -> x*(1/y)) in the Riccati and tracking kernels: faster, as
 # accurate. No 'nnan'/'ninf'/'reassoc': the factorisation checks must see NaN, and the order of
 # the sums stays the one written.
 _KERNEL_FASTMATH = {"contract", "arcp", "nsz"}
@@ -194,7 +194,7 @@ def integrator_chain(order: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------------------------------------
 # Compiled kernels. The *_impl functions are inlined into thin wrappers, some of which fix (n, D)
-# as constants so that LLVM fully unrolls the small loops (~3x faster at D = 6).
+# as constants so that LLVM fully unrolls the small loops (much faster at D = 6).
 # ---------------------------------------------------------------------------------------------
 @numba.njit(inline="always")
 def _riccati_impl(Qp, Qv, A1, B1, r, n, D):  # pragma: no cover - compiled

@@ -32,9 +32,8 @@ Learning (:meth:`TPHSMM.fit`)
      (re-estimated). Why the default: the product over frames rewards a component that fits
      *one* demonstration tightly in *every* frame (the frames of one demonstration are fixed), so
      with few demonstrations the mixture EM drifts, iteration after iteration, to components
-     that each serve one demonstration (measured: at convergence on 4 synthetic pose
-     demonstrations nearly every component took > 95 % of its weight from one demonstration, and
-     a third of them were empty). Such a model does not generalise to new frames. The chain
+     that each serve one demonstration, or that serve none (the book's Implementation notes
+     give the measurement). Such a model does not generalise to new frames. The chain
      makes every demonstration pass through every component, and the minimum stay keeps it
      from passing through in a step or two.
 
@@ -42,7 +41,9 @@ Learning (:meth:`TPHSMM.fit`)
    (:attr:`TPHSMM.karcher_iter` steps per EM iteration, warm-started at the previous mean: EM's
    own iterations complete the Karcher iteration), and the weighted scatter of
    ``Log_mu(xi_t^(p))`` in the tangent space at the new mean, regularised (below). EM stops
-   when the relative change of the objective is below ``tol``.
+   when the relative change of the objective is below ``tol``. The pieces are methods of their
+   own: :meth:`TPHSMM._initial_params` (time-based start), :meth:`TPHSMM._e_step`,
+   :meth:`TPHSMM._m_step` and :meth:`TPHSMM._em_converged`.
 3. The HSMM part from the most likely state sequences ``s_t = argmax_k p_{t,k}`` of the
    demonstrations (pbdlib's approach): transitions ``a_hk`` count the changes h -> k (h != k),
    the initial distribution counts the first states, durations are the mean and standard
@@ -63,12 +64,17 @@ Design choices (documented once, here)
       Sigma_k^(p) = S_k^(p) + N / (K N_k) diag(reg),   N_k = sum_t p_tk
 
   A component of average occupancy ``N_k = N/K`` gets exactly ``+ reg``; a rarely used one gets
-  more. (A plain ``S + reg`` is not the maximiser of any fixed objective, and we measured the
-  log-likelihood *decrease* under it.) EM therefore never decreases the penalised
+  more. (A plain ``S + reg`` is not the maximiser of any fixed objective, and the
+  log-likelihood can *decrease* under it.) EM therefore never decreases the penalised
   log-likelihood ``log p(xi | Theta) - N/(2K) sum_{k,p} tr(diag(reg) Sigma_k^(p)^-1)``, which
   is what :attr:`TPHSMM.log_likelihood_history` records. The default ``1e-6`` is a 1 mm / 1 mrad
   standard deviation: below what the (tremor and sensor-noise laden) attractor demonstrations
   resolve, and enough to keep a component that sits still in one frame invertible.
+* Units: ``reg`` (and the LQT's control weight of :meth:`TPHSMM.reproduce`) are given for
+  metres. For data in other units pass ``scale`` (units per metre, e.g. 1000 for millimetres):
+  ``reg`` is multiplied by ``scale^2`` on the length dimensions (rotations stay in rad^2), so
+  the same data in other units gives the same model, in those units. The default ``scale = 1``
+  leaves every number as it is.
 * ``trans_prior`` is a pseudo-count (a symmetric Dirichlet prior) added to every h != k
   transition and to every initial state. The default 0 keeps pbdlib's behaviour: a transition
   (or a first state) that no demonstration shows is impossible (``-inf``). We keep it so because
@@ -91,10 +97,13 @@ products is a vectorised kernel (the quaternion products of all pairs as one mat
 With the chain, component k is only evaluated on the steps it can occupy (a band of about half
 of every demonstration when ``min_stay = 0.5``), and the chain's forward-backward runs on those
 windows directly, all demonstrations in one compiled call (:func:`_chain_estep`: no scatter of
-the emissions into a (K, N) array and no gather of the posteriors back, 15-20 % of an EM
-iteration on press_pcb; same arithmetic, results identical to rounding). It is compiled with
-numba (``cache=True``: the first call in a fresh environment compiles, a few seconds; later
-processes load the cache). No Python loop runs over samples.
+the emissions into a (K, N) array and no gather of the posteriors back; same arithmetic,
+results identical to rounding). It is compiled with numba (``cache=True``: the first call in a
+fresh environment compiles; later processes load the cache). No Python loop runs over samples.
+
+Using a model: :meth:`TPHSMM.reproduce` goes from a fitted model and new frames to a reference
+trajectory (global GMM, eq. 2 from the start with an optional final observation, LQT) in one
+call; :meth:`TPHSMM.from_params` builds a model from given parameters (e.g. another library's).
 """
 
 from __future__ import annotations
@@ -617,6 +626,10 @@ class TPHSMM:
     stay : (K,) the chain's stay probabilities ``a_kk`` (None for the mixture; None in files
         written before they were stored), used to warm-start another fit.
     warm_started : whether EM started from another model (``fit(..., init=...)``).
+
+    A model from :meth:`from_params` has the parameters above, no responsibilities (``[]``),
+    an empty ``log_likelihood_history``, ``n_iter = 0``, ``stay = None`` and every component
+    ``visited``.
     """
 
     def __init__(

@@ -47,7 +47,7 @@ Implementation notes
   only (``O(n (K + D))``). Ties are broken towards the smallest component index and the
   shortest duration, deterministically.
 * The core runs under numba (``cache=True``); the first call in a fresh environment compiles
-  (a few seconds). ``T = 600``, ``K = 24``, ``D ~ 50``: about 0.4 ms per call.
+  (once); ``lfd bench`` times it at the control loop's size.
 
 Modelling choices (documented, tested against brute force in ``tests/test_viterbi.py``)
 -----------------------------------------------------------------------------------------
