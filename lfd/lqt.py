@@ -32,7 +32,9 @@ The solution is the backward Riccati recursion for the value function
     P_t = Q_t + A^T (P_{t+1} - P_{t+1} B S_t^-1 B^T P_{t+1}) A
     p_t = Q_t xbar_t + A^T (p_{t+1} - P_{t+1} B S_t^-1 B^T p_{t+1})
 
-and the forward roll-out ``u_t = -K_t x_t + k_t``, ``x_{t+1} = A x_t + B u_t``. It costs
+and the forward roll-out ``u_t = -K_t x_t + k_t``, ``x_{t+1} = A x_t + B u_t`` (the same
+solution as one least-squares problem over the whole horizon, :func:`lfd.reference.lqt_batch`,
+which the tests compare it with). It costs
 ``O(T (nD)^2 D)``. ``P_t`` and ``K_t`` depend on the precisions only, not on the means or the
 initial state: :func:`lqt_gains` computes them once, :meth:`LQTGains.track` then solves for any
 means and start in ``O(T n D^2)``, and :meth:`LQTGains.tail` gives the gains of the problem that

@@ -49,8 +49,8 @@ Implementation notes
 * The core runs under numba (``cache=True``); the first call in a fresh environment compiles
   (once); ``lfd bench`` times it at the control loop's size.
 
-Modelling choices (documented, tested against brute force in ``tests/test_viterbi.py``)
------------------------------------------------------------------------------------------
+Modelling choices (tested against the brute force of :mod:`lfd.reference`)
+---------------------------------------------------------------------------
 * **Durations.** ``p_k(d) = N(d | mu_k^D, sigma_k^D)`` evaluated at the integers ``d = 1..D``
   and normalised to sum to one over ``1..D`` (so it is a proper distribution over the durations
   the recursion can produce; without it, components with short means would be favoured merely
