@@ -26,6 +26,8 @@ from lfd.reference import (
     integrator_chain,
     pose_error,
 )
+from lfd.skill import ForcefulSkill
+from lfd.tphsmm import TPHSMM, Reproduction
 from lfd.viterbi import hsmm_viterbi, log_duration_probs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -200,9 +202,6 @@ def test_every_public_name_resolves_without_mujoco_matplotlib_or_pandas():
 
 
 def test_surface_names_are_the_modules_objects():
-    from lfd.skill import ForcefulSkill
-    from lfd.tphsmm import TPHSMM, Reproduction
-
     assert lfd.TPHSMM is TPHSMM and lfd.Reproduction is Reproduction
     assert lfd.ForcefulSkill is ForcefulSkill
     with pytest.raises(AttributeError, match="no attribute 'nope'"):

@@ -10,6 +10,7 @@ import pytest
 from lfd.frames import Frame, global_gmm
 from lfd.gaussians import logpdf
 from lfd.io import FormatError, save_archive
+from lfd.lqt import lqt, lqt_pose
 from lfd.manifolds import R3S3, Euclidean, Product, Sphere3, quat_exp, rotvec_to_matrix
 from lfd.reference import chain_posteriors_brute_force
 from lfd.tphsmm import (
@@ -19,6 +20,7 @@ from lfd.tphsmm import (
     _batch_log,
     _chain_forward_backward,
 )
+from lfd.viterbi import hsmm_viterbi
 
 TOPOLOGIES = ["left-to-right", "mixture"]
 
@@ -807,9 +809,6 @@ def test_from_params_errors_name_the_field(fitted_2d, change, match):
 @pytest.mark.parametrize("which", ["2d", "pose"])
 def test_reproduce_is_global_gmm_then_viterbi_then_lqt(fitted_2d, fitted_pose, which):
     """One call equals the pipeline of the primer (same numbers, bit for bit)."""
-    from lfd.lqt import lqt, lqt_pose
-    from lfd.viterbi import hsmm_viterbi
-
     fitted = fitted_2d if which == "2d" else fitted_pose
     m = fitted[0]["left-to-right"]
     frames = fitted[2][1]
