@@ -32,9 +32,8 @@ Learning (:meth:`TPHSMM.fit`)
      (re-estimated). Why the default: the product over frames rewards a component that fits
      *one* demonstration tightly in *every* frame (the frames of one demonstration are fixed), so
      with few demonstrations the mixture EM drifts, iteration after iteration, to components
-     that each serve one demonstration (measured: at convergence on 4 synthetic pose
-     demonstrations nearly every component took > 95 % of its weight from one demonstration, and
-     a third of them were empty). Such a model does not generalise to new frames. The chain
+     that each serve one demonstration, or that serve none (the book's Implementation notes
+     give the measurement). Such a model does not generalise to new frames. The chain
      makes every demonstration pass through every component, and the minimum stay keeps it
      from passing through in a step or two.
 
@@ -42,7 +41,9 @@ Learning (:meth:`TPHSMM.fit`)
    (:attr:`TPHSMM.karcher_iter` steps per EM iteration, warm-started at the previous mean: EM's
    own iterations complete the Karcher iteration), and the weighted scatter of
    ``Log_mu(xi_t^(p))`` in the tangent space at the new mean, regularised (below). EM stops
-   when the relative change of the objective is below ``tol``.
+   when the relative change of the objective is below ``tol``. The pieces are methods of their
+   own: :meth:`TPHSMM._initial_params` (time-based start), :meth:`TPHSMM._e_step`,
+   :meth:`TPHSMM._m_step` and :meth:`TPHSMM._em_converged`.
 3. The HSMM part from the most likely state sequences ``s_t = argmax_k p_{t,k}`` of the
    demonstrations (pbdlib's approach): transitions ``a_hk`` count the changes h -> k (h != k),
    the initial distribution counts the first states, durations are the mean and standard
@@ -63,12 +64,17 @@ Design choices (documented once, here)
       Sigma_k^(p) = S_k^(p) + N / (K N_k) diag(reg),   N_k = sum_t p_tk
 
   A component of average occupancy ``N_k = N/K`` gets exactly ``+ reg``; a rarely used one gets
-  more. (A plain ``S + reg`` is not the maximiser of any fixed objective, and we measured the
-  log-likelihood *decrease* under it.) EM therefore never decreases the penalised
+  more. (A plain ``S + reg`` is not the maximiser of any fixed objective, and the
+  log-likelihood can *decrease* under it.) EM therefore never decreases the penalised
   log-likelihood ``log p(xi | Theta) - N/(2K) sum_{k,p} tr(diag(reg) Sigma_k^(p)^-1)``, which
   is what :attr:`TPHSMM.log_likelihood_history` records. The default ``1e-6`` is a 1 mm / 1 mrad
   standard deviation: below what the (tremor and sensor-noise laden) attractor demonstrations
   resolve, and enough to keep a component that sits still in one frame invertible.
+* Units: ``reg`` (and the LQT's control weight of :meth:`TPHSMM.reproduce`) are given for
+  metres. For data in other units pass ``scale`` (units per metre, e.g. 1000 for millimetres):
+  ``reg`` is multiplied by ``scale^2`` on the length dimensions (rotations stay in rad^2), so
+  the same data in other units gives the same model, in those units. The default ``scale = 1``
+  leaves every number as it is.
 * ``trans_prior`` is a pseudo-count (a symmetric Dirichlet prior) added to every h != k
   transition and to every initial state. The default 0 keeps pbdlib's behaviour: a transition
   (or a first state) that no demonstration shows is impossible (``-inf``). We keep it so because
@@ -91,10 +97,13 @@ products is a vectorised kernel (the quaternion products of all pairs as one mat
 With the chain, component k is only evaluated on the steps it can occupy (a band of about half
 of every demonstration when ``min_stay = 0.5``), and the chain's forward-backward runs on those
 windows directly, all demonstrations in one compiled call (:func:`_chain_estep`: no scatter of
-the emissions into a (K, N) array and no gather of the posteriors back, 15-20 % of an EM
-iteration on press_pcb; same arithmetic, results identical to rounding). It is compiled with
-numba (``cache=True``: the first call in a fresh environment compiles, a few seconds; later
-processes load the cache). No Python loop runs over samples.
+the emissions into a (K, N) array and no gather of the posteriors back; same arithmetic,
+results identical to rounding). It is compiled with numba (``cache=True``: the first call in a
+fresh environment compiles; later processes load the cache). No Python loop runs over samples.
+
+Using a model: :meth:`TPHSMM.reproduce` goes from a fitted model and new frames to a reference
+trajectory (global GMM, eq. 2 from the start with an optional final observation, LQT) in one
+call; :meth:`TPHSMM.from_params` builds a model from given parameters (e.g. another library's).
 """
 
 from __future__ import annotations
@@ -102,6 +111,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numba
@@ -111,14 +121,26 @@ from lfd.frames import Frame
 from lfd.frames import global_gmm as _global_gmm
 from lfd.gaussians import LOG2PI
 from lfd.io import FormatError, load_archive, save_archive
+from lfd.lqt import lqt, lqt_pose
 from lfd.manifolds import R3S3, Euclidean, Manifold, Product, Sphere3, quat_conj
+from lfd.viterbi import hsmm_viterbi, segments
 
-__all__ = ["TPHSMM", "TPHSMMWarning", "TPHSMM_KIND", "TPHSMM_VERSION", "DEFAULT_REG"]
+__all__ = [
+    "TPHSMM",
+    "TPHSMMWarning",
+    "Reproduction",
+    "TPHSMM_KIND",
+    "TPHSMM_VERSION",
+    "DEFAULT_REG",
+    "DEFAULT_DT",
+]
 
 TPHSMM_KIND = "lfd.tphsmm"
 TPHSMM_VERSION = 1
 #: Default covariance regulariser (tangent units squared: 1 mm / 1 mrad standard deviation).
 DEFAULT_REG = 1e-6
+#: Default step of :meth:`TPHSMM.reproduce`, seconds: the paper's 100 Hz demonstrations.
+DEFAULT_DT = 0.01
 
 #: E-step structures: a left-to-right chain (HMM forward-backward) or an unordered mixture.
 TOPOLOGIES = ("left-to-right", "mixture")
@@ -425,6 +447,81 @@ def _as_float_vector(value: Any, n: int, name: str, manifold: Manifold) -> np.nd
     return v
 
 
+def _length_dims(manifold: Manifold) -> np.ndarray:
+    """Which tangent dimensions of ``manifold`` are lengths (R^n) and which rotations (S^3)."""
+    if isinstance(manifold, Euclidean):
+        return np.ones(manifold.tdim, dtype=bool)
+    if isinstance(manifold, Sphere3):
+        return np.zeros(manifold.tdim, dtype=bool)
+    if isinstance(manifold, Product):
+        return np.concatenate([_length_dims(m) for m in manifold.parts])
+    raise ValueError(f"scale: the length dimensions of {manifold} are unknown; use scale=1")
+
+
+def _check_scale(scale: Any) -> float:
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"scale must be a positive number (units per metre), got {scale!r}"
+        ) from None
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be positive and finite (units per metre), got {scale!r}")
+    return scale
+
+
+def _param_array(value: Any, shape: tuple, name: str) -> np.ndarray:
+    """``value`` as a finite float array of ``shape``, or a one-line error naming ``name``."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name}: not a numeric array ({e})") from None
+    if a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name}: NaN or infinite value at index {idx}")
+    return a
+
+
+def _probabilities(value: Any, shape: tuple, name: str, *, normalised: bool) -> np.ndarray:
+    """Probabilities in [0, 1] (summing to 1 if ``normalised``), or an error naming ``name``."""
+    a = _param_array(value, shape, name)
+    if ((a < 0) | (a > 1)).any():
+        idx = tuple(int(i) for i in np.argwhere((a < 0) | (a > 1))[0])
+        raise ValueError(f"{name}: probabilities must be in [0, 1], got {a[idx]!r} at {idx}")
+    if normalised and abs(a.sum() - 1.0) > 1e-6:
+        raise ValueError(f"{name}: must sum to 1, got {a.sum():.6g}")
+    return a
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """A reference trajectory for new frames (:meth:`TPHSMM.reproduce`).
+
+    Attributes
+    ----------
+    states : (T,) int, the most likely component sequence ``s*`` of eq. 2 (0-based).
+    pos : (T, dim) the reference points: positions on R^n, poses ``[x, y, z, qw, qx, qy, qz]``
+        on R^3 x S^3 (the LQT's ``y*``).
+    vel, acc : (T, tdim) the reference velocities and accelerations (world-frame twists and
+        their derivatives on R^3 x S^3).
+    means, covs : (K, dim), (K, d, d) the global GMM of the frames (the Gaussians tracked).
+    """
+
+    states: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+
+    @property
+    def segments(self) -> list[tuple[int, int, int]]:
+        """Run-length encoding of ``states``: ``[(component, start, length), ...]``."""
+        return segments(self.states)
+
+
 def _manifold_from_name(name: str) -> Manifold:
     """Rebuild a manifold from its ``name`` (``R^n``, ``S^3`` and products of them)."""
     parts = []
@@ -442,6 +539,49 @@ def _manifold_from_name(name: str) -> Manifold:
 
 
 # ---------------------------------------------------------------------------------------------
+# The pieces of EM (TPHSMM.fit)
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _EMData:
+    """What EM sees, fixed during the fit.
+
+    ``X`` (P, dim, N): the local observations of eq. 1, all demonstrations concatenated (demo
+    m on columns ``bounds[m] .. bounds[m+1] - 1``). ``Xk`` (P, K, dim, n): for the chain, the
+    samples component k can explain (``idx`` (K, n) their columns, ``wb`` the start of each
+    demonstration's window, ``d_min`` / ``d_arr`` the minimum stays); for the mixture
+    ``X[:, None]`` (every sample, ``n = N``). ``c_reg = N / K`` is the covariance prior's weight.
+    """
+
+    X: np.ndarray
+    Xk: np.ndarray
+    idx: np.ndarray | None
+    wb: np.ndarray | None
+    d_min: list[int]
+    d_arr: np.ndarray | None
+    lengths: list[int]
+    bounds: np.ndarray
+    N: int
+    M: int
+    chain: bool
+    euclid: bool
+    c_reg: float
+
+
+@dataclass
+class _EMParams:
+    """The parameters EM iterates on: local means ``mu`` (P, K, dim) and covariances ``covs``
+    (P, K, d, d) of eq. 1, mixing weights ``priors`` (K,), the chain's stay probabilities
+    ``stay`` (K,), and ``E`` (P, K, d, n), the tangent vectors ``Log_mu(xi^(p))`` of the samples
+    at the current means (the M-step updates it in place)."""
+
+    mu: np.ndarray
+    covs: np.ndarray
+    priors: np.ndarray
+    stay: np.ndarray
+    E: np.ndarray
+
+
+# ---------------------------------------------------------------------------------------------
 class TPHSMM:
     """Task-parameterized HSMM (paper eq. 1) on a manifold, learned by EM in log space.
 
@@ -452,6 +592,12 @@ class TPHSMM:
         ``[x, y, z, qw, qx, qy, qz]``) by default, ``Euclidean(n)`` for teaching and ablations.
     reg : the covariance regulariser, tangent units squared (m^2, rad^2), scalar or (tdim,):
         a component of average occupancy gets ``Sigma = S + reg`` (MAP; module docstring).
+        Given in metres whatever ``scale``; the attribute :attr:`reg` holds it in data units.
+    scale : units of the data's lengths per metre (1: metres, the default; 1000: millimetres).
+        The defaults are tuned for metres: ``reg`` is multiplied by ``scale^2`` on the length
+        dimensions (the R^n factors; rotations stay in rad^2), and :meth:`reproduce` divides
+        the LQT's default control weight by ``scale^2`` (:func:`lfd.lqt.default_r`), so that
+        the same data in other units gives the same model and reference, in those units.
     max_iter, tol : EM stops after ``max_iter`` iterations or when the relative change of the
         (penalised) log-likelihood drops below ``tol``.
     min_duration_std : floor of the duration standard deviations ``sigma_k^D`` (steps).
@@ -480,6 +626,10 @@ class TPHSMM:
     stay : (K,) the chain's stay probabilities ``a_kk`` (None for the mixture; None in files
         written before they were stored), used to warm-start another fit.
     warm_started : whether EM started from another model (``fit(..., init=...)``).
+
+    A model from :meth:`from_params` has the parameters above, no responsibilities (``[]``),
+    an empty ``log_likelihood_history``, ``n_iter = 0``, ``stay = None`` and every component
+    ``visited``.
     """
 
     def __init__(
@@ -495,6 +645,7 @@ class TPHSMM:
         karcher_iter: int = 1,
         topology: str = "left-to-right",
         min_stay: float = 0.5,
+        scale: float = 1.0,
     ):
         if isinstance(n_components, bool) or int(n_components) != n_components or n_components < 1:
             raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
@@ -503,6 +654,9 @@ class TPHSMM:
         self.n_components = int(n_components)
         self.manifold = manifold
         self.reg = _as_float_vector(reg, manifold.tdim, "reg", manifold)
+        self.scale = _check_scale(scale)
+        if self.scale != 1.0:  # reg is given in metres; the data (and the fit) use `scale`
+            self.reg = np.where(_length_dims(manifold), self.reg * self.scale**2, self.reg)
         if not (np.isfinite(self.reg).all() and (self.reg > 0).all()):
             raise ValueError(
                 f"reg must be positive and finite (it keeps covariances invertible), got {self.reg}"
@@ -621,26 +775,69 @@ class TPHSMM:
         *,
         init: TPHSMM | None = None,
     ) -> TPHSMM:
-        """Learn the TP-HSMM from M demonstrations seen from P frames (paper Sec. III-A).
+        """Learn the TP-HSMM from M demonstrations seen from P frames (paper Sec. III-A, eq. 1).
 
         ``data``: M arrays (T_m, dim) of world-frame points; ``frames``: M lists of P
         :class:`~lfd.frames.Frame` (the task parameters of each demonstration, constant within
         it). ``init``: a fitted TPHSMM (same K, manifold and number of frames) whose local
         Gaussians, mixing weights and (chain) stay probabilities start EM instead of the
         time-based initialisation (a warm start, module docstring). Returns ``self``.
+
+        The steps, each its own method: :meth:`_em_data` (the local observations and the
+        windows of the chain), :meth:`_initial_params` or :meth:`_warm_params` (the start of
+        EM), then :meth:`_e_step` and :meth:`_m_step` in turn until :meth:`_em_converged` or
+        ``max_iter``, and :meth:`_fit_hsmm` (transitions, durations) on the result.
         """
         demos, frame_lists = self._check_data(data, frames)
+        if init is not None:
+            self._check_init(init, len(frame_lists[0]))
+        em = self._em_data(demos, frame_lists)
+        params = self._initial_params(em) if init is None else self._warm_params(em, init)
+
+        history: list[float] = []
+        converged = False
+        n_iter = 0
+        while True:
+            ll, penalty, gw, stays = self._e_step(em, params)
+            # the objective EM increases: log-likelihood + log prior of the covariances
+            history.append(ll - penalty)
+            if self._em_converged(history):
+                converged = True
+                break
+            if n_iter >= self.max_iter:
+                break
+            n_iter += 1
+            params = self._m_step(em, params, gw, stays)
+        if not converged:
+            warnings.warn(
+                f"TPHSMM.fit: EM did not converge in {self.max_iter} iterations (relative change "
+                f"{abs(history[-1] - history[-2]) / abs(history[-2]):.2g} > tol {self.tol:g})",
+                TPHSMMWarning,
+                stacklevel=2,
+            )
+
+        self.priors = params.priors
+        self.local_means = params.mu
+        self.local_covs = params.covs
+        self.log_likelihood_history = np.array(history)
+        self.n_iter = n_iter
+        self.converged = converged
+        self.stay = params.stay if em.chain else None
+        self.warm_started = init is not None
+        self.responsibilities = self._responsibilities(em, gw)
+        self._fit_hsmm()
+        self._fitted = True
+        return self
+
+    def _em_data(self, demos: list[np.ndarray], frame_lists: list[list[Frame]]) -> _EMData:
+        """What EM sees: the local observations ``xi_t^(p) = A^(p)^-1 (xi_t - b^(p))`` of eq. 1
+        and, for the chain, the steps every component can occupy (:class:`_EMData`)."""
         man, K = self.manifold, self.n_components
         P = len(frame_lists[0])
-        if init is not None:
-            self._check_init(init, P)
         lengths = [len(x) for x in demos]
         bounds = np.concatenate([[0], np.cumsum(lengths)])
         N = int(bounds[-1])
-        M = len(lengths)
         chain = self.topology == "left-to-right"
-        euclid = isinstance(man, Euclidean)
-        c_reg = N / K  # prior weight: a component of average occupancy gets exactly `reg`
 
         # local observations xi_t^(p) = A^(p)^-1 (xi_t - b^(p)), stacked: X (P, dim, N)
         X = np.empty((P, man.dim, N))
@@ -663,124 +860,149 @@ class TPHSMM:
                 ]
             )  # fmt: skip
             Xk = np.ascontiguousarray(np.moveaxis(X[:, :, idx], 2, 1))
-            rows = np.arange(K)[:, None]
             wb = np.concatenate([[0], np.cumsum([T - (K - 1) * d for T, d in
                                                  zip(lengths, d_min, strict=True)])])
             d_arr = np.array(d_min, dtype=np.int64)
         else:
-            idx = None
+            idx = wb = d_arr = None
             Xk = X[:, None]
-        n = Xk.shape[-1]
+        return _EMData(
+            X=X,
+            Xk=Xk,
+            idx=idx,
+            wb=wb,
+            d_min=d_min,
+            d_arr=d_arr,
+            lengths=lengths,
+            bounds=bounds,
+            N=N,
+            M=len(lengths),
+            chain=chain,
+            euclid=isinstance(man, Euclidean),
+            c_reg=N / K,  # prior weight: a component of average occupancy gets exactly `reg`
+        )
 
-        E = np.empty((P, K, man.tdim, n))
+    def _initial_params(self, em: _EMData) -> _EMParams:
+        """The time-based initialisation: every demonstration cut into K segments of equal
+        duration; each segment's Karcher mean and scatter per frame (eq. 1's local Gaussians),
+        its share of the samples (``pi_k``) and, for the chain, ``a_kk`` from its length."""
+        man, K, N, X = self.manifold, self.n_components, em.N, em.X
+        P = X.shape[0]
+        E = np.empty((P, K, man.tdim, em.Xk.shape[-1]))
         gamma = np.zeros((K, N))
-        if init is None:
-            # time-based initialisation: K segments of equal duration per demonstration
-            labels = np.concatenate([(np.arange(T) * K) // T for T in lengths])
-            gamma[labels, np.arange(N)] = 1.0
-            Nk = gamma.sum(axis=1)
-            # the segments' Karcher means and scatters on the segments' samples only (the
-            # other samples of the windows have weight 0): sidx (K, ns), padded with weight 0
-            seg = [np.flatnonzero(labels == k) for k in range(K)]
-            ns = max(len(sk) for sk in seg)
-            sidx = np.stack([np.pad(sk, (0, ns - len(sk)), mode="edge") for sk in seg])
-            Ws = np.zeros((K, ns))
-            for k, sk in enumerate(seg):
-                Ws[k, : len(sk)] = 1.0 / Nk[k]
-            Xs = np.ascontiguousarray(np.moveaxis(X[:, :, sidx], 2, 1))  # (P, K, dim, ns)
-            Es = np.empty((P, K, man.tdim, ns))
-            mid = np.array([sk[len(sk) // 2] for sk in seg])
-            mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
-            for _ in range(1 if euclid else _INIT_KARCHER_ITER):
-                _batch_log(man, mu, Xs, out=Es)
-                delta = (Es @ Ws[None, :, :, None])[..., 0]
-                mu = man.exp(mu, delta)
-                if np.abs(delta).max() < _INIT_KARCHER_TOL:
-                    break
+        labels = np.concatenate([(np.arange(T) * K) // T for T in em.lengths])
+        gamma[labels, np.arange(N)] = 1.0
+        Nk = gamma.sum(axis=1)
+        # the segments' Karcher means and scatters on the segments' samples only (the
+        # other samples of the windows have weight 0): sidx (K, ns), padded with weight 0
+        seg = [np.flatnonzero(labels == k) for k in range(K)]
+        ns = max(len(sk) for sk in seg)
+        sidx = np.stack([np.pad(sk, (0, ns - len(sk)), mode="edge") for sk in seg])
+        Ws = np.zeros((K, ns))
+        for k, sk in enumerate(seg):
+            Ws[k, : len(sk)] = 1.0 / Nk[k]
+        Xs = np.ascontiguousarray(np.moveaxis(X[:, :, sidx], 2, 1))  # (P, K, dim, ns)
+        Es = np.empty((P, K, man.tdim, ns))
+        mid = np.array([sk[len(sk) // 2] for sk in seg])
+        mu = np.swapaxes(X[:, :, mid], 1, 2).copy()  # (P, K, dim): a sample mid-segment
+        for _ in range(1 if em.euclid else _INIT_KARCHER_ITER):
             _batch_log(man, mu, Xs, out=Es)
-            covs = self._covariances(Es, Ws, c_reg / Nk)
-            _batch_log(man, mu, Xk, out=E)  # on the windows, for the first E-step
-            priors = Nk / N
-            # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
-            extra = np.maximum(Nk - sum(d_min), 0.0)
-            stay = extra / (extra + M)
-            stay[-1] = 1.0
-        else:  # warm start: EM goes on from the parameters of `init` (on the new data)
-            mu = np.array(init.local_means, dtype=float)
-            covs = np.array(init.local_covs, dtype=float)
-            priors = np.array(init.priors, dtype=float)
-            stay = self._init_stay(init, float(np.mean(d_min)))
-            _batch_log(man, mu, Xk, out=E)
-        gw = np.empty((K, n))  # chain: the posteriors on the windows (all of their mass)
-
-        history: list[float] = []
-        converged = False
-        n_iter = 0
-        while True:
-            # E-step: log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))  (eq. 1)
-            log_n, trace = _log_gauss(E, covs, self.reg)
-            if chain:
-                with np.errstate(divide="ignore"):
-                    log_stay, log_adv = np.log(stay), np.log1p(-stay)
-                ll, stays = _chain_estep(log_n.sum(axis=0), wb, d_arr, log_stay, log_adv, gw)
-            else:  # mixture: log pi_k + log b_k, normalised with log-sum-exp over k
-                log_joint = np.log(np.maximum(priors, np.finfo(float).tiny))[:, None]
-                log_joint = log_joint + log_n.sum(axis=0)
-                lse = _logsumexp0(log_joint)
-                ll = float(lse.sum())
-                gamma = gw = np.exp(log_joint - lse[None, :])
-            # the objective EM increases: log-likelihood + log prior of the covariances
-            history.append(float(ll) - 0.5 * c_reg * float(trace.sum()))
-            if len(history) > 1:
-                change = abs(history[-1] - history[-2])
-                if change <= self.tol * max(abs(history[-2]), np.finfo(float).tiny):
-                    converged = True
-                    break
-            if n_iter >= self.max_iter:
+            delta = (Es @ Ws[None, :, :, None])[..., 0]
+            mu = man.exp(mu, delta)
+            if np.abs(delta).max() < _INIT_KARCHER_TOL:
                 break
-            n_iter += 1
-            # M-step: priors, per-frame weighted Karcher means (warm start), tangent covariances
-            Nk = gw.sum(axis=1)
-            starved = Nk < _STARVED
-            Nk_safe = np.maximum(Nk, _STARVED)
-            W = gw / Nk_safe[:, None]
-            for _ in range(1 if euclid else self.karcher_iter):
-                delta = (E @ W[None, :, :, None])[..., 0]
-                delta[:, starved] = 0.0
-                mu = man.exp(mu, delta)
-                _batch_log(man, mu, Xk, out=E)
-            new_covs = self._covariances(E, W, c_reg / Nk_safe)
-            new_covs[:, starved] = covs[:, starved]
-            covs = new_covs
-            priors = Nk / N
-            if chain:  # a_kk = expected extra steps / (extra steps + one advance per demo)
-                stay = np.ones(K)
-                stay[:-1] = stays[:-1] / (stays[:-1] + M)
-        if not converged:
-            warnings.warn(
-                f"TPHSMM.fit: EM did not converge in {self.max_iter} iterations (relative change "
-                f"{abs(history[-1] - history[-2]) / abs(history[-2]):.2g} > tol {self.tol:g})",
-                TPHSMMWarning,
-                stacklevel=2,
-            )
+        _batch_log(man, mu, Xs, out=Es)
+        covs = self._covariances(Es, Ws, em.c_reg / Nk)
+        _batch_log(man, mu, em.Xk, out=E)  # on the windows, for the first E-step
+        priors = Nk / N
+        # left-to-right chain: a_kk from the mean extra steps (beyond d_m) of the segments
+        extra = np.maximum(Nk - sum(em.d_min), 0.0)
+        stay = extra / (extra + em.M)
+        stay[-1] = 1.0
+        return _EMParams(mu=mu, covs=covs, priors=priors, stay=stay, E=E)
 
-        self.priors = priors
-        self.local_means = mu
-        self.local_covs = covs
-        self.log_likelihood_history = np.array(history)
-        self.n_iter = n_iter
-        self.converged = converged
-        self.stay = stay if chain else None
-        self.warm_started = init is not None
-        if chain:  # back from the windows to all steps (zero where k cannot be)
-            gamma = np.zeros((K, N))
-            gamma[rows, idx] = gw
-        self.responsibilities = [
-            np.ascontiguousarray(gamma[:, bounds[m] : bounds[m + 1]].T) for m in range(len(lengths))
-        ]
-        self._fit_hsmm()
-        self._fitted = True
-        return self
+    def _warm_params(self, em: _EMData, init: TPHSMM) -> _EMParams:
+        """A warm start: EM goes on from the parameters of ``init`` (on the new data)."""
+        man, K = self.manifold, self.n_components
+        E = np.empty((em.X.shape[0], K, man.tdim, em.Xk.shape[-1]))
+        mu = np.array(init.local_means, dtype=float)
+        covs = np.array(init.local_covs, dtype=float)
+        priors = np.array(init.priors, dtype=float)
+        stay = self._init_stay(init, float(np.mean(em.d_min)))
+        _batch_log(man, mu, em.Xk, out=E)
+        return _EMParams(mu=mu, covs=covs, priors=priors, stay=stay, E=E)
+
+    def _e_step(
+        self, em: _EMData, params: _EMParams
+    ) -> tuple[float, float, np.ndarray, np.ndarray | None]:
+        """E-step: responsibilities ``p_tk`` under eq. 1's observation density
+        ``log b_k(xi_t) = sum_p log N(xi_t^(p) | mu_k^(p), Sigma_k^(p))``.
+
+        Returns the log-likelihood, the covariance prior's penalty ``N/(2K) sum tr(diag(reg)
+        Sigma^-1)``, the posteriors (K, n) (on the chain's windows, or on all N samples for
+        the mixture) and, for the chain, the expected extra steps of each component.
+        """
+        log_n, trace = _log_gauss(params.E, params.covs, self.reg)
+        if em.chain:
+            with np.errstate(divide="ignore"):
+                log_stay, log_adv = np.log(params.stay), np.log1p(-params.stay)
+            gw = np.empty((self.n_components, em.Xk.shape[-1]))
+            ll, stays = _chain_estep(log_n.sum(axis=0), em.wb, em.d_arr, log_stay, log_adv, gw)
+        else:  # mixture: log pi_k + log b_k, normalised with log-sum-exp over k
+            log_joint = np.log(np.maximum(params.priors, np.finfo(float).tiny))[:, None]
+            log_joint = log_joint + log_n.sum(axis=0)
+            lse = _logsumexp0(log_joint)
+            ll = float(lse.sum())
+            gw = np.exp(log_joint - lse[None, :])
+            stays = None
+        return float(ll), 0.5 * em.c_reg * float(trace.sum()), gw, stays
+
+    def _m_step(
+        self, em: _EMData, params: _EMParams, gw: np.ndarray, stays: np.ndarray | None
+    ) -> _EMParams:
+        """M-step of eq. 1's parameters: mixing weights ``pi_k = N_k / N``, per-frame weighted
+        Karcher means (warm-started at the previous mean, :attr:`karcher_iter` steps), MAP
+        tangent covariances at the new means (:meth:`_covariances`) and, for the chain,
+        ``a_kk`` = expected extra steps / (extra steps + one advance per demonstration). A
+        component with (almost) no responsibility keeps its previous Gaussians."""
+        man, K, N = self.manifold, self.n_components, em.N
+        E, mu = params.E, params.mu
+        Nk = gw.sum(axis=1)
+        starved = Nk < _STARVED
+        Nk_safe = np.maximum(Nk, _STARVED)
+        W = gw / Nk_safe[:, None]
+        for _ in range(1 if em.euclid else self.karcher_iter):
+            delta = (E @ W[None, :, :, None])[..., 0]
+            delta[:, starved] = 0.0
+            mu = man.exp(mu, delta)
+            _batch_log(man, mu, em.Xk, out=E)
+        covs = self._covariances(E, W, em.c_reg / Nk_safe)
+        covs[:, starved] = params.covs[:, starved]
+        priors = Nk / N
+        stay = params.stay
+        if em.chain:
+            stay = np.ones(K)
+            stay[:-1] = stays[:-1] / (stays[:-1] + em.M)
+        return _EMParams(mu=mu, covs=covs, priors=priors, stay=stay, E=E)
+
+    def _em_converged(self, history: list[float]) -> bool:
+        """Convergence: the relative change of the penalised log-likelihood is below ``tol``."""
+        if len(history) < 2:
+            return False
+        change = abs(history[-1] - history[-2])
+        return change <= self.tol * max(abs(history[-2]), np.finfo(float).tiny)
+
+    def _responsibilities(self, em: _EMData, gw: np.ndarray) -> list[np.ndarray]:
+        """The last E-step's posteriors as one (T_m, K) array per demonstration (for the chain:
+        back from the windows to all steps, zero where k cannot be)."""
+        K = self.n_components
+        if em.chain:
+            gamma = np.zeros((K, em.N))
+            gamma[np.arange(K)[:, None], em.idx] = gw
+        else:
+            gamma = gw
+        b = em.bounds
+        return [np.ascontiguousarray(gamma[:, b[m] : b[m + 1]].T) for m in range(em.M)]
 
     def _check_init(self, init: Any, P: int) -> None:
         """A warm start needs a fitted TPHSMM of the same size, manifold and frames."""
@@ -894,6 +1116,160 @@ class TPHSMM:
         return _log_gauss(E, covs[None], self.reg)[0][0].T
 
     # ----------------------------------------------------------------------------------------
+    def reproduce(
+        self,
+        frames: Sequence[Frame],
+        x0: np.ndarray,
+        T: int,
+        *,
+        final: np.ndarray | None = None,
+        dt: float = DEFAULT_DT,
+        order: int = 2,
+        r: float | None = None,
+        max_duration: int | None = None,
+        final_segment: str = "complete",
+    ) -> Reproduction:
+        """A reference trajectory of ``T`` steps from ``x0`` for new frames (paper Sec. III-B,
+        V-B): the global GMM of ``frames`` (:meth:`global_gmm`), the most likely component
+        sequence ``s*`` of eq. 2 (:func:`lfd.viterbi.hsmm_viterbi`) given the observation
+        ``x0`` at step 1 and, optionally, the desired ``final`` observation at step ``T``
+        (in between, the observation probability is 1), and the LQT of the Gaussians of
+        ``s*`` from ``x0`` at rest (:func:`lfd.lqt.lqt` on R^n, :func:`lfd.lqt.lqt_pose` on
+        R^3 x S^3).
+
+        Parameters
+        ----------
+        frames : the P frames of the new situation.
+        x0 : (dim,) the start point; final : (dim,) or None, the desired end point.
+        T : the horizon in steps (of ``dt``; the durations are in the demonstrations' steps).
+        dt, order, r : the LQT's step (s), integrator order (2: acceleration, 3: jerk) and
+            control weight (default :func:`lfd.lqt.default_r` for the model's ``scale``).
+        max_duration, final_segment : passed to :func:`lfd.viterbi.hsmm_viterbi`.
+
+        Returns
+        -------
+        :class:`Reproduction` (states ``s*``, reference ``pos``/``vel``/``acc``, global GMM).
+        """
+        self._require_fitted()
+        man = self.manifold
+        if not (isinstance(man, Euclidean) or man == R3S3):
+            raise ValueError(f"reproduce: the LQT needs R^n or R^3 x S^3, the model is on {man}")
+        if man == R3S3 and self.scale != 1.0 and r is None:
+            raise ValueError(
+                "reproduce: give r for scale != 1 on R^3 x S^3 (the pose LQT has one control "
+                "weight for lengths and radians)"
+            )
+        if isinstance(T, bool) or int(T) != T or T < 1:
+            raise ValueError(f"reproduce: T must be a positive integer number of steps, got {T!r}")
+        x0 = man.check(np.asarray(x0, dtype=float), "x0")
+        if x0.shape != (man.dim,):
+            raise ValueError(f"x0: expected one point of shape ({man.dim},), got {x0.shape}")
+        means, covs = self.global_gmm(frames)
+        log_obs = self.log_obs(x0[None], means, covs)  # step 1 observed
+        log_final = None
+        if final is not None:
+            final = man.check(np.asarray(final, dtype=float), "final")
+            if final.shape != (man.dim,):
+                raise ValueError(
+                    f"final: expected one point of shape ({man.dim},), got {final.shape}"
+                )
+            if T < 2:
+                raise ValueError("reproduce: a final observation needs T >= 2 (step 1 is x0)")
+            log_final = self.log_obs(final[None], means, covs)[0]
+        s = hsmm_viterbi(self.log_pi, self.log_trans, self.dur_mean, self.dur_std, log_obs,
+                         int(T), log_obs_final=log_final, max_duration=max_duration,
+                         final_segment=final_segment)  # fmt: skip
+        prec = np.linalg.inv(covs)
+        if isinstance(man, Euclidean):
+            ref = lqt(means[s], prec[s], dt, order=order, r=r, scale=self.scale, x0=x0)
+            pos = ref.pos
+        else:
+            ref = lqt_pose(means[s], prec[s], dt, order=order, r=r, x0=x0)
+            pos = ref.pose
+        return Reproduction(states=s, pos=pos, vel=ref.vel, acc=ref.acc, means=means, covs=covs)
+
+    # ----------------------------------------------------------------------------------------
+    @classmethod
+    def from_params(
+        cls,
+        priors: np.ndarray,
+        means: np.ndarray,
+        covs: np.ndarray,
+        trans: np.ndarray,
+        dur_mean: np.ndarray,
+        dur_std: np.ndarray,
+        manifold: Manifold = R3S3,
+        *,
+        initial: np.ndarray | None = None,
+        **options: Any,
+    ) -> TPHSMM:
+        """A model from given parameters (eq. 1), e.g. from another library, ready for
+        :meth:`global_gmm`, :meth:`log_obs`, :meth:`reproduce`, :meth:`save` and as ``init``
+        of a fit.
+
+        Parameters
+        ----------
+        priors : (K,) mixing weights ``pi_k`` (sum 1).
+        means : (P, K, dim) local means ``mu_k^(p)`` on ``manifold``.
+        covs : (P, K, d, d) local covariances ``Sigma_k^(p)`` (symmetric positive definite).
+        trans : (K, K) transition probabilities ``a_hk`` (row h = from; the diagonal is
+            ignored: staying is the durations' business; a zero is an impossible transition).
+        dur_mean, dur_std : (K,) duration means and standard deviations in steps
+            (``dur_std > 0``).
+        manifold : the manifold of the points (default R^3 x S^3).
+        initial : (K,) initial state distribution of eq. 2 (default: ``priors``).
+        options : the constructor's other parameters (``reg``, ``scale``, ...; they matter for
+            a later fit, not for the model given here).
+        """
+        K = int(np.shape(priors)[0]) if np.ndim(priors) == 1 else -1
+        if K < 1:
+            raise ValueError(f"priors: expected shape (K,) with K >= 1, got {np.shape(priors)}")
+        model = cls(K, manifold, **options)
+        man = model.manifold
+        priors = _probabilities(priors, (K,), "priors", normalised=True)
+        if np.ndim(means) != 3:
+            raise ValueError(f"means: expected shape (P, {K}, {man.dim}), got {np.shape(means)}")
+        P = int(np.shape(means)[0])
+        means = man.check(_param_array(means, (P, K, man.dim), "means"), "means")
+        covs = _param_array(covs, (P, K, man.tdim, man.tdim), "covs")
+        for p in range(P):
+            for k in range(K):
+                c = covs[p, k]
+                if np.abs(c - c.T).max() > 1e-9 * max(np.abs(c).max(), 1e-300):
+                    raise ValueError(f"covs[{p}, {k}] is not symmetric")
+                if np.linalg.eigvalsh(c).min() <= 0:
+                    raise ValueError(f"covs[{p}, {k}] is not positive definite")
+        trans = _probabilities(trans, (K, K), "trans", normalised=False)
+        if initial is None:
+            initial = priors
+        initial = _probabilities(initial, (K,), "initial", normalised=True)
+        dur_mean = _param_array(dur_mean, (K,), "dur_mean")
+        dur_std = _param_array(dur_std, (K,), "dur_std")
+        if (dur_std <= 0).any():
+            k = int(np.argmax(dur_std <= 0))
+            raise ValueError(f"dur_std: must be > 0 (steps), got {dur_std[k]!r} for component {k}")
+        with np.errstate(divide="ignore"):
+            log_trans = np.log(trans)
+            log_pi = np.log(initial)
+        np.fill_diagonal(log_trans, -np.inf)
+        model.priors = priors
+        model.local_means = means
+        model.local_covs = covs
+        model.log_pi = log_pi
+        model.log_trans = log_trans
+        model.dur_mean = dur_mean
+        model.dur_std = dur_std
+        model.visited = np.ones(K, dtype=bool)
+        model.responsibilities = []
+        model.log_likelihood_history = np.zeros(0)
+        model.n_iter = 0
+        model.converged = False
+        model.stay = None
+        model.warm_started = False
+        model._fitted = True
+        return model
+
+    # ----------------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the fitted model as an ``lfd.tphsmm`` version 1 archive (see :mod:`lfd.io`)."""
         self._require_fitted()
@@ -907,7 +1283,9 @@ class TPHSMM:
             "dur_std": self.dur_std,
             "reg": self.reg,
             "log_likelihood_history": self.log_likelihood_history,
-            "responsibilities": np.concatenate(self.responsibilities, axis=0),
+            "responsibilities": np.concatenate(
+                [np.zeros((0, self.n_components))] + list(self.responsibilities), axis=0
+            ),
             "lengths": np.array([len(r) for r in self.responsibilities], dtype=np.int64),
             "visited": self.visited,
         }
@@ -927,6 +1305,8 @@ class TPHSMM:
             "converged": self.converged,
             "warm_started": bool(getattr(self, "warm_started", False)),
         }
+        if self.scale != 1.0:  # only then: files of models in metres stay as they were
+            meta["scale"] = self.scale
         save_archive(path, TPHSMM_KIND, TPHSMM_VERSION, arrays, meta)
 
     @classmethod
@@ -974,7 +1354,10 @@ class TPHSMM:
             setattr(model, name, arrays[name])
         model.reg = arrays["reg"]
         model.log_likelihood_history = arrays["log_likelihood_history"]
-        model.responsibilities = list(np.split(resp, np.cumsum(lengths)[:-1], axis=0))
+        model.responsibilities = (
+            list(np.split(resp, np.cumsum(lengths)[:-1], axis=0)) if len(lengths) else []
+        )
+        model.scale = _check_scale(meta.get("scale", 1.0))  # `reg` is stored in data units
         model.n_iter = int(meta["n_iter"])
         model.converged = bool(meta["converged"])
         model.warm_started = bool(meta.get("warm_started", False))

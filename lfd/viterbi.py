@@ -47,10 +47,10 @@ Implementation notes
   only (``O(n (K + D))``). Ties are broken towards the smallest component index and the
   shortest duration, deterministically.
 * The core runs under numba (``cache=True``); the first call in a fresh environment compiles
-  (a few seconds). ``T = 600``, ``K = 24``, ``D ~ 50``: about 0.4 ms per call.
+  (once); ``lfd bench`` times it at the control loop's size.
 
-Modelling choices (documented, tested against brute force in ``tests/test_viterbi.py``)
------------------------------------------------------------------------------------------
+Modelling choices (tested against the brute force of :mod:`lfd.reference`)
+---------------------------------------------------------------------------
 * **Durations.** ``p_k(d) = N(d | mu_k^D, sigma_k^D)`` evaluated at the integers ``d = 1..D``
   and normalised to sum to one over ``1..D`` (so it is a proper distribution over the durations
   the recursion can produce; without it, components with short means would be favoured merely
