@@ -155,11 +155,10 @@ def _run_parser() -> argparse.ArgumentParser:
 
 def run_main(argv: Sequence[str] | None = None) -> int:
     """``lfd run``: see the module docstring. Returns 0 on success, 1 on failure."""
-    from lfd.eval.trials import METHODS, load_plugins
+    from lfd.eval.trials import METHODS
     from lfd.sim.tasks import make
 
     a = _run_parser().parse_args(argv)
-    load_plugins()
     if a.method not in METHODS:
         raise ValueError(f"unknown method {a.method!r}; registered: {', '.join(sorted(METHODS))}")
     task = make(a.skill, a.seed)

@@ -17,8 +17,8 @@ defaults (so the variants stay valid when the defaults change) and is executed e
 ``ours-paperobj``
     ``objective="paper"``: eq. 7 literally, ``min ||sum_m eps_m||`` (one 6-vector equation for
     the 12 unknowns of the two 3x3 compliance blocks, :mod:`lfd.stiffness`), instead of the
-    weighted least squares ``"wls"`` of the residuals of eq. 6. DESIGN.md Sec. 4: the default
-    objective is chosen by this ablation (:func:`choose_objective`).
+    weighted least squares ``"wls"`` of the residuals of eq. 6. The default objective is chosen
+    by this ablation (:func:`choose_objective`; see the book's Implementation notes).
 ``ours-singlepass``
     ``stiffness_mean="model"``, ``attractor_iterations=0``: the paper's single learning pass
     (eq. 6 with the attractor model's mean, no re-estimation of the attractors) instead of
@@ -37,8 +37,9 @@ defaults (so the variants stay valid when the defaults change) and is executed e
     content digest and recorded), the M+1-th onwards are new demonstrations.
 
 :data:`EVALUATION_METHODS` holds the variants above on the default grids :data:`N_GRID` and
-:data:`M_GRID` (``lfd.eval.trials`` registers them: this module is one of its ``PLUGINS``);
-:func:`register_ablation` registers any other ``ours-N<n>`` / ``ours-M<m>`` in this process.
+:data:`M_GRID`, registered in :data:`lfd.eval.methods.METHODS` at import (:mod:`lfd.eval.trials`
+imports this module at its top); :func:`register_ablation` registers any other ``ours-N<n>`` /
+``ours-M<m>`` in this process.
 
 The sweep (:func:`run_ablations`, CLI ``python -m lfd.eval.ablations``) runs the cells of
 :func:`sweep_cells`: the four method variants on :data:`SWEEP_SKILLS` (insert_shaft and
@@ -65,6 +66,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import fcntl
 import inspect
 import json
 import math
@@ -74,12 +76,31 @@ import shlex
 import sys
 import threading
 import time
-from collections.abc import Sequence
+import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import fisher_exact
+
+from lfd.demo import Demo, load_demos
+from lfd.eval.methods import METHODS, demo_root, learned_skill, register, run_skill_method
+from lfd.eval.parallel import TrialError, map_trials
+from lfd.eval.sweeps import (
+    DEFAULT_DIR,
+    TRIAL_COLUMNS,
+    format_table,
+    load_sweep,
+    parse_bool,
+    parse_float,
+    read_csv_rows,
+    run_cells,
+    summarize,
+    sweep_trial,
+)
+from lfd.sim.datasets import TABLE_I_M, generate_demos
+from lfd.skill import TABLE_I, ForcefulSkill
 
 __all__ = [
     "Ablation",
@@ -220,7 +241,6 @@ def _dataset_seed(root: Path, skill: str) -> int:
 @contextlib.contextmanager
 def _file_lock(path: Path):
     """An exclusive lock on ``path`` across processes (POSIX ``flock``), and across threads."""
-    import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with _GEN_LOCK, open(path, "w") as fh:
@@ -234,7 +254,6 @@ def _file_lock(path: Path):
 def _extra_files(skill: str, n: int, root: Path, extra_root: Path) -> list[Path]:
     """The first ``n`` demonstration files of the teacher's sequence for ``skill`` in
     ``extra_root`` (generated there, seeded like ``root``, if fewer exist)."""
-    from lfd.sim.datasets import generate_demos
 
     d = extra_root / skill
     with _file_lock(extra_root / f".{skill}.lock"):
@@ -251,7 +270,6 @@ def extra_demo_record(skill: str, root: str | os.PathLike | None = None,
     """What the extra demonstrations of ``skill`` are: their manifest entry (seeds, digests)
     and ``prefix_matches``, whether the first M reproduce ``data/demos`` (content digests).
     None if none were generated."""
-    from lfd.eval.methods import demo_root
 
     root = demo_root() if root is None else Path(root)
     extra_root = extra_demo_root() if extra_root is None else Path(extra_root)
@@ -277,8 +295,6 @@ def ablation_demos(skill: str, m: int, root: str | os.PathLike | None = None,
     """The first ``m`` demonstrations of ``skill``: those of ``root/skill`` (default
     ``data/demos``, Table I's M) and, beyond them, the next ones of the same seeded teacher
     from :func:`extra_demo_root` (generated on first use, a few seconds per demonstration)."""
-    from lfd.demo import Demo, load_demos
-    from lfd.eval.methods import demo_root
 
     if isinstance(m, bool) or int(m) != m or m < 1:
         raise ValueError(f"the number of demonstrations must be a positive integer, got {m!r}")
@@ -310,11 +326,7 @@ def fit_ablation(skill: str, name: str, root: str | os.PathLike | None = None):
     """A fresh :class:`~lfd.skill.ForcefulSkill` of variant ``name`` learned for ``skill``
     (not cached; warnings of the fit, e.g. unvisited TP-HSMM components, are recorded in
     ``fit_warnings`` and suppressed)."""
-    import warnings
 
-    from lfd.demo import load_demos
-    from lfd.eval.methods import demo_root
-    from lfd.skill import ForcefulSkill
 
     ab = ablation(name)
     root = demo_root() if root is None else Path(root)
@@ -335,7 +347,6 @@ def fit_ablation(skill: str, name: str, root: str | os.PathLike | None = None):
 def learned_ablation(skill: str, name: str, root: str | os.PathLike | None = None):
     """The skill of variant ``name`` learned for ``skill`` (cached per process; variants that
     only change options share :func:`lfd.eval.methods.learned_skill`'s cache)."""
-    from lfd.eval.methods import demo_root, learned_skill
 
     ab = ablation(name)
     if ab.n_demos is None:
@@ -351,7 +362,6 @@ def learned_ablation(skill: str, name: str, root: str | os.PathLike | None = Non
 def run_ablation(name: str, task, config=None, *, progress: bool = False):
     """Execute variant ``name`` on ``task`` for ``task.T`` seconds, as ``ours`` is executed
     (:func:`lfd.eval.methods.run_skill_method`). Returns ``(summary dict, Trace)``."""
-    from lfd.eval.methods import run_skill_method
 
     skill = learned_ablation(task.name, name)
     out, trace = run_skill_method(name, task, config, progress=progress, skill=skill)
@@ -380,21 +390,23 @@ def _default_names() -> list[str]:
             + [f"ours-M{m}" for m in M_GRID])
 
 
-#: The variants on the default grids by evaluation name (registered by
-#: :func:`lfd.eval.trials.load_plugins`; ``ours`` itself is :mod:`lfd.eval.methods`').
+#: The variants on the default grids by evaluation name (registered in
+#: :data:`lfd.eval.methods.METHODS` at import; ``ours`` itself is :mod:`lfd.eval.methods`').
 EVALUATION_METHODS = {name: _method(name) for name in _default_names()}
 
 
 def register_ablation(name: str) -> str:
-    """Register variant ``name`` (e.g. ``ours-N40``) in :data:`lfd.eval.trials.METHODS` of this
+    """Register variant ``name`` (e.g. ``ours-N40``) in :data:`lfd.eval.methods.METHODS` of this
     process, if it is not there yet; returns the name. ``ours`` is left to lfd.eval.methods."""
-    from lfd.eval.trials import METHODS, load_plugins
-
     ablation(name)  # validates
-    load_plugins()
     if name not in METHODS:
-        METHODS[name] = _method(name)
+        register(name, _method(name))
     return name
+
+
+for _name, _fn in EVALUATION_METHODS.items():
+    if _name not in METHODS:
+        register(_name, _fn)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -461,8 +473,6 @@ def _learning_job(spec: dict) -> dict:
 
 def _trial_job(spec: dict) -> dict:
     """One trial of the sweep (registers the variant in this worker first)."""
-    from lfd.eval.sweeps import sweep_trial
-
     if spec["method"] != REFERENCE:
         register_ablation(spec["method"])
     return sweep_trial(spec)
@@ -478,8 +488,6 @@ def sweep_cells(skills: Sequence[str] = SWEEP_SKILLS, curve_skills: Sequence[str
     fixed ablation of :data:`ABLATIONS`) on ``skills``; ``ours-N<n>`` and ``ours-M<m>`` on
     ``curve_skills``, leaving out Table I's own N and M (that cell is ``ours``). Ordered by
     skill, then method."""
-    from lfd.sim.datasets import TABLE_I_M
-    from lfd.skill import TABLE_I
 
     variants = [n for n in ABLATIONS if n != REFERENCE] if variants is None else list(variants)
     for v in variants:
@@ -504,7 +512,6 @@ def sweep_cells(skills: Sequence[str] = SWEEP_SKILLS, curve_skills: Sequence[str
 
 def _defaults() -> dict:
     """The ForcefulSkill defaults the variants are relative to (plain values)."""
-    from lfd.skill import ForcefulSkill
 
     out = {}
     for n, p in inspect.signature(ForcefulSkill.__init__).parameters.items():
@@ -517,7 +524,6 @@ def _defaults() -> dict:
 
 def _command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants, results_dir,
              learn_repeats) -> str:
-    from lfd.eval.sweeps import DEFAULT_DIR
 
     args = ["python", "-m", "lfd.eval.ablations", "--name", name, "--trials", str(trials),
             "--seed", str(seed), "--skills", ",".join(skills),
@@ -535,29 +541,19 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
                   n_grid: Sequence[int] = N_GRID, m_grid: Sequence[int] = M_GRID,
                   variants: Sequence[str] | None = None, n_jobs: int = 1, scheduler=None,
                   results_dir: str | Path | None = None, learn_repeats: int = 2,
-                  progress: bool = True, on_error: str = "keep"):
+                  progress: bool = True, on_error: str = "keep"
+                  ) -> tuple[list[dict], list[dict], list[dict]]:
     """Run the ablation sweep and write its three files (module docstring).
 
     ``trials`` seeded trials per cell of :func:`sweep_cells` (trial ``i`` uses
     ``trial_seed(seed, i)``), on the backend of :func:`lfd.eval.parallel.map_trials` (``n_jobs``,
-    ``scheduler``). A trial that raises is a row with reason ``error`` (as in
-    :func:`lfd.eval.sweeps.run_sweep`); with ``on_error="raise"``
-    :class:`lfd.eval.parallel.TrialsFailed` is raised after the files are written.
-    Returns ``(summary, trials DataFrame, learning DataFrame)``.
+    ``scheduler``), through the sweep runner :func:`lfd.eval.sweeps.run_cells`. A trial that
+    raises is a row with reason ``error`` (as in :func:`lfd.eval.sweeps.run_sweep`); with
+    ``on_error="raise"`` :class:`lfd.eval.parallel.TrialsFailed` is raised after the files are
+    written. Returns ``(summary rows, trial rows, learning rows)``.
     """
-    import pandas as pd
-
-    import lfd.eval.ablations as _self  # picklable by reference even when run as __main__
-    from lfd.eval.trials import trial_seed
-    from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
-    from lfd.eval.sweeps import (
-        DEFAULT_DIR,
-        _nan_to_none,
-        _versions,
-        _write_atomic,
-        summarize,
-        trial_frame,
-    )
+    import lfd.eval.ablations as this  # deferred: picklable by reference even when run as __main__
+    from lfd.eval.trials import trial_seed  # deferred: trials imports this module (registry)
 
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
@@ -572,8 +568,6 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
 
     # extra demonstrations first, in this process (the workers then only read them)
-    from lfd.sim.datasets import TABLE_I_M
-
     extra = {}
     for s, m in cells:
         ab = ablation(m)
@@ -582,73 +576,70 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
             extra[s] = extra_demo_record(s)
 
     t0 = time.perf_counter()
-    learn = map_trials(_self._learning_job, [{"skill": s, "method": m, "repeats": learn_repeats}
-                                             for s, m in cells],
+    learn = map_trials(this._learning_job, [{"skill": s, "method": m, "repeats": learn_repeats}
+                                            for s, m in cells],
                        n_jobs=n_jobs, scheduler=scheduler, progress=progress,
                        desc=f"{name}: learning", on_error="return")
     learn_wall = time.perf_counter() - t0
-    learn_rows = [r if not isinstance(r, TrialError) else
-                  {**{k: r.spec[k] for k in ("skill", "method")}, "group": ablation(
-                      r.spec["method"]).group, "error": f"{r.exc_type}: {r.message}"}
-                  for r in learn]
-    learning = pd.DataFrame(learn_rows)
-    if "error" not in learning:
-        learning["error"] = ""
-    learning["error"] = learning["error"].fillna("")
+    learning = [r if not isinstance(r, TrialError) else
+                {**{k: r.spec[k] for k in ("skill", "method")}, "group": ablation(
+                    r.spec["method"]).group, "error": f"{r.exc_type}: {r.message}"}
+                for r in learn]
+    learning_columns = list(dict.fromkeys(k for r in learning for k in r))
+    if "error" not in learning_columns:
+        learning_columns.append("error")
+    learning = [{**r, "error": r.get("error", "")} for r in learning]
 
     specs = [{"skill": s, "method": m, "trial": i, "seed": trial_seed(seed, i)}
              for s in dict.fromkeys(s for s, _ in cells) for i in range(int(trials))
              for s2, m in cells if s2 == s]
-    t0 = time.perf_counter()
-    out = map_trials(_self._trial_job, specs, n_jobs=n_jobs, scheduler=scheduler,
-                     progress=progress, desc=name, on_error="return")
-    wall = time.perf_counter() - t0
-    failures = [r for r in out if isinstance(r, TrialError)]
-    df = trial_frame(out, cells)
-    summary = summarize(df)
-    backend = (f"dask:{getattr(scheduler, 'scheduler_address', scheduler)}"
-               if scheduler is not None else f"joblib:n_jobs={n_jobs}" if n_jobs != 1
-               else "in-process")
     methods = list(dict.fromkeys(m for _, m in cells))
-    meta = {
-        "name": name,
-        "summary": [{k: _nan_to_none(v) for k, v in row.items()}
-                    for row in summary.to_dict(orient="records")],
-        "seed": int(seed), "skills": skills, "curve_skills": curve_skills,
-        "methods": methods, "cells": [list(c) for c in cells], "trials": int(trials),
-        "n_grid": n_grid, "m_grid": m_grid, "learn_repeats": int(learn_repeats),
-        "ablations": {m: ablation(m).as_dict() for m in methods},
-        "defaults": _defaults(), "extra_demos": extra,
-        "learning_file": f"{name}_learning.csv",
-        "versions": _versions(),
-        "command": _command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants,
-                            results_dir, learn_repeats),
-        "wall_s": round(wall, 3), "learn_wall_s": round(learn_wall, 3),
-        "wall_s_per_trial": round(float(df["wall_s"].mean()), 3) if len(df) else None,
-        "backend": backend, "errors": len(failures),
-        "learning_errors": int((learning["error"] != "").sum()),
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
-    results_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomic(results_dir / f"{name}.csv", df.to_csv(index=False))
-    _write_atomic(results_dir / f"{name}_learning.csv", learning.to_csv(index=False))
-    _write_atomic(results_dir / f"{name}.json", json.dumps(meta, indent=2) + "\n")
-    if failures and on_error == "raise":
-        raise TrialsFailed(out, failures)
-    return summary, df, learning
+
+    def timings(rows: list[dict]) -> dict:
+        walls = [r["wall_s"] for r in rows if not math.isnan(r["wall_s"])]
+        mean = round(float(np.mean(walls)), 3) if walls else math.nan
+        return {"learn_wall_s": round(learn_wall, 3),
+                "wall_s_per_trial": mean if rows else None}
+
+    res = run_cells(
+        name, this._trial_job, specs, columns=TRIAL_COLUMNS, cells=cells,
+        params={"seed": int(seed), "skills": skills, "curve_skills": curve_skills,
+                "methods": methods, "cells": [list(c) for c in cells], "trials": int(trials),
+                "n_grid": n_grid, "m_grid": m_grid, "learn_repeats": int(learn_repeats),
+                "ablations": {m: ablation(m).as_dict() for m in methods},
+                "defaults": _defaults(), "extra_demos": extra,
+                "learning_file": f"{name}_learning.csv"},
+        command=_command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants,
+                         results_dir, learn_repeats),
+        results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
+        on_error=on_error, timings=timings,
+        counts={"learning_errors": sum(r["error"] != "" for r in learning)},
+        extra_files={f"{name}_learning.csv": (learning, learning_columns)})
+    return res.summary, res.rows, learning
 
 
-def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | None = None):
-    """Read a sweep of :func:`run_ablations`: ``(trials DataFrame, learning DataFrame, meta)``.
+def _number(text: str):
+    """A numeric cell of the learning file: an int, a float, or NaN where empty."""
+    try:
+        return int(text)
+    except ValueError:
+        return parse_float(text)
+
+
+#: Text columns of the learning file (every other is a number, ``converged`` a boolean).
+LEARNING_TEXT = ("skill", "method", "group", "error")
+
+
+def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | None = None
+                   ) -> tuple[list[dict], list[dict], dict]:
+    """Read a sweep of :func:`run_ablations`: ``(trial rows, learning rows, record)`` (the
+    trial rows as :func:`lfd.eval.sweeps.load_sweep` reads them; in the learning rows numbers
+    as int or float, NaN where a fit raised or a variant has no N/M value).
 
     ``results_dir`` defaults to ``data/results`` of the working directory if it exists, else
     of the repository holding ``lfd``. A missing sweep is a :class:`FileNotFoundError` that
     says how to run it.
     """
-    import pandas as pd
-
-    from lfd.eval.sweeps import DEFAULT_DIR, load_sweep
-
     if results_dir is None:
         results_dir = (DEFAULT_DIR if DEFAULT_DIR.is_dir()
                        else Path(__file__).resolve().parents[2] / DEFAULT_DIR)
@@ -660,106 +651,93 @@ def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | Non
             f"ablation sweep {name!r} not found in {d.resolve()} (missing "
             f"{', '.join(p.name for p in missing)}); run it from the repository root with "
             f"`python -m lfd.eval.ablations --name {name} --trials 20 --jobs 2`")
-    trials_df, meta = load_sweep(name, d)
-    learning = pd.read_csv(d / f"{name}_learning.csv", keep_default_na=False,
-                           dtype={"skill": str, "method": str, "group": str, "error": str})
-    for c in learning.columns:  # numbers (empty where a fit raised, or no N/M value)
-        if c not in ("skill", "method", "group", "error", "converged"):
-            learning[c] = pd.to_numeric(learning[c], errors="coerce")
-    if "converged" in learning:
-        learning["converged"] = learning["converged"].map(lambda v: str(v) == "True")
-    return trials_df, learning, meta
+    trial_rows, meta = load_sweep(name, d)
+    columns, learning = read_csv_rows(d / f"{name}_learning.csv")
+    types = {c: (parse_bool if c == "converged" else _number) for c in columns
+             if c not in LEARNING_TEXT}
+    learning = [{c: (types[c](v) if c in types else v) for c, v in r.items()} for r in learning]
+    return trial_rows, learning, meta
 
 
 # ---------------------------------------------------------------------------------------------
 # Reading a sweep
 # ---------------------------------------------------------------------------------------------
-def _annotate(summary, meta: dict | None = None):
-    """Add ``group`` and ``value`` (N or M; Table I's for ``ours``) to summary rows."""
-    from lfd.sim.datasets import TABLE_I_M
-    from lfd.skill import TABLE_I
-
-    out = summary.copy()
-    out["group"] = [ablation(m).group for m in out["method"]]
-    out["value"] = [ablation(m).value for m in out["method"]]
-    out["table1_N"] = [TABLE_I[s][1] for s in out["skill"]]
-    out["table1_M"] = [TABLE_I_M[s] for s in out["skill"]]
-    return out
+def annotate(summary: Sequence[Mapping]) -> list[dict]:
+    """Summary rows with each method's ``group`` and ``value`` (N or M, None for the fixed
+    variants) and the skill's Table I ``table1_N`` and ``table1_M``."""
+    return [{**r, "group": ablation(r["method"]).group, "value": ablation(r["method"]).value,
+             "table1_N": TABLE_I[r["skill"]][1], "table1_M": TABLE_I_M[r["skill"]]}
+            for r in summary]
 
 
-def variant_summary(trials_df):
+def variant_summary(trial_rows: Sequence[Mapping]) -> list[dict]:
     """Successes per (skill, method) with Wilson 95 % intervals (:func:`lfd.eval.sweeps.summarize`)
-    and each method's ``group`` and ``value``."""
-    from lfd.eval.sweeps import summarize
-
-    return _annotate(summarize(trials_df))
+    and each method's ``group`` and ``value`` (:func:`annotate`)."""
+    return annotate(summarize(trial_rows))
 
 
-def curve_summary(trials_df, group: str):
+def _check_group(group: str) -> None:
+    if group not in ("N", "M"):
+        raise ValueError(f"group must be 'N' or 'M', got {group!r}")
+
+
+def curve_summary(trial_rows: Sequence[Mapping], group: str) -> list[dict]:
     """The N (``group="N"``) or M (``"M"``) curve: one row per (skill, value) with the
     success rate and Wilson interval; the value of Table I is the ``ours`` row."""
-    import pandas as pd
-
-    if group not in ("N", "M"):
-        raise ValueError(f"group must be 'N' or 'M', got {group!r}")
-    s = variant_summary(trials_df)
-    curve_skills = s.loc[s["group"] == group, "skill"].unique()
-    ref = s[(s["method"] == REFERENCE) & s["skill"].isin(curve_skills)].copy()
-    ref["value"] = ref[f"table1_{group}"]
-    out = pd.concat([s[s["group"] == group], ref], ignore_index=True)
-    out["value"] = out["value"].astype(int)
-    return out.sort_values(["skill", "value"], kind="stable").reset_index(drop=True)
+    _check_group(group)
+    s = variant_summary(trial_rows)
+    curve = [r for r in s if r["group"] == group]
+    curve_skills = {r["skill"] for r in curve}
+    ref = [{**r, "value": r[f"table1_{group}"]} for r in s
+           if r["method"] == REFERENCE and r["skill"] in curve_skills]
+    out = [{**r, "value": int(r["value"])} for r in curve + ref]
+    return sorted(out, key=lambda r: (r["skill"], r["value"]))
 
 
-def learning_curve(learning, group: str, skills: Sequence[str] | None = None):
+def learning_curve(learning: Sequence[Mapping], group: str,
+                   skills: Sequence[str] | None = None) -> list[dict]:
     """The learning records of the N (``group="N"``) or M (``"M"``) curve: rows of the
-    ``learning`` DataFrame (:func:`load_ablations`) of that group plus ``ours`` (at Table I's
-    value), with ``value``, for the skills of the curve (or ``skills``), sorted by value."""
-    from lfd.sim.datasets import TABLE_I_M
-    from lfd.skill import TABLE_I
-
-    if group not in ("N", "M"):
-        raise ValueError(f"group must be 'N' or 'M', got {group!r}")
-    lrn = learning[learning["error"].fillna("") == ""] if "error" in learning else learning
+    learning file (:func:`load_ablations`) of that group plus ``ours`` (at Table I's value),
+    with ``value``, for the skills of the curve (or ``skills``), sorted by value."""
+    _check_group(group)
+    lrn = [r for r in learning if not (r.get("error") or "")]
     if skills is None:
-        skills = list(dict.fromkeys(lrn.loc[lrn["group"] == group, "skill"]))
-    out = lrn[lrn["skill"].isin(skills) & lrn["method"].map(
-        lambda m: m == REFERENCE or ablation(m).group == group)].copy()
+        skills = list(dict.fromkeys(r["skill"] for r in lrn if r["group"] == group))
     table = {s: (TABLE_I[s][1] if group == "N" else TABLE_I_M[s]) for s in skills}
-    out["value"] = [table[s] if m == REFERENCE else ablation(m).value
-                    for s, m in zip(out["skill"], out["method"], strict=True)]
-    out["value"] = out["value"].astype(int)
-    return out.sort_values(["skill", "value"], kind="stable").reset_index(drop=True)
+    out = [{**r, "value": int(table[r["skill"]] if r["method"] == REFERENCE
+                              else ablation(r["method"]).value)}
+           for r in lrn if r["skill"] in table
+           and (r["method"] == REFERENCE or ablation(r["method"]).group == group)]
+    return sorted(out, key=lambda r: (r["skill"], r["value"]))
 
 
-def compare_to_reference(trials_df):
+def compare_to_reference(trial_rows: Sequence[Mapping]) -> list[dict]:
     """Each variant against ``ours`` on the same scenes: per skill, successes of both, the
     difference of the rates and the two-sided p-value of Fisher's exact test (the trials are
     independent scenes; the same seeds for both methods)."""
-    import pandas as pd
-    from scipy.stats import fisher_exact
-
-    s = variant_summary(trials_df)
+    s = variant_summary(trial_rows)
     rows = []
-    for skill, g in s.groupby("skill", sort=False):
-        ref = g[g["method"] == REFERENCE]
-        if ref.empty:
+    for skill in dict.fromkeys(r["skill"] for r in s):
+        g = [r for r in s if r["skill"] == skill]
+        ref = [r for r in g if r["method"] == REFERENCE]
+        if not ref:
             continue
-        k0, n0 = int(ref["successes"].iloc[0]), int(ref["trials"].iloc[0])
-        for _, r in g[g["method"] != REFERENCE].iterrows():
-            if pd.isna(r["successes"]) or r["trials"] == 0 or n0 == 0:
+        k0, n0 = int(ref[0]["successes"]), int(ref[0]["trials"])
+        for r in g:
+            if r["method"] == REFERENCE or r["successes"] is None or r["trials"] == 0 \
+                    or n0 == 0:
                 continue
             k1, n1 = int(r["successes"]), int(r["trials"])
             p = fisher_exact([[k0, n0 - k0], [k1, n1 - k1]])[1]
             rows.append({"skill": skill, "method": r["method"], "group": r["group"],
                          "ours": f"{k0}/{n0}", "variant": f"{k1}/{n1}",
                          "delta_rate": k1 / n1 - k0 / n0, "fisher_p": float(p)})
-    return pd.DataFrame(rows, columns=["skill", "method", "group", "ours", "variant",
-                                       "delta_rate", "fisher_p"])
+    return rows
 
 
-def choose_objective(trials_df, alpha: float = 0.05) -> dict:
-    """The stiffness objective that the ablation supports (DESIGN.md Sec. 4).
+def choose_objective(trial_rows: Sequence[Mapping], alpha: float = 0.05) -> dict:
+    """The stiffness objective that the ablation supports (see the book's Implementation
+    notes).
 
     Pools ``ours`` (``"wls"`` unless the defaults changed) and ``ours-paperobj`` (``"paper"``)
     over the skills where both ran. If Fisher's exact test on the pooled counts rejects equal
@@ -767,19 +745,15 @@ def choose_objective(trials_df, alpha: float = 0.05) -> dict:
     ``"wls"``, the well-posed one (a unique minimiser once the inputs excite the block,
     :mod:`lfd.stiffness`). Returns the counts, the p-value, the choice and the reason.
     """
-    from scipy.stats import fisher_exact
-
-    from lfd.skill import ForcefulSkill
-
     default = inspect.signature(ForcefulSkill.__init__).parameters["objective"].default
-    s = variant_summary(trials_df)
-    a = s[s["method"] == REFERENCE].set_index("skill")
-    b = s[s["method"] == "ours-paperobj"].set_index("skill")
-    both = [k for k in a.index if k in b.index]
+    s = variant_summary(trial_rows)
+    a = {r["skill"]: r for r in s if r["method"] == REFERENCE}
+    b = {r["skill"]: r for r in s if r["method"] == "ours-paperobj"}
+    both = [k for k in a if k in b]
     if not both:
         raise ValueError("the sweep has no skill with both 'ours' and 'ours-paperobj'")
-    ka, na = int(a.loc[both, "successes"].sum()), int(a.loc[both, "trials"].sum())
-    kb, nb = int(b.loc[both, "successes"].sum()), int(b.loc[both, "trials"].sum())
+    ka, na = sum(int(a[k]["successes"]) for k in both), sum(int(a[k]["trials"]) for k in both)
+    kb, nb = sum(int(b[k]["successes"]) for k in both), sum(int(b[k]["trials"]) for k in both)
     p = float(fisher_exact([[ka, na - ka], [kb, nb - kb]])[1])
     if p < alpha:
         choice = default if ka / na > kb / nb else "paper" if default != "paper" else "wls"
@@ -845,11 +819,8 @@ def ablations_main(argv: Sequence[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    import pandas as pd
-
-    with pd.option_context("display.width", 200, "display.max_columns", 20):
-        print(summary.to_string(index=False))
-    errs = int((df["error"].fillna("").astype(str) != "").sum())
+    print(format_table(summary))
+    errs = sum(bool(r["error"]) for r in df)
     if errs:
         print(f"{errs} trial(s) raised; see the 'error' column", file=sys.stderr)
     return 1 if errs else 0

@@ -75,8 +75,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from lfd.eval.sweeps import format_table
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
 from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.provenance import git_commit, versions
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
@@ -719,18 +721,16 @@ class AssemblyResult:
     def n_success(self) -> int:
         return sum(o.success for o in self.outcomes)
 
-    def table(self):
-        """Per-skill outcomes as a pandas DataFrame (index: skill)."""
-        import pandas as pd
-
-        rows = [{"skill": o.skill, "success": o.success, "reason": o.reason,
+    def rows(self) -> list[dict]:
+        """Per-skill outcomes, one dict per skill (as a DataFrame in the book:
+        ``lfd.paper.tables.assembly.table(result)``)."""
+        return [{"skill": o.skill, "success": o.success, "reason": o.reason,
                  "start [s]": round(o.t_start, 2), "duration [s]": round(o.duration, 2),
                  "transfer before [s]": round(o.transfer_before, 2),
                  "wall [s]": round(o.wall_s, 2), "re-plans": o.replans,
                  "re-plan median [ms]": (None if o.replan_median_ms is None
                                          else round(o.replan_median_ms, 3))}
                 for o in self.outcomes]
-        return pd.DataFrame(rows).set_index("skill")
 
     def to_dict(self) -> dict:
         skip = ("stills", "traces", "scene")
@@ -769,22 +769,7 @@ def _jsonable(x):
 
 
 def _versions() -> dict:
-    import importlib.metadata as md
-    import subprocess
-
-    out = {"python": sys.version.split()[0], "mujoco": mujoco.__version__,
-           "numpy": np.__version__}
-    try:
-        out["lfd"] = md.version("lfd")
-    except md.PackageNotFoundError:
-        pass
-    try:
-        out["git"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                    text=True, cwd=Path(__file__).parent,
-                                    timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return out
+    return {**versions(), "git": git_commit()}
 
 
 def _start_target(scene: AssemblyScene, skill: str) -> np.ndarray:
@@ -1009,7 +994,7 @@ def main(argv: list[str] | None = None) -> int:
             iio.imwrite(Path(a.stills) / f"{s}.png", img)
     if a.json:
         res.save_json(a.json)
-    print(res.table().to_string())
+    print(format_table(res.rows()))
     print(f"{res.n_success}/7 skills succeeded; sim {res.sim_time:.1f} s, wall {res.wall_s:.1f} s"
           + (f"; video {res.video} ({res.video_frames} frames)" if res.video else ""))
     return 0

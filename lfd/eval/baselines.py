@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo
+from lfd.eval.methods import get_method, register
 from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
 from lfd.paths import data_dir
 from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
@@ -549,18 +550,10 @@ def method_replay(task, seed: int) -> dict:
             "demo_task_seed": demo.meta.get("task_seed"), **out}
 
 
-#: Methods of this module by evaluation name (the evaluator registers them).
+#: Methods of this module by evaluation name (registered in :data:`lfd.eval.methods.METHODS`).
 EVALUATION_METHODS = {"replay": method_replay, "manual": method_manual}
-
-
-def _register() -> None:
-    from lfd.eval.trials import register
-
-    for name, fn in EVALUATION_METHODS.items():
-        register(name, fn)
-
-
-_register()
+for _name, _fn in EVALUATION_METHODS.items():
+    register(_name, _fn)
 
 
 # ==========================================================================================
@@ -604,14 +597,10 @@ def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
     """Run one trial of ``method`` (any method of :data:`lfd.eval.trials.METHODS`) on the scene of
     ``seed`` and return its executed trajectory sampled at ``hz`` (also through the evaluator's
     settling time if ``settle``), with the physical check's outcome."""
-    from lfd.eval import trials
+    from lfd.eval import trials  # noqa: F401  # deferred: trials imports this module; registers all
     from lfd.sim.tasks import make
 
-    evaluate.load_plugins()
-    fn = evaluate.METHODS.get(method)
-    if fn is None:
-        raise ValueError(f"unknown method {method!r}; registered: "
-                         f"{', '.join(sorted(evaluate.METHODS))}")
+    fn = get_method(method)
     applies = getattr(fn, "applies_to", None)
     if applies is not None and skill not in applies:
         raise NotApplicable(f"{method}: not applicable to {skill!r}")

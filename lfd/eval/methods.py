@@ -1,8 +1,21 @@
-"""The paper's method (``ours``) and the pose-based baseline (``pose``) as evaluation methods.
+"""The registry of evaluation methods, and the paper's method (``ours``) and the pose-based
+baseline (``pose``) as evaluation methods.
 
-Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.eval.trials.load_plugins` registers
-(this module is one of :data:`lfd.eval.trials.PLUGINS`):
+The registry
+------------
+A *method* is a callable ``method(task, seed) -> dict | None`` registered in :data:`METHODS`
+under a name with :func:`register`: it drives ``task.world`` through the skill for ``task.T``
+seconds; the evaluator (:func:`lfd.eval.trials.run_trial`) then settles and checks. There is one
+way to register: each module that defines methods calls :func:`register` at import (this module:
+``ours``, ``pose``; :mod:`lfd.eval.baselines`: ``replay``, ``manual``; :mod:`lfd.eval.ablations`:
+the variants on its default grids; :mod:`lfd.eval.trials`: ``oracle``, ``pose-oracle``), and
+:mod:`lfd.eval.trials` imports all of them at its top, so the registry is complete wherever
+trials run. A method with an ``applies_to`` attribute (a set of skills) is not run on other
+skills (:func:`applies`). :func:`get_method` looks a name up with an error that lists the
+registered ones.
 
+The methods of this module
+--------------------------
 ``ours``
     :class:`lfd.skill.ForcefulSkill` (attractor TP-HSMM + optimised stiffness, paper Sec. V-A,
     Table I's frames and N) learned from ``<demo root>/<skill>``, executed with online adaptation
@@ -10,12 +23,12 @@ Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.eval.trials.load_plugins`
 ``pose``
     The pose-based baseline (Rozo et al. 2020; paper Sec. VI-C): the same TP-HSMM on the
     demonstrated poses, same frames and N, executed by the same online Viterbi + LQT at the
-    robot's default stiffness (400 N/m, 40 Nm/rad), with the pose itself as the observation.
+    robot's default stiffness, with the pose itself as the observation.
 
-A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part poses,
-friction, breakaways, sensor noise and start pose per seed); the method drives it for ``task.T``
-seconds, then the evaluator settles and calls ``task.check()``. The learned skills are cached
-per process (learning takes about a second), keyed by skill, variant and demo directory.
+A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part
+poses, friction, breakaways, sensor noise and start pose per seed); the method drives it for
+``task.T`` seconds, then the evaluator settles and calls ``task.check()``. The learned skills are
+cached per process, keyed by skill, variant and demo directory.
 
 The demonstrations come from :func:`demo_root` ``/<skill>`` (``$LFD_DEMO_ROOT``, or
 ``data/demos``).
@@ -25,14 +38,43 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
+from lfd.demo import load_demos
 from lfd.execution import ExecutionConfig, SkillExecutor, Trace
 from lfd.paths import data_dir
 from lfd.skill import ForcefulSkill
 
-__all__ = ["VARIANTS", "EVALUATION_METHODS", "demo_root", "learned_skill", "run_skill_method",
-           "clear_cache"]
+__all__ = ["MethodFn", "METHODS", "register", "get_method", "applies", "VARIANTS",
+           "EVALUATION_METHODS", "demo_root", "learned_skill", "run_skill_method", "clear_cache"]
+
+MethodFn = Callable[[object, int], "dict | None"]
+#: The registry of evaluation methods: name -> callable(task, seed) -> dict | None.
+METHODS: dict[str, MethodFn] = {}
+
+
+def register(name: str, fn: MethodFn | None = None):
+    """Register ``fn`` as evaluation method ``name`` in :data:`METHODS` (usable as a decorator,
+    ``@register("name")``); a later registration under the same name replaces the earlier."""
+    def deco(f):
+        METHODS[name] = f
+        return f
+    return deco(fn) if fn is not None else deco
+
+
+def get_method(name: str) -> MethodFn:
+    """The registered method ``name``; ``ValueError`` naming the registered ones if unknown."""
+    fn = METHODS.get(name)
+    if fn is None:
+        raise ValueError(f"unknown method {name!r}; registered: {', '.join(sorted(METHODS))}")
+    return fn
+
+
+def applies(method: str, skill: str) -> bool:
+    """Whether registered ``method`` applies to ``skill`` (its ``applies_to`` set, if any)."""
+    skills = getattr(get_method(method), "applies_to", None)
+    return skills is None or skill in skills
 
 #: Method name -> ForcefulSkill options.
 VARIANTS: dict[str, dict] = {
@@ -54,8 +96,6 @@ def demo_root() -> Path:
 def learned_skill(skill: str, variant: str = "ours", root: str | os.PathLike | None = None,
                   **options) -> ForcefulSkill:
     """The skill learned from ``root/skill`` for ``variant`` (cached per process)."""
-    from lfd.demo import load_demos
-
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; known: {', '.join(VARIANTS)}")
     root = demo_root() if root is None else Path(root)
@@ -117,6 +157,7 @@ def _method(name: str):
     return fn
 
 
-
-#: Methods of this module by evaluation name (registered by :func:`lfd.eval.trials.load_plugins`).
+#: Methods of this module by evaluation name (registered in :data:`METHODS` below).
 EVALUATION_METHODS = {name: _method(name) for name in VARIANTS}
+for _name, _fn in EVALUATION_METHODS.items():
+    register(_name, _fn)

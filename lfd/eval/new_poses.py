@@ -59,14 +59,35 @@ import math
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
+from lfd.eval.baselines import load_skill_demos, task_frame_name
+from lfd.eval.methods import applies, get_method, learned_skill
+from lfd.eval.parallel import TrialsFailed
+from lfd.eval.sweeps import (
+    DEFAULT_DIR,
+    format_table,
+    metrics_json,
+    parse_bool,
+    parse_float,
+    parse_metrics,
+    read_csv_rows,
+    run_cells,
+)
+from lfd.eval.sweeps import summarize as summarize_cells
+from lfd.eval.trials import trial_seed
+from lfd.manifolds import quat_conj, quat_log, quat_mul, quat_to_matrix
 from lfd.paths import data_dir
+from lfd.sim import oracle
+from lfd.sim.render import still
+from lfd.sim.tasks import TASKS, make
+from lfd.sim.tasks import params as P
+from lfd.sim.tasks.common import MOVABLE_FIXTURES, pose_inv, pose_mul, subtree_mask, yaw_of
 
 __all__ = [
     "NAME",
@@ -85,7 +106,8 @@ __all__ = [
     "sweep_trial",
     "run_new_poses",
     "summarize",
-    "success_curves",
+    "SUMMARY_COLUMNS",
+    "TRIAL_COLUMNS",
     "results_dir",
     "load_new_poses",
     "reach_map",
@@ -190,7 +212,6 @@ def offset_levels(shifts_m: Sequence[float] = SHIFTS_M, yaws_deg: Sequence[float
 def make_displaced(skill: str, seed: int, offset: Offset):
     """The trial ``seed`` of ``skill`` with its fixture moved by ``offset`` (zero offset: the
     scene of ``lfd.sim.tasks.make(skill, seed)`` exactly)."""
-    from lfd.sim.tasks import make
 
     if not isinstance(offset, Offset):
         raise TypeError(f"offset must be an Offset, not {type(offset).__name__}")
@@ -204,8 +225,6 @@ def make_displaced(skill: str, seed: int, offset: Offset):
 # ------------------------------------------------------------------------------------------
 def _footprint(task) -> np.ndarray:
     """World xy of the fixture footprint's four corners (motor base size, fixture yaw)."""
-    from lfd.manifolds import quat_to_matrix
-    from lfd.sim.tasks import params as P
 
     F = task.fixture_pose
     R = quat_to_matrix(F[3:])[:2, :2]
@@ -231,9 +250,7 @@ def _dist_point_polygon(p: np.ndarray, poly: np.ndarray) -> float:
 
 def _start_contacts(task) -> list[tuple[str, str]]:
     """Contacts between the robot (with the held part) and the fixture in the start state."""
-    import mujoco
 
-    from lfd.sim.tasks.common import MOVABLE_FIXTURES, subtree_mask
 
     m, d = task.model, task.data
     mujoco.mj_forward(m, d)
@@ -251,8 +268,6 @@ def feasibility(task) -> tuple[bool, str, dict]:
     """``(feasible, reason, metrics)`` of a (displaced) scene; reason ``"feasible"`` or one of
     :data:`INFEASIBLE_REASONS` (see the module docstring). Leaves the world in its start
     state (the IK runs on the controller's kinematic model, not on the simulation)."""
-    from lfd.manifolds import quat_conj, quat_log, quat_mul
-    from lfd.sim import oracle
 
     m = task.model
     table = m.geom("table").id
@@ -301,15 +316,9 @@ def run_trial(skill: str, method: str, seed: int, offset: Offset) -> dict:
     ``task.T``, settle, check. Returns a record like :func:`lfd.eval.trials.run_trial` (``success,
     reason, metrics, info, method_out, build_s, run_s, applicable``) plus ``offset``; an
     infeasible scene gives its named reason without running the method."""
-    from lfd.eval.trials import METHODS as REGISTRY
-    from lfd.eval.trials import load_plugins
-
-    load_plugins()
-    if method not in REGISTRY:
-        raise ValueError(f"unknown method {method!r}; registered: {', '.join(sorted(REGISTRY))}")
+    fn = get_method(method)
     base = {"skill": skill, "method": method, "seed": int(seed), "offset": offset}
-    applies = getattr(REGISTRY[method], "applies_to", None)
-    if applies is not None and skill not in applies:
+    if not applies(method, skill):
         return {**base, "success": False, "applicable": False, "reason": "n/a", "metrics": {},
                 "info": {}, "method_out": {}, "build_s": 0.0, "run_s": 0.0}
     t0 = time.perf_counter()
@@ -320,7 +329,7 @@ def run_trial(skill: str, method: str, seed: int, offset: Offset) -> dict:
         return {**base, "success": False, "applicable": True, "reason": why,
                 "metrics": {"feasibility": fmetrics}, "info": dict(task.info), "method_out": {},
                 "build_s": t1 - t0, "run_s": 0.0}
-    out = REGISTRY[method](task, seed) or {}
+    out = fn(task, seed) or {}
     task.run()
     ok, reason, metrics = task.check()
     t2 = time.perf_counter()
@@ -337,7 +346,6 @@ TRIAL_COLUMNS = ["skill", "method", "shift_m", "yaw_deg", "dx", "dy", "trial", "
 def sweep_trial(spec: dict) -> dict:
     """One CSV row from a job spec (``skill, method, trial, seed, shift_m, yaw_deg,
     direction_deg``)."""
-    from lfd.eval.sweeps import _json_default
 
     off = Offset(spec["shift_m"], spec["yaw_deg"], spec["direction_deg"])
     r = run_trial(spec["skill"], spec["method"], spec["seed"], off)
@@ -345,46 +353,37 @@ def sweep_trial(spec: dict) -> dict:
             "yaw_deg": off.yaw_deg, "dx": round(off.dx, 6), "dy": round(off.dy, 6),
             "trial": spec["trial"], "seed": spec["seed"], "success": bool(r["success"]),
             "reason": r["reason"],
-            "metrics": json.dumps(r["metrics"], sort_keys=True, default=_json_default),
+            "metrics": metrics_json(r["metrics"]),
             "applicable": bool(r["applicable"]), "error": "",
             "wall_s": round(r["build_s"] + r["run_s"], 4)}
 
 
-def summarize(df, confidence: float = 0.95):
+def summarize(rows: Iterable[Mapping], confidence: float = 0.95) -> list[dict]:
     """Successes/trials per (skill, method, shift_m, yaw_deg) with Wilson intervals
     (:func:`lfd.eval.sweeps.summarize` per offset); columns ``skill, method, shift_m, yaw_deg,
-    trials, successes, rate, ci_low, ci_high, failures, errors``."""
-    import pandas as pd
-
-    from lfd.eval.sweeps import summarize as summarize_cells
-
-    parts = []
-    for (shift, yaw), g in df.groupby(["shift_m", "yaw_deg"], sort=False):
-        s = summarize_cells(g, confidence)
-        s.insert(2, "shift_m", float(shift))
-        s.insert(3, "yaw_deg", float(yaw))
-        parts.append(s)
-    if not parts:
+    trials, successes, rate, ci_low, ci_high, failures, errors`` (:data:`SUMMARY_COLUMNS`),
+    ordered by skill and method (first appearance), then shift and yaw."""
+    rows = list(rows)
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        groups.setdefault((r["shift_m"], r["yaw_deg"]), []).append(r)
+    if not groups:
         raise ValueError("summarize: no trials")
-    out = pd.concat(parts, ignore_index=True)
-    # skills and methods in order of first appearance in df, then by offset
-    rank = {c: {k: i for i, k in enumerate(pd.unique(df[c]))} for c in ("skill", "method")}
-    out["_s"], out["_m"] = out["skill"].map(rank["skill"]), out["method"].map(rank["method"])
-    return (out.sort_values(["_s", "_m", "shift_m", "yaw_deg"], kind="stable")
-               .drop(columns=["_s", "_m"]).reset_index(drop=True))
+    out = []
+    for (shift, yaw), g in groups.items():
+        for c in summarize_cells(g, confidence):
+            out.append({"skill": c["skill"], "method": c["method"], "shift_m": float(shift),
+                        "yaw_deg": float(yaw), **{k: v for k, v in c.items()
+                                                  if k not in ("skill", "method")}})
+    rank = {c: {k: i for i, k in enumerate(dict.fromkeys(r[c] for r in rows))}
+            for c in ("skill", "method")}
+    return sorted(out, key=lambda r: (rank["skill"][r["skill"]], rank["method"][r["method"]],
+                                      r["shift_m"], r["yaw_deg"]))
 
 
-def success_curves(summary):
-    """The two curves of each (skill, method) in one tidy DataFrame: ``axis`` ``"shift"`` (rows
-    with yaw 0, ``level`` = shift in cm) and ``"yaw"`` (rows with shift 0, ``level`` = yaw in
-    deg); the zero offset belongs to both. Not-applicable cells are dropped."""
-    import pandas as pd
-
-    s = summary[summary["successes"].notna()]
-    a = s[s["yaw_deg"] == 0].assign(axis="shift", level=lambda d: 100.0 * d["shift_m"])
-    b = s[s["shift_m"] == 0].assign(axis="yaw", level=lambda d: d["yaw_deg"])
-    return pd.concat([a, b], ignore_index=True).sort_values(
-        ["axis", "skill", "method", "level"], kind="stable").reset_index(drop=True)
+#: Columns of :func:`summarize`, in order.
+SUMMARY_COLUMNS = ["skill", "method", "shift_m", "yaw_deg", "trials", "successes", "rate",
+                   "ci_low", "ci_high", "failures", "errors"]
 
 
 def _command(trials, seed, skills, methods, shifts, yaws, direction, out_dir, name) -> str:
@@ -394,7 +393,6 @@ def _command(trials, seed, skills, methods, shifts, yaws, direction, out_dir, na
             "--yaws-deg", ",".join(f"{y:g}" for y in yaws), "--direction-deg", f"{direction:g}"]
     if name != NAME:
         args += ["--name", name]
-    from lfd.eval.sweeps import DEFAULT_DIR
 
     if Path(out_dir) != DEFAULT_DIR:
         args += ["--dir", str(out_dir)]
@@ -407,88 +405,59 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
                   n_jobs: int = -1, scheduler=None, progress: bool = True,
                   out_dir: str | Path | None = None, name: str = NAME,
                   on_error: str = "raise"):
-    """Run the sweep and write ``<out_dir>/<name>.csv|json`` (see the module docstring).
+    """Run the sweep and write ``<out_dir>/<name>.csv|json`` (see the module docstring) with
+    the sweep runner :func:`lfd.eval.sweeps.run_cells`.
 
     ``out_dir`` defaults to :data:`lfd.eval.sweeps.DEFAULT_DIR` (``data/results``). A trial that
     raises becomes a row with reason ``error`` (files written in any case); then
     ``on_error="raise"`` raises :class:`lfd.eval.parallel.TrialsFailed`, ``"keep"`` returns.
-    Returns ``(summary, trials DataFrame)``.
+    Returns ``(summary rows, trial rows)``.
     """
-    import pandas as pd
-
-    from lfd.eval.trials import METHODS as REGISTRY
-    from lfd.eval.trials import load_plugins, trial_seed
-    from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
-    from lfd.eval.sweeps import DEFAULT_DIR, _nan_to_none, _versions, _write_atomic
-
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
     if int(trials) < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
-    load_plugins()
     skills, methods = list(skills), list(methods)
     for s in skills:
         if s not in SKILLS:
             raise ValueError(f"skill {s!r} has no movable fixture; skills: {', '.join(SKILLS)}")
     for m in methods:
-        if m not in REGISTRY:
-            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(REGISTRY))}")
+        get_method(m)
     offsets = offset_levels(shifts_m, yaws_deg, direction_deg)
     out_dir = DEFAULT_DIR if out_dir is None else Path(out_dir)
     specs = [{"skill": s, "method": m, "trial": i, "seed": trial_seed(seed, i),
               "shift_m": o.shift_m, "yaw_deg": o.yaw_deg, "direction_deg": o.direction_deg}
              for s in skills for o in offsets for i in range(int(trials)) for m in methods]
-    import lfd.eval.new_poses as _self  # picklable by reference even when run as __main__
+    import lfd.eval.new_poses as this  # deferred: picklable by reference even when run as __main__
 
-    t0 = time.perf_counter()
-    out = map_trials(_self.sweep_trial, specs, n_jobs=n_jobs, scheduler=scheduler,
-                     progress=progress, desc=name, on_error="return")
-    wall = time.perf_counter() - t0
-    failures = [r for r in out if isinstance(r, TrialError)]
-    rows = []
-    for spec, r in zip(specs, out):
-        if isinstance(r, TrialError):
-            o = Offset(spec["shift_m"], spec["yaw_deg"], spec["direction_deg"])
-            r = {**{k: spec[k] for k in ("skill", "method", "trial", "seed", "shift_m",
-                                         "yaw_deg")},
-                 "dx": round(o.dx, 6), "dy": round(o.dy, 6), "success": False,
-                 "reason": "error", "metrics": "{}", "applicable": True,
-                 "error": f"{r.exc_type}: {r.message}", "wall_s": float("nan")}
-        rows.append(r)
-    df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)
-    summary = summarize(df)
-    backend = (f"dask:{getattr(scheduler, 'scheduler_address', scheduler)}"
-               if scheduler is not None else f"joblib:n_jobs={n_jobs}" if n_jobs != 1
-               else "in-process")
-    ran = df[df["applicable"] & (df["error"] == "")]
-    meta = {
-        "name": name,
-        "summary": [{k: _nan_to_none(v) for k, v in row.items()}
-                    for row in summary.to_dict(orient="records")],
-        "seed": int(seed), "trial_seeds": [trial_seed(seed, i) for i in range(int(trials))],
-        "skills": skills, "methods": methods, "trials": int(trials),
-        "shifts_m": [float(s) for s in shifts_m], "yaws_deg": [float(y) for y in yaws_deg],
-        "direction_deg": float(direction_deg),
-        "versions": _versions(),
-        "command": _command(trials, seed, skills, methods, shifts_m, yaws_deg, direction_deg,
-                            out_dir, name),
-        "wall_s": round(wall, 3), "trial_wall_s_mean": round(float(ran["wall_s"].mean()), 3)
-        if len(ran) else None,
-        "backend": backend, "errors": len(failures),
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
-    if {"ours", "pose"} & set(methods):
-        # why the learned skills follow a moved part or not (learned once more here, ~1-2 s
-        # per skill, so that the book page need not learn them)
-        meta["frame_weights"] = {sk: frame_weights(sk, "ours").to_dict(orient="list")
-                                 for sk in skills}
-        meta["demo_frame_spread"] = {sk: demo_frame_spread(sk) for sk in skills}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out_dir / f"{name}.csv", df.to_csv(index=False))
-    _write_atomic(out_dir / f"{name}.json", json.dumps(meta, indent=2) + "\n")
-    if failures and on_error == "raise":
-        raise TrialsFailed(out, failures)
-    return summary, df
+    def offset_fields(spec: dict) -> dict:
+        o = Offset(spec["shift_m"], spec["yaw_deg"], spec["direction_deg"])
+        return {"dx": round(o.dx, 6), "dy": round(o.dy, 6)}
+
+    def timings(rows: list[dict]) -> dict:
+        ran = [r["wall_s"] for r in rows if r["applicable"] and r["error"] == ""]
+        return {"trial_wall_s_mean": round(float(np.mean(ran)), 3) if ran else None}
+
+    def explanation(rows: list[dict]) -> dict:
+        if not {"ours", "pose"} & set(methods):
+            return {}
+        # why the learned skills follow a moved part or not (learned once more here, so that
+        # the book page need not learn them)
+        return {"frame_weights": {sk: frame_weights(sk, "ours") for sk in skills},
+                "demo_frame_spread": {sk: demo_frame_spread(sk) for sk in skills}}
+
+    res = run_cells(
+        name, this.sweep_trial, specs, columns=TRIAL_COLUMNS,
+        params={"seed": int(seed), "trial_seeds": [trial_seed(seed, i) for i in range(int(trials))],
+                "skills": skills, "methods": methods, "trials": int(trials),
+                "shifts_m": [float(s) for s in shifts_m], "yaws_deg": [float(y) for y in yaws_deg],
+                "direction_deg": float(direction_deg)},
+        command=_command(trials, seed, skills, methods, shifts_m, yaws_deg, direction_deg,
+                         out_dir, name),
+        results_dir=out_dir, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
+        on_error=on_error, error_fields=offset_fields, summarize_rows=summarize,
+        timings=timings, extra=explanation)
+    return res.summary, res.rows
 
 
 # ------------------------------------------------------------------------------------------
@@ -500,11 +469,17 @@ def results_dir() -> Path:
     return data_dir("results", "LFD_RESULTS_DIR")
 
 
-def load_new_poses(out_dir: str | Path | None = None, name: str = NAME):
-    """``(trials DataFrame, metadata)`` of a sweep written by :func:`run_new_poses` (metrics
-    parsed from JSON); FileNotFoundError with the command that makes it if it is missing."""
-    import pandas as pd
+#: Parsers of the typed columns of the sweep's CSV (:func:`load_new_poses`).
+TRIAL_TYPES = {"shift_m": parse_float, "yaw_deg": parse_float, "dx": parse_float,
+               "dy": parse_float, "trial": int, "seed": int, "success": parse_bool,
+               "applicable": parse_bool, "metrics": parse_metrics, "wall_s": parse_float}
 
+
+def load_new_poses(out_dir: str | Path | None = None, name: str = NAME
+                   ) -> tuple[list[dict], dict]:
+    """``(trial rows, record)`` of a sweep written by :func:`run_new_poses` (metrics parsed
+    from JSON, numbers and booleans typed); FileNotFoundError with the command that makes it if
+    it is missing."""
     d = results_dir() if out_dir is None else Path(out_dir)
     csv, js = d / f"{name}.csv", d / f"{name}.json"
     if not csv.is_file() or not js.is_file():
@@ -512,26 +487,18 @@ def load_new_poses(out_dir: str | Path | None = None, name: str = NAME):
             f"no sweep {name!r} in {d.resolve()} (missing {csv.name} or {js.name}); run "
             f"`python -m lfd.eval.new_poses --trials 5 --seed 0 --jobs 2` in the repository, "
             f"or point $LFD_RESULTS_DIR to the directory holding it")
-    df = pd.read_csv(csv, keep_default_na=False,
-                     dtype={"skill": str, "method": str, "reason": str, "error": str})
-    df["metrics"] = [json.loads(m) if m else {} for m in df["metrics"]]
-    for c in ("shift_m", "yaw_deg", "dx", "dy", "wall_s"):
-        df[c] = pd.to_numeric(df[c], errors="coerce")
-    for c in ("success", "applicable"):
-        df[c] = df[c].map(lambda v: v if isinstance(v, bool) else str(v) == "True")
+    _, rows = read_csv_rows(csv, TRIAL_TYPES)
     meta = json.loads(js.read_text())
-    return df, meta
+    return rows, meta
 
 
 def reach_map(skill: str, seed: int, xs: Sequence[float], ys: Sequence[float],
               yaw_deg: float = 0.0):
     """:func:`feasibility` of the trial ``seed`` of ``skill`` with its fixture moved so that
     its pose (before the trial's jitter) is at each table point ``(x, y)`` [m, world] of the
-    grid ``xs`` x ``ys``, rotated by ``yaw_deg``. Returns a DataFrame ``x, y, reason,
-    joint_limit_margin_rad`` (one row per point; only kinematics and geometry, no skill run)."""
-    import pandas as pd
+    grid ``xs`` x ``ys``, rotated by ``yaw_deg``. Returns rows ``x, y, reason,
+    joint_limit_margin_rad`` (one per point; only kinematics and geometry, no skill run)."""
 
-    from lfd.sim.tasks import params as P
 
     rows = []
     for x in xs:
@@ -541,7 +508,7 @@ def reach_map(skill: str, seed: int, xs: Sequence[float], ys: Sequence[float],
             _, why, m = feasibility(make_displaced(skill, seed, off))
             rows.append({"x": float(x), "y": float(y), "reason": why,
                          "joint_limit_margin_rad": m.get("joint_limit_margin_rad", math.nan)})
-    return pd.DataFrame(rows)
+    return rows
 
 
 def demo_frame_spread(skill: str, root: str | Path | None = None) -> dict:
@@ -551,9 +518,6 @@ def demo_frame_spread(skill: str, root: str | Path | None = None) -> dict:
     pairwise distance of those positions) and ``yaw_range_deg`` (their yaw range). A
     task-parameterised model only learns which frame a component follows from such
     variation."""
-    from lfd.eval.baselines import load_skill_demos, task_frame_name
-    from lfd.sim.tasks import TASKS
-    from lfd.sim.tasks.common import pose_inv, pose_mul, yaw_of
 
     frame = task_frame_name(TASKS[skill])
     rel = np.array([pose_mul(pose_inv(np.asarray(d.parts[frame][0])), np.asarray(d.pose[0]))
@@ -571,11 +535,9 @@ def frame_weights(skill: str, variant: str = "ours"):
     frames' Gaussians, ``w_k = tr(S_task^-1) / (tr(S_robot^-1) + tr(S_task^-1))`` of the
     local covariances' position (``w_pos``) and rotation (``w_rot``) blocks. With ``w = 1`` a
     component moves with the part, with ``w = 0.5`` it lands half way between where the part
-    is and where the robot's start frame puts it. Returns a DataFrame ``component, w_pos,
-    w_rot`` (the skill learned by :func:`lfd.eval.methods.learned_skill`)."""
-    import pandas as pd
+    is and where the robot's start frame puts it. Returns the columns ``component, w_pos,
+    w_rot`` as lists (the skill learned by :func:`lfd.eval.methods.learned_skill`)."""
 
-    from lfd.eval.methods import learned_skill
 
     learned = learned_skill(skill, variant)
     model = learned.model
@@ -594,22 +556,19 @@ def frame_weights(skill: str, variant: str = "ours"):
     for key, sl in (("w_pos", slice(0, 3)), ("w_rot", slice(3, 6))):
         pr, pt = prec(r, sl), prec(t, sl)
         rows[key] = pt / (pr + pt)
-    return pd.DataFrame({"component": np.arange(covs.shape[1]), **rows})
+    return {"component": list(range(covs.shape[1])), **{k: v.tolist() for k, v in rows.items()}}
 
 
-def sweep_frame_weights(meta: dict, skill: str):
+def sweep_frame_weights(meta: dict, skill: str) -> dict[str, list]:
     """:func:`frame_weights` of ``skill`` as recorded in a sweep's metadata (``meta`` of
     :func:`load_new_poses`), or learned now if the sweep did not record them."""
-    import pandas as pd
-
     rec = meta.get("frame_weights", {}).get(skill)
-    return pd.DataFrame(rec) if rec else frame_weights(skill, "ours")
+    return rec if rec else frame_weights(skill, "ours")
 
 
 def render_scene(skill: str, seed: int, offset: Offset, camera: str = "workcell",
                  width: int = 480, height: int = 360) -> np.ndarray:
     """RGB image of the displaced scene in its start state (robot at its start pose)."""
-    from lfd.sim.render import still
 
     return still(make_displaced(skill, seed, offset).world, camera, width, height)
 
@@ -630,7 +589,6 @@ def generalization_main(argv: Sequence[str] | None = None) -> int:
     [--methods LIST] [--shifts-cm LIST] [--yaws-deg LIST] [--direction-deg D] [--dir DIR]
     [--name NAME] [--scheduler ADDRESS] [--quiet]``; prints the summary; exit status 1 if a
     trial raised."""
-    from lfd.eval.parallel import TrialsFailed
 
     ap = argparse.ArgumentParser(prog="python -m lfd.eval.new_poses",
                                  description=__doc__.splitlines()[0])
@@ -668,8 +626,7 @@ def generalization_main(argv: Sequence[str] | None = None) -> int:
         return 1
     except ValueError as e:  # bad skills, methods, levels or trials
         ap.error(str(e))
-    with __import__("pandas").option_context("display.width", 200, "display.max_columns", 20):
-        print(summary.to_string(index=False))
+    print(format_table(summary, SUMMARY_COLUMNS))
     return 0
 
 

@@ -44,6 +44,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from joblib import Parallel, delayed
+from tqdm import tqdm  # std: no ipywidgets warning in notebook kernels
+
 __all__ = ["map_trials", "TrialError", "TrialsFailed", "describe_spec"]
 
 #: Keys of a dict spec that identify a trial in error reports, in this order.
@@ -119,8 +122,6 @@ def _run_local(fn, specs, n_jobs, bar) -> list:
             out[i] = _guarded(fn, i, s)
             bar.update()
         return out
-    from joblib import Parallel, delayed
-
     par = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
     try:
         for i, ok, value in par(delayed(_guarded)(fn, i, s) for i, s in enumerate(specs)):
@@ -136,7 +137,7 @@ def _run_local(fn, specs, n_jobs, bar) -> list:
 
 def _client(scheduler):
     """``(client, owned)`` for an address, a Client, or a cluster with ``scheduler_address``."""
-    from dask.distributed import Client
+    from dask.distributed import Client  # deferred: Dask starts up slowly; only for a cluster
 
     if isinstance(scheduler, Client):
         return scheduler, False
@@ -146,7 +147,7 @@ def _client(scheduler):
 
 def _run_dask(fn, specs, scheduler, bar) -> list:
     """Dask backend: one task per spec; returns guarded outcomes in order."""
-    from dask.distributed import as_completed
+    from dask.distributed import as_completed  # deferred: Dask starts slowly; only for a cluster
 
     client, owned = _client(scheduler)
     try:
@@ -196,8 +197,6 @@ def map_trials(fn: Callable[[Any], Any], specs: Sequence[Any], *, n_jobs: int = 
     list
         One result per spec, in the order of ``specs``.
     """
-    from tqdm import tqdm  # std: no ipywidgets warning in notebook kernels
-
     if on_error not in ("raise", "return"):
         raise ValueError(f"on_error must be 'raise' or 'return', not {on_error!r}")
     if scheduler is None and (not isinstance(n_jobs, int) or n_jobs == 0):

@@ -1,21 +1,34 @@
-"""Sweeps that keep their results: per-trial CSV, a JSON record of how to rerun, Wilson intervals.
+"""Sweeps that keep their results: the one sweep runner, per-trial CSV, a JSON record of how to
+rerun, Wilson intervals.
 
-:func:`run_sweep` runs ``trials`` seeded trials of every skill x method (trial ``i`` of base seed
-``S`` uses ``lfd.eval.trials.trial_seed(S, i)``, the same scene for every method) through
-:func:`lfd.eval.parallel.map_trials` (in-process, local cores, or a Dask cluster: identical rows)
-and writes two files into ``data/results/`` (:data:`DEFAULT_DIR`, relative to the working
-directory like ``data/demos``):
+:func:`run_cells` is the runner of every sweep of lfd (this module's :func:`run_sweep`, the new
+part poses of :mod:`lfd.eval.new_poses`, the ablations of :mod:`lfd.eval.ablations`): it maps a
+picklable trial function over the trial specs (one per cell of (skill, method, options...) and
+trial; trial ``i`` of base seed ``S`` uses ``lfd.eval.trials.trial_seed(S, i)``, the same scene
+for every method) through :func:`lfd.eval.parallel.map_trials` (in-process, local cores, or a
+Dask cluster: identical rows), turns a trial that raised into a row with reason ``error``, and
+writes two files atomically (:func:`write_atomic`) into ``data/results/`` (:data:`DEFAULT_DIR`,
+relative to the working directory like ``data/demos``):
 
 ``<name>.csv``
-    one row per trial: ``skill, method, trial, seed, success, reason, metrics`` (the check's
-    metrics as JSON), plus ``applicable`` (False for a method that does not apply to the skill,
-    reason ``n/a``), ``error`` (empty, or ``Type: message`` if the trial raised; reason
-    ``error``) and ``wall_s`` (build + run time of the trial).
+    one row per trial; for :func:`run_sweep` (:data:`TRIAL_COLUMNS`): ``skill, method, trial,
+    seed, success, reason, metrics`` (the check's metrics as JSON), plus ``applicable`` (False
+    for a method that does not apply to the skill, reason ``n/a``), ``error`` (empty, or
+    ``Type: message`` if the trial raised; reason ``error``) and ``wall_s`` (build + run time of
+    the trial).
 ``<name>.json``
-    ``name``, ``summary`` (:func:`summarize` as a list of rows), ``seed`` (the base seed),
-    ``skills``, ``methods``, ``trials``, ``versions`` (lfd, mujoco, numpy, python),
-    ``command`` (the command line that reruns the sweep: ``python -m lfd.eval.sweeps ...``),
+    the record (:func:`sweep_record`): ``name``, ``summary`` (:func:`summarize` rows), the
+    sweep's parameters (for :func:`run_sweep`: ``seed`` (the base seed), ``skills``,
+    ``methods``, ``trials``), ``versions`` (:func:`lfd.provenance.versions`), ``commit`` and
+    ``source_hash`` (:func:`lfd.provenance.git_commit`, :func:`lfd.provenance.source_hash`),
+    ``command`` (the command line that reruns the sweep, e.g. ``python -m lfd.eval.sweeps ...``),
     ``wall_s`` (wall time of the sweep), ``backend``, ``errors`` and ``created`` (UTC).
+
+Rows are plain dicts and tables plain lists of them: :func:`csv_text` writes them with the
+:mod:`csv` module in the format of pandas' ``DataFrame.to_csv(index=False)`` (so files written
+before and after this module dropped pandas are byte-identical), :func:`read_csv_rows` reads
+them back with typed columns. DataFrame views of these functions, for the book, are in
+:mod:`lfd.paper.tables`.
 
 :func:`summarize` turns per-trial rows into successes/trials per (skill, method) with a 95 %
 Wilson score interval (:func:`wilson_interval`); :func:`load_sweep` reads a sweep back.
@@ -24,21 +37,29 @@ Wilson score interval (:func:`wilson_interval`); :func:`load_sweep` reads a swee
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import math
-import platform
+import numbers
 import shlex
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from statistics import NormalDist
 
-__all__ = ["DEFAULT_DIR", "wilson_interval", "summarize", "run_sweep", "load_sweep",
-           "trial_frame",
-           "sweep_trial", "sweep_command", "sweep_main"]
+from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
+from lfd.provenance import git_commit, source_hash, versions
+
+__all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval", "summarize",
+           "SweepResult", "run_cells", "sweep_record", "backend_name", "error_row",
+           "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command",
+           "sweep_main", "json_default", "json_value", "metrics_json", "write_atomic",
+           "csv_text", "read_csv_rows", "format_table"]
 
 #: Where :func:`run_sweep` writes ``<name>.csv`` and ``<name>.json`` by default.
 DEFAULT_DIR = Path("data/results")
@@ -46,6 +67,12 @@ DEFAULT_DIR = Path("data/results")
 #: Columns of the per-trial CSV, in order.
 TRIAL_COLUMNS = ["skill", "method", "trial", "seed", "success", "reason", "metrics",
                  "applicable", "error", "wall_s"]
+
+#: Columns of :func:`summarize`, in order.
+SUMMARY_COLUMNS = ["skill", "method", "trials", "successes", "rate", "ci_low", "ci_high",
+                   "failures", "errors"]
+
+NAN = float("nan")
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -72,78 +99,341 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     return lo, hi
 
 
-def summarize(df, confidence: float = 0.95):
+def _missing(v) -> bool:
+    """None, a float NaN or pandas' NA (what pandas counts as missing in a row)."""
+    return (v is None or (isinstance(v, float) and math.isnan(v))
+            or type(v).__name__ == "NAType")
+
+
+def _text(v) -> str:
+    return "" if _missing(v) else str(v)
+
+
+def summarize(rows: Iterable[Mapping], confidence: float = 0.95) -> list[dict]:
     """Successes/trials per (skill, method) of per-trial rows, with Wilson intervals.
 
-    ``df``: a DataFrame with at least ``skill, method, success`` (and optionally ``reason``,
-    ``applicable``, ``error``), e.g. a sweep's CSV. Returns one row per (skill, method), in
-    order of first appearance, with ``trials`` (trials that ran to a verdict), ``successes``,
-    ``rate``, ``ci_low``, ``ci_high``, ``failures`` (``reason:count;...`` of unsuccessful
-    trials) and ``errors`` (trials that raised; not counted in ``trials``). A method that
-    does not apply to a skill gets ``successes`` <NA>, NaN rate and interval and failures
-    ``N/A``.
+    ``rows``: dicts with at least ``skill, method, success`` (and optionally ``reason``,
+    ``applicable``, ``error``), e.g. the rows of a sweep's CSV. Returns one row per
+    (skill, method) (:data:`SUMMARY_COLUMNS`), in order of first appearance, with ``trials``
+    (trials that ran to a verdict), ``successes``, ``rate``, ``ci_low``, ``ci_high``,
+    ``failures`` (``reason:count;...`` of unsuccessful trials) and ``errors`` (trials that
+    raised; not counted in ``trials``). A method that does not apply to a skill gets
+    ``successes`` None, NaN rate and interval and failures ``N/A``.
     """
-    import pandas as pd
-
-    rows = []
-    for (skill, method), g in df.groupby(["skill", "method"], sort=False):
-        applicable = g["applicable"].astype(bool) if "applicable" in g else pd.Series(True, g.index)
-        if "error" in g:
-            errored = g["error"].fillna("").astype(str).str.len() > 0
-        else:
-            errored = pd.Series(False, g.index)
-        ran = g[applicable & ~errored]
-        n_err = int(errored.sum())
-        if not applicable.any():
-            rows.append({"skill": skill, "method": method, "trials": len(g), "successes": None,
-                         "rate": float("nan"), "ci_low": float("nan"), "ci_high": float("nan"),
-                         "failures": "N/A", "errors": n_err})
+    groups: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        if _missing(r["skill"]) or _missing(r["method"]):
+            continue  # a row without its cell belongs to no group
+        groups.setdefault((r["skill"], r["method"]), []).append(r)
+    out = []
+    for (skill, method), g in groups.items():
+        applicable = [bool(r.get("applicable", True)) for r in g]
+        errored = [len(_text(r.get("error"))) > 0 for r in g]
+        ran = [r for r, a, e in zip(g, applicable, errored, strict=True) if a and not e]
+        n_err = sum(errored)
+        if not any(applicable):
+            out.append({"skill": skill, "method": method, "trials": len(g), "successes": None,
+                        "rate": NAN, "ci_low": NAN, "ci_high": NAN, "failures": "N/A",
+                        "errors": n_err})
             continue
-        ok = ran["success"].astype(bool)
-        k, n = int(ok.sum()), len(ran)
+        ok = [bool(r["success"]) for r in ran]
+        k, n = sum(ok), len(ran)
         lo, hi = wilson_interval(k, n, confidence)
-        reasons = ran.loc[~ok, "reason"] if "reason" in ran else pd.Series("failed", ran.index[~ok])
-        fails = Counter(str(r) for r in reasons)
-        rows.append({"skill": skill, "method": method, "trials": n, "successes": k,
-                     "rate": k / n if n else float("nan"), "ci_low": lo, "ci_high": hi,
-                     "failures": ";".join(f"{r}:{c}" for r, c in sorted(fails.items())),
-                     "errors": n_err})
-    out = pd.DataFrame(rows, columns=["skill", "method", "trials", "successes", "rate",
-                                      "ci_low", "ci_high", "failures", "errors"])
-    out["successes"] = out["successes"].astype("Int64")
+        fails = Counter(str(r.get("reason", "failed")) for r, s in zip(ran, ok, strict=True)
+                        if not s)
+        out.append({"skill": skill, "method": method, "trials": n, "successes": k,
+                    "rate": k / n if n else NAN, "ci_low": lo, "ci_high": hi,
+                    "failures": ";".join(f"{r}:{c}" for r, c in sorted(fails.items())),
+                    "errors": n_err})
     return out
 
 
-def sweep_trial(spec: dict) -> dict:
-    """One trial of a sweep from its spec (``skill``, ``method``, ``trial``, ``seed``): runs
-    :func:`lfd.eval.trials.run_trial` and returns the CSV row (metrics as JSON text)."""
-    from lfd.eval.trials import run_trial
-
-    r = run_trial(spec["skill"], spec["method"], spec["seed"])
-    return {"skill": spec["skill"], "method": spec["method"], "trial": spec["trial"],
-            "seed": spec["seed"], "success": bool(r["success"]), "reason": r["reason"],
-            "metrics": json.dumps(r["metrics"], sort_keys=True, default=_json_default),
-            "applicable": bool(r.get("applicable", True)), "error": "",
-            "wall_s": round(r["build_s"] + r["run_s"], 4)}
-
-
-def _json_default(x):
-    """JSON for numpy scalars/arrays (``.tolist()``/``.item()``) and anything else as text."""
+# ---------------------------------------------------------------------------------------------
+# JSON and files
+# ---------------------------------------------------------------------------------------------
+def json_default(x):
+    """``default=`` of :func:`json.dumps`: numpy scalars/arrays as ``.tolist()`` (``.item()``),
+    anything else as text."""
     if hasattr(x, "tolist"):
         return x.tolist()
     return str(x)
 
 
-def _versions() -> dict:
-    import mujoco
-    import numpy
+def json_value(x):
+    """A value for a JSON record: NaN and pandas' NA as None, numpy scalars as Python ones."""
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    if x is not None and type(x).__name__ == "NAType":
+        return None
+    return x.item() if hasattr(x, "item") else x
 
-    import lfd
 
-    return {"lfd": lfd.__version__, "mujoco": mujoco.__version__, "numpy": numpy.__version__,
-            "python": platform.python_version()}
+def metrics_json(metrics: Mapping) -> str:
+    """A trial's metrics as the JSON text of the CSV's ``metrics`` column (sorted keys)."""
+    return json.dumps(metrics, sort_keys=True, default=json_default)
 
 
+def write_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file, so a crash never leaves half a file."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _column_kind(values: list, nullable_int: bool) -> str:
+    """The type pandas gives a column of these Python values: ``bool``, ``int``, ``float``,
+    ``Int64`` (nullable integers, when asked for) or ``object``."""
+    present = [v for v in values if not _missing(v)]
+    if not present:
+        return "object"
+    if all(isinstance(v, bool) for v in present):
+        return "bool"  # with missing values pandas keeps them as objects: same text
+    if any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in present):
+        return "object"
+    if all(isinstance(v, numbers.Integral) for v in present):
+        if nullable_int or len(present) == len(values):
+            return "int"
+        return "float"  # integers with a missing value become floats
+    return "float"
+
+
+def _cell(v, kind: str) -> str:
+    if _missing(v):
+        return ""
+    if kind == "float":
+        return repr(float(v))
+    if kind == "int":
+        return str(int(v))
+    return str(v)
+
+
+def csv_text(rows: Sequence[Mapping], columns: Sequence[str] | None = None,
+             nullable_int: Sequence[str] = ()) -> str:
+    """The CSV text of ``rows`` (one line per dict; a missing key is an empty cell), in the
+    format of ``pandas.DataFrame(rows, columns=columns).to_csv(index=False)``: the columns in
+    the given order (default: the keys in order of first appearance), ``True``/``False``, floats
+    as their shortest ``repr``, an integer column with an empty cell written as floats unless it
+    is listed in ``nullable_int`` (pandas' ``Int64``), quotes only where needed, ``\n`` line
+    ends."""
+    if columns is None:
+        columns = list(dict.fromkeys(k for r in rows for k in r))
+    kinds = {c: _column_kind([r.get(c) for r in rows], c in nullable_int) for c in columns}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    w.writerows([_cell(r.get(c), kinds[c]) for c in columns] for r in rows)
+    return buf.getvalue()
+
+
+def read_csv_rows(path: str | Path, types: Mapping[str, Callable[[str], object]] | None = None
+                  ) -> tuple[list[str], list[dict]]:
+    """``(columns, rows)`` of a CSV file: every cell as text, except the columns of ``types``
+    (column -> parser of the cell's text, e.g. :func:`parse_float`)."""
+    types = dict(types or {})
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            columns = next(reader)
+        except StopIteration:
+            return [], []
+        rows = []
+        for line in reader:
+            r = dict(zip(columns, line, strict=True))
+            for c, parse in types.items():
+                if c in r:
+                    r[c] = parse(r[c])
+            rows.append(r)
+    return columns, rows
+
+
+def parse_float(text: str) -> float:
+    """A float cell (NaN for an empty or non-numeric one)."""
+    try:
+        return float(text)
+    except ValueError:
+        return NAN
+
+
+def parse_bool(text: str) -> bool:
+    """A ``True``/``False`` cell."""
+    return text == "True"
+
+
+def parse_metrics(text: str) -> dict:
+    """The JSON of a ``metrics`` cell (``{}`` when empty)."""
+    return json.loads(text) if text else {}
+
+
+def format_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None) -> str:
+    """Plain-text table of ``rows`` for a terminal: right-aligned columns, floats to 4 digits,
+    NaN and None as ``nan`` / ``-``."""
+    if columns is None:
+        columns = list(dict.fromkeys(k for r in rows for k in r))
+
+    def fmt(v) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, float):
+            return "nan" if math.isnan(v) else f"{v:.4g}"
+        return str(v)
+
+    cells = [[fmt(r.get(c)) for c in columns] for r in rows]
+    width = [max([len(c), *(len(row[i]) for row in cells)]) for i, c in enumerate(columns)]
+    lines = [" ".join(c.rjust(w) for c, w in zip(columns, width, strict=True))]
+    lines += [" ".join(v.rjust(w) for v, w in zip(row, width, strict=True)) for row in cells]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# The runner
+# ---------------------------------------------------------------------------------------------
+def sweep_trial(spec: dict) -> dict:
+    """One trial of a sweep from its spec (``skill``, ``method``, ``trial``, ``seed``): runs
+    :func:`lfd.eval.trials.run_trial` and returns the CSV row (metrics as JSON text)."""
+    from lfd.eval import trials  # deferred: trials -> ablations -> this runner
+
+    r = trials.run_trial(spec["skill"], spec["method"], spec["seed"])
+    return {"skill": spec["skill"], "method": spec["method"], "trial": spec["trial"],
+            "seed": spec["seed"], "success": bool(r["success"]), "reason": r["reason"],
+            "metrics": metrics_json(r["metrics"]),
+            "applicable": bool(r.get("applicable", True)), "error": "",
+            "wall_s": round(r["build_s"] + r["run_s"], 4)}
+
+
+def error_row(err: TrialError, **fields) -> dict:
+    """The CSV row of a trial that raised: its spec, ``fields``, failed with reason ``error``
+    and ``Type: message`` in ``error``, NaN ``wall_s``."""
+    return {**err.spec, **fields, "success": False, "reason": "error", "metrics": "{}",
+            "applicable": True, "error": f"{err.exc_type}: {err.message}", "wall_s": NAN}
+
+
+def trial_frame(out: Sequence, cells: Sequence[tuple[str, str]]) -> list[dict]:
+    """Per-trial rows (:data:`TRIAL_COLUMNS`) of the records ``out`` of
+    :func:`lfd.eval.parallel.map_trials` (``on_error="return"``): a
+    :class:`~lfd.eval.parallel.TrialError` becomes a failed row (:func:`error_row`); rows in the
+    order of ``cells`` ((skill, method) pairs), then trial, whatever order the jobs were laid
+    out in."""
+    rows = [error_row(r) if isinstance(r, TrialError) else r for r in out]
+    rows = [{c: r.get(c, NAN) for c in TRIAL_COLUMNS} for r in rows]
+    order = {c: k for k, c in enumerate(cells)}
+    return sorted(rows, key=lambda r: (order[(r["skill"], r["method"])], r["trial"]))
+
+
+def backend_name(n_jobs: int, scheduler) -> str:
+    """How the trials ran: ``dask:ADDRESS``, ``joblib:n_jobs=J`` or ``in-process``."""
+    if scheduler is not None:
+        return f"dask:{getattr(scheduler, 'scheduler_address', scheduler)}"
+    return f"joblib:n_jobs={n_jobs}" if n_jobs != 1 else "in-process"
+
+
+def sweep_record(name: str, summary: Sequence[Mapping], params: Mapping, command: str,
+                 wall_s: float, backend: str, errors: int, *, timings: Mapping | None = None,
+                 counts: Mapping | None = None, extra: Mapping | None = None) -> dict:
+    """The JSON record of a sweep, in this order: ``name``, ``summary`` (NaN as null),
+    ``params`` (the sweep's own parameters), ``versions``, ``commit``, ``source_hash``,
+    ``command``, ``wall_s``, ``timings``, ``backend``, ``errors``, ``counts``, ``created``
+    (UTC, seconds), ``extra``."""
+    return {
+        "name": name,
+        "summary": [{k: json_value(v) for k, v in row.items()} for row in summary],
+        **params,
+        "versions": versions(), "commit": git_commit(), "source_hash": source_hash(),
+        "command": command, "wall_s": round(wall_s, 3), **(timings or {}),
+        "backend": backend, "errors": int(errors), **(counts or {}),
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        **(extra or {}),
+    }
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_cells` ran and wrote: the ``summary`` rows, the per-trial ``rows``, the
+    JSON ``record``, the raw ``results`` of :func:`~lfd.eval.parallel.map_trials` and the
+    ``failures`` among them."""
+
+    summary: list[dict]
+    rows: list[dict]
+    record: dict
+    results: list = field(repr=False)
+    failures: list[TrialError] = field(default_factory=list)
+
+
+def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict], *,
+              columns: Sequence[str], params: Mapping, command: str,
+              results_dir: str | Path | None = None, n_jobs: int = -1, scheduler=None,
+              progress: bool = True, on_error: str = "raise",
+              error_fields: Callable[[dict], dict] | None = None,
+              cells: Sequence[tuple[str, str]] | None = None,
+              summarize_rows: Callable[[list[dict]], list[dict]] = summarize,
+              timings: Callable[[list[dict]], dict] | None = None,
+              counts: Mapping | None = None,
+              extra: Callable[[list[dict]], dict] | None = None,
+              extra_files: Mapping[str, tuple[list[dict], Sequence[str]]] | None = None,
+              ) -> SweepResult:
+    """Run the trials of a sweep and keep its files (the one runner; see the module docstring).
+
+    Parameters
+    ----------
+    name
+        File stem: writes ``<results_dir>/<name>.csv`` and ``<name>.json``.
+    trial_fn, specs
+        A picklable function of one spec returning the trial's CSV row, and the specs (dicts
+        with at least ``skill``, ``method``, ``trial``, ``seed``: one per cell and trial).
+    columns
+        Columns of the per-trial CSV, in order.
+    params, command
+        The sweep's parameters (first fields of the record) and the command that reruns it.
+    results_dir
+        Directory of the files (default :data:`DEFAULT_DIR`); created if needed.
+    n_jobs, scheduler, progress
+        Backend of :func:`lfd.eval.parallel.map_trials`. Rows are the same on every backend.
+    on_error
+        A trial that raises is written as a row with reason ``error`` (:func:`error_row`, plus
+        ``error_fields(spec)``) and the files are written in any case; then ``"raise"`` raises
+        :class:`lfd.eval.parallel.TrialsFailed` naming each failed trial, ``"keep"`` returns.
+    cells
+        If given, the rows are ordered by these (skill, method) cells, then trial
+        (:func:`trial_frame`); else in the order of the specs.
+    summarize_rows
+        The summary of the rows (default :func:`summarize`).
+    timings, counts, extra
+        Further fields of the record (:func:`sweep_record`): ``timings(rows)`` after
+        ``wall_s``, ``counts`` after ``errors``, ``extra(rows)`` after ``created``.
+    extra_files
+        Further CSV files to write with the sweep: file name -> (rows, columns).
+    """
+    if on_error not in ("raise", "keep"):
+        raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
+    results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
+    t0 = time.perf_counter()
+    out = map_trials(trial_fn, list(specs), n_jobs=n_jobs, scheduler=scheduler,
+                     progress=progress, desc=name, on_error="return")
+    wall = time.perf_counter() - t0
+    failures = [r for r in out if isinstance(r, TrialError)]
+    if cells is not None:
+        rows = trial_frame(out, cells)
+    else:
+        rows = [error_row(r, **(error_fields(r.spec) if error_fields else {}))
+                if isinstance(r, TrialError) else r for r in out]
+    rows = [{c: r.get(c, NAN) for c in columns} for r in rows]
+    summary = summarize_rows(rows)
+    record = sweep_record(name, summary, params, command, wall, backend_name(n_jobs, scheduler),
+                          len(failures), timings=timings(rows) if timings else None,
+                          counts=counts, extra=extra(rows) if extra else None)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    write_atomic(results_dir / f"{name}.csv", csv_text(rows, columns))
+    for fname, (frows, fcols) in (extra_files or {}).items():
+        write_atomic(results_dir / fname, csv_text(frows, fcols))
+    write_atomic(results_dir / f"{name}.json", json.dumps(record, indent=2) + "\n")
+    if failures and on_error == "raise":
+        raise TrialsFailed(out, failures)
+    return SweepResult(summary, rows, record, out, failures)
+
+
+# ---------------------------------------------------------------------------------------------
+# The sweep of skills x methods
+# ---------------------------------------------------------------------------------------------
 def _command(name, skills, methods, trials, seed, results_dir) -> str:
     args = ["python", "-m", "lfd.eval.sweeps", "--name", name, "--skills", ",".join(skills),
             "--methods", ",".join(methods), "--trials", str(trials), "--seed", str(seed)]
@@ -161,38 +451,12 @@ def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], tria
                     DEFAULT_DIR if results_dir is None else results_dir)
 
 
-def _nan_to_none(x):
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    if x is not None and type(x).__name__ == "NAType":
-        return None
-    return x.item() if hasattr(x, "item") else x
-
-
-def trial_frame(out: Sequence, cells: Sequence[tuple[str, str]]):
-    """Per-trial DataFrame (:data:`TRIAL_COLUMNS`) of the records ``out`` of
-    :func:`lfd.eval.parallel.map_trials` (``on_error="return"``): a
-    :class:`~lfd.eval.parallel.TrialError` becomes a failed row with reason ``error`` and the error
-    text; rows in the order of ``cells`` ((skill, method) pairs), then trial, whatever order the
-    jobs were laid out in."""
-    import pandas as pd
-
-    from lfd.eval.parallel import TrialError
-
-    rows = [r if not isinstance(r, TrialError) else
-            {**r.spec, "success": False, "reason": "error", "metrics": "{}", "applicable": True,
-             "error": f"{r.exc_type}: {r.message}", "wall_s": float("nan")} for r in out]
-    df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)
-    order = {c: k for k, c in enumerate(cells)}
-    return (df.assign(_k=[order[(s, m)] for s, m in zip(df["skill"], df["method"], strict=True)])
-              .sort_values(["_k", "trial"], kind="stable").drop(columns="_k")
-              .reset_index(drop=True))
-
-
 def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
               seed: int = 0, *, n_jobs: int = -1, scheduler=None, progress: bool = True,
-              results_dir: str | Path | None = None, on_error: str = "raise"):
-    """Run a sweep of seeded trials and keep its results (see the module docstring).
+              results_dir: str | Path | None = None, on_error: str = "raise"
+              ) -> tuple[list[dict], list[dict]]:
+    """Run ``trials`` seeded trials of every skill x method and keep the results (see the module
+    docstring).
 
     Parameters
     ----------
@@ -208,86 +472,55 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
     results_dir
         Directory of the files (default :data:`DEFAULT_DIR`); created if needed.
     on_error
-        A trial that raises is written as a row with reason ``error`` and its message in
-        ``error`` (and counted in the summary's ``errors``, not in ``trials``), and the files
-        are written in any case; then ``"raise"`` (default) raises
-        :class:`lfd.eval.parallel.TrialsFailed` naming each failed trial, ``"keep"`` returns.
+        As for :func:`run_cells`: a trial that raises is a row with reason ``error`` (counted in
+        the summary's ``errors``, not in ``trials``); ``"raise"`` (default) raises
+        :class:`lfd.eval.parallel.TrialsFailed` after the files are written, ``"keep"`` returns.
 
     Returns
     -------
-    (summary, trials_df)
-        :func:`summarize` of the per-trial DataFrame, and that DataFrame.
+    (summary, rows)
+        :func:`summarize` of the per-trial rows, and those rows (:data:`TRIAL_COLUMNS`).
     """
-
-    from lfd.eval.trials import resolve_names, trial_seed
-    from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
+    from lfd.eval import trials as tr  # deferred: trials -> ablations -> this runner
 
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
-    skills, methods = resolve_names(skills, methods)
+    skills, methods = tr.resolve_names(skills, methods)
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
-    specs = [{"skill": s, "method": m, "trial": i, "seed": trial_seed(seed, i)}
+    specs = [{"skill": s, "method": m, "trial": i, "seed": tr.trial_seed(seed, i)}
              for s in skills for i in range(int(trials)) for m in methods]
-    import lfd.eval.sweeps as _self  # picklable by reference even when run as __main__
+    import lfd.eval.sweeps as this  # deferred: picklable by reference even when run as __main__
 
-    t0 = time.perf_counter()
-    out = map_trials(_self.sweep_trial, specs, n_jobs=n_jobs, scheduler=scheduler,
-                     progress=progress, desc=name, on_error="return")
-    wall = time.perf_counter() - t0
-    failures = [r for r in out if isinstance(r, TrialError)]
-    df = trial_frame(out, [(s, m) for s in skills for m in methods])
-    summary = summarize(df)
-    backend = (f"dask:{getattr(scheduler, 'scheduler_address', scheduler)}"
-               if scheduler is not None else f"joblib:n_jobs={n_jobs}" if n_jobs != 1
-               else "in-process")
-    meta = {
-        "name": name,
-        "summary": [{k: _nan_to_none(v) for k, v in row.items()}
-                    for row in summary.to_dict(orient="records")],
-        "seed": int(seed), "skills": skills, "methods": methods, "trials": int(trials),
-        "versions": _versions(),
-        "command": _command(name, skills, methods, trials, seed, results_dir),
-        "wall_s": round(wall, 3), "backend": backend, "errors": len(failures),
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
-    results_dir.mkdir(parents=True, exist_ok=True)
-    csv_path, json_path = results_dir / f"{name}.csv", results_dir / f"{name}.json"
-    _write_atomic(csv_path, df.to_csv(index=False))
-    _write_atomic(json_path, json.dumps(meta, indent=2) + "\n")
-    if failures and on_error == "raise":
-        raise TrialsFailed(out, failures)
-    return summary, df
+    res = run_cells(name, this.sweep_trial, specs, columns=TRIAL_COLUMNS,
+                    params={"seed": int(seed), "skills": skills, "methods": methods,
+                            "trials": int(trials)},
+                    command=_command(name, skills, methods, trials, seed, results_dir),
+                    results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler,
+                    progress=progress, on_error=on_error,
+                    cells=[(s, m) for s in skills for m in methods])
+    return res.summary, res.rows
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file, so a crash never leaves half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+#: Parsers of the typed columns of a sweep's CSV (:func:`load_sweep`).
+TRIAL_TYPES: dict[str, Callable[[str], object]] = {
+    "trial": int, "seed": int, "success": parse_bool, "applicable": parse_bool,
+    "metrics": parse_metrics, "wall_s": parse_float}
 
 
-def load_sweep(name: str, results_dir: str | Path | None = None):
-    """Read a sweep written by :func:`run_sweep`: ``(trials DataFrame, metadata dict)``; the
-    ``metrics`` column is parsed back from JSON."""
-    import pandas as pd
-
+def load_sweep(name: str, results_dir: str | Path | None = None) -> tuple[list[dict], dict]:
+    """Read a sweep written by :func:`run_sweep`: ``(rows, record)``; ``trial``, ``seed`` as
+    integers, ``success``, ``applicable`` as booleans, ``metrics`` parsed back from JSON,
+    ``wall_s`` as a float (NaN where empty), every other cell as text."""
     d = DEFAULT_DIR if results_dir is None else Path(results_dir)
-    df = pd.read_csv(d / f"{name}.csv", keep_default_na=False,
-                     dtype={"skill": str, "method": str, "reason": str, "error": str})
-    df["metrics"] = [json.loads(m) if m else {} for m in df["metrics"]]
-    df["wall_s"] = pd.to_numeric(df["wall_s"], errors="coerce")
-    for c in ("success", "applicable"):
-        df[c] = df[c].map(lambda v: v if isinstance(v, bool) else str(v) == "True")
+    _, rows = read_csv_rows(d / f"{name}.csv", TRIAL_TYPES)
     meta = json.loads((d / f"{name}.json").read_text())
-    return df, meta
+    return rows, meta
 
 
 def sweep_main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``python -m lfd.eval.sweeps --name NAME --skills LIST|all --methods LIST --trials N
     --seed S [--dir DIR] [--jobs J] [--scheduler ADDRESS] [--quiet]``: runs :func:`run_sweep`
     and prints the summary with its Wilson intervals; exit status 1 if a trial raised."""
-    from lfd.eval.parallel import TrialsFailed
-
     ap = argparse.ArgumentParser(prog="python -m lfd.eval.sweeps",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--name", required=True, help="file stem of data/results/<name>.csv|json")
@@ -310,8 +543,7 @@ def sweep_main(argv: Sequence[str] | None = None) -> int:
     except TrialsFailed as e:
         print(e, file=sys.stderr)
         return 1
-    with __import__("pandas").option_context("display.width", 200, "display.max_columns", 20):
-        print(summary.to_string(index=False))
+    print(format_table(summary, SUMMARY_COLUMNS))
     return 0
 
 

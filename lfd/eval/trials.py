@@ -1,17 +1,18 @@
 """Seeded evaluation trials of skills x methods in the simulated workcell (paper Table II).
 
-A *method* is a callable ``method(task, seed) -> dict | None`` registered in :data:`METHODS`
-under a name: it drives ``task.world`` through the skill (for ``task.T`` seconds); the
-evaluator then holds the last command for ``task.settle`` seconds and calls ``task.check()``:
-success and failure come from the physics of the scene only. Registered here: ``oracle``
-(:mod:`lfd.sim.oracle`, true part poses) and ``pose-oracle`` (replay of the poses the oracle's
-own run of the *same trial* went through, at the default stiffness K = 400 N/m, 40 Nm/rad, as a
-pose-only recording of that run would give). The skill engineer registers ``ours``, ``pose``,
-``replay``, ``manual`` with :func:`register`; the modules of :data:`PLUGINS` are imported on
-first use and their ``EVALUATION_METHODS`` registered (``replay`` and ``manual`` from
-:mod:`lfd.eval.baselines`). A method with an ``applies_to`` attribute (a set of skills) is not run
-on other skills: its trials are recorded as not applicable and the summary reports ``N/A``
-(the paper's Table II: manual programs exist for insert_shaft and slide_peg only).
+A *method* is a callable ``method(task, seed) -> dict | None`` registered under a name in the
+registry :data:`lfd.eval.methods.METHODS` (also reachable as :data:`METHODS` here): it drives
+``task.world`` through the skill (for ``task.T`` seconds); the evaluator then holds the last
+command for ``task.settle`` seconds and calls ``task.check()``: success and failure come from
+the physics of the scene only. Registered here: ``oracle`` (:mod:`lfd.sim.oracle`, true part
+poses) and ``pose-oracle`` (replay of the poses the oracle's own run of the *same trial* went
+through, at the default stiffness, as a pose-only recording of that run would give). This module
+imports, at its top, every module that registers methods (:mod:`lfd.eval.methods`: ``ours``,
+``pose``; :mod:`lfd.eval.baselines`: ``replay``, ``manual``; :mod:`lfd.eval.ablations`: the
+ablation variants), so the registry is complete wherever trials run. A method with an
+``applies_to`` attribute (a set of skills) is not run on other skills: its trials are recorded as
+not applicable and the summary reports ``N/A`` (the paper's Table II: manual programs exist for
+insert_shaft and slide_peg only).
 
 Seeds: trial ``i`` of a run with seed ``S`` uses ``trial_seed(S, i)``, the first 63 bits of
 ``np.random.SeedSequence([S, i]).generate_state(2, uint64)[0]``: independent streams per trial,
@@ -24,43 +25,23 @@ from __future__ import annotations
 import argparse
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["METHODS", "register", "run_trials", "run_trial", "trial_seed", "evaluate_main"]
+from lfd.eval import ablations, baselines  # noqa: F401 - they register their methods
+from lfd.eval.methods import METHODS, MethodFn, applies, get_method, register
+from lfd.eval.parallel import map_trials
+from lfd.eval.sweeps import csv_text, format_table, write_atomic
+from lfd.sim import oracle
+from lfd.sim.tasks import SKILLS, make
 
-MethodFn = Callable[[object, int], "dict | None"]
-#: Registry of evaluation methods: name -> callable(task, seed) -> dict | None.
-METHODS: dict[str, MethodFn] = {}
+__all__ = ["METHODS", "MethodFn", "register", "run_trials", "run_trial", "trial_seed",
+           "resolve_names", "SUMMARY_COLUMNS", "evaluate_main"]
 
-
-def register(name: str, fn: MethodFn | None = None):
-    """Register ``fn`` as method ``name`` (usable as a decorator)."""
-    def deco(f):
-        METHODS[name] = f
-        return f
-    return deco(fn) if fn is not None else deco
-
-
-#: Modules that define further methods in a dict ``EVALUATION_METHODS`` (name -> callable),
-#: imported on first use by :func:`load_plugins`.
-PLUGINS: list[str] = ["lfd.eval.baselines", "lfd.eval.methods", "lfd.eval.ablations"]
-
-
-def load_plugins() -> None:
-    """Import the modules of :data:`PLUGINS` and register their ``EVALUATION_METHODS`` in this
-    module's :data:`METHODS` (also when it runs as ``__main__``); existing names are kept."""
-    import importlib
-
-    for name in PLUGINS:
-        for m, fn in getattr(importlib.import_module(name), "EVALUATION_METHODS", {}).items():
-            METHODS.setdefault(m, fn)
-
-
-def _applicable(method: str, skill: str) -> bool:
-    applies = getattr(METHODS[method], "applies_to", None)
-    return applies is None or skill in applies
+#: Columns of :func:`run_trials`' summary (the CSV of ``lfd evaluate --out``), in order.
+SUMMARY_COLUMNS = ["skill", "method", "trials", "successes", "rate", "failures", "seed",
+                   "wall_s_per_trial"]
 
 
 def trial_seed(seed: int, i: int) -> int:
@@ -76,9 +57,6 @@ _RECORDINGS: dict[tuple[str, int], object] = {}
 
 def _oracle_recording(skill: str, seed: int):
     """The oracle's run of trial ``(skill, seed)``: cached, or run on a fresh scene."""
-    from lfd.sim import oracle
-    from lfd.sim.tasks import make
-
     key = (skill, int(seed))
     if key not in _RECORDINGS:
         _remember(key, oracle.run_oracle(make(skill, seed)))
@@ -93,8 +71,6 @@ def _remember(key, rec) -> None:
 
 @register("oracle")
 def _method_oracle(task, seed: int):
-    from lfd.sim import oracle
-
     rec = oracle.run_oracle(task)
     _remember((task.name, int(seed)), rec)
     return {"samples": len(rec.t)}
@@ -102,8 +78,6 @@ def _method_oracle(task, seed: int):
 
 @register("pose-oracle")
 def _method_pose_oracle(task, seed: int):
-    from lfd.sim import oracle
-
     rec = _oracle_recording(task.name, seed)
     oracle.replay_poses(task, rec, oracle.DEFAULT_K)
     return {"samples": len(rec.t)}
@@ -116,12 +90,8 @@ def run_trial(skill: str, method: str, seed: int, disturbance=None) -> dict:
     pre-step hook of the world (see :mod:`lfd.sim.disturbances`). Returns a record with
     ``success``, ``reason``, metrics, the randomisation ``info`` and wall times.
     """
-    from lfd.sim.tasks import make
-
-    load_plugins()
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; registered: {', '.join(sorted(METHODS))}")
-    if not _applicable(method, skill):
+    fn = get_method(method)
+    if not applies(method, skill):
         return {"skill": skill, "method": method, "seed": seed, "success": False,
                 "applicable": False, "reason": "n/a", "metrics": {}, "info": {},
                 "method_out": {}, "build_s": 0.0, "run_s": 0.0}
@@ -130,7 +100,7 @@ def run_trial(skill: str, method: str, seed: int, disturbance=None) -> dict:
     if disturbance is not None:
         task.world.pre_hooks.append(disturbance(task, np.random.default_rng(seed + 1)))
     t1 = time.perf_counter()
-    out = METHODS[method](task, seed) or {}
+    out = fn(task, seed) or {}
     task.run()
     ok, reason, metrics = task.check()
     t2 = time.perf_counter()
@@ -150,44 +120,39 @@ def _job_spec(spec: dict) -> list[dict]:
 
 def resolve_names(skills: Sequence[str], methods: Sequence[str]) -> tuple[list[str], list[str]]:
     """Validated ``(skills, methods)`` lists: ``["all"]`` or ``[]`` means every skill; an unknown
-    skill or method (after :func:`load_plugins`) is a ``ValueError`` naming the known ones."""
-    from lfd.sim.tasks import SKILLS
-
-    load_plugins()
+    skill or method is a ``ValueError`` naming the known ones."""
     skills = list(SKILLS) if list(skills) in (["all"], []) else list(skills)
     methods = list(methods)
     for s in skills:
         if s not in SKILLS:
             raise ValueError(f"unknown skill {s!r}; known: {', '.join(SKILLS)}")
     for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; registered: {', '.join(sorted(METHODS))}")
+        get_method(m)
     return skills, methods
 
 
 def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed: int = 0,
                out_csv: str | None = None, n_jobs: int = 1, progress: bool = True,
-               scheduler=None):
-    """Run ``trials`` seeded trials of every skill x method; one CSV row per (skill, method).
+               scheduler=None) -> tuple[list[dict], list[dict]]:
+    """Run ``trials`` seeded trials of every skill x method; one summary row per (skill, method).
 
-    Columns: ``skill, method, trials, successes, rate, failures`` ("reason:count;..."),
-    ``seed``, ``wall_s_per_trial``. Jobs (one per skill and trial, all methods on the same
-    scene) run through :func:`lfd.eval.parallel.map_trials`: in this process in order when
-    ``n_jobs == 1`` (default), on the local cores with joblib otherwise (``-1`` = all), or on
-    the Dask cluster ``scheduler`` (address, ``Client`` or cluster) when given; the records
-    come back in job order, identical on every backend. A failing job does not stop the
-    others: :class:`lfd.eval.parallel.TrialsFailed` is raised at the end, naming each failed job's
-    skill, methods and seed. Returns ``(summary DataFrame, list of per-trial records)``.
+    Columns (:data:`SUMMARY_COLUMNS`): ``skill, method, trials, successes, rate, failures``
+    ("reason:count;..."), ``seed``, ``wall_s_per_trial``; ``successes`` is None and ``rate``
+    NaN for a method that does not apply to the skill. Jobs (one per skill and trial, all
+    methods on the same scene) run through :func:`lfd.eval.parallel.map_trials`: in this process
+    in order when ``n_jobs == 1`` (default), on the local cores with joblib otherwise (``-1`` =
+    all), or on the Dask cluster ``scheduler`` (address, ``Client`` or cluster) when given; the
+    records come back in job order, identical on every backend. A failing job does not stop the
+    others: :class:`lfd.eval.parallel.TrialsFailed` is raised at the end, naming each failed
+    job's skill, methods and seed. ``out_csv``: also write the summary there (atomically).
+    Returns ``(summary rows, list of per-trial records)``.
     """
-    import pandas as pd
-
     skills, methods = resolve_names(skills, methods)
-    import lfd.eval.trials as _self  # picklable by reference even when run as __main__
-    from lfd.eval.parallel import map_trials
+    import lfd.eval.trials as this  # deferred: picklable by reference even when run as __main__
 
     jobs = [{"skill": s, "methods": list(methods), "trial": i, "seed": trial_seed(seed, i)}
             for s in skills for i in range(int(trials))]
-    records: list[dict] = [r for recs in map_trials(_self._job_spec, jobs, n_jobs=n_jobs,
+    records: list[dict] = [r for recs in map_trials(this._job_spec, jobs, n_jobs=n_jobs,
                                                     scheduler=scheduler, progress=progress)
                            for r in recs]
     rows = []
@@ -209,11 +174,9 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
                 "wall_s_per_trial": round(float(np.mean([r["build_s"] + r["run_s"]
                                                          for r in rs])), 3),
             })
-    df = pd.DataFrame(rows)
-    df["successes"] = df["successes"].astype("Int64")  # <NA> for not-applicable methods
     if out_csv:
-        df.to_csv(out_csv, index=False)
-    return df, records
+        write_atomic(out_csv, csv_text(rows, SUMMARY_COLUMNS, nullable_int=["successes"]))
+    return rows, records
 
 
 def evaluate_main(argv: Sequence[str] | None = None) -> int:
@@ -233,10 +196,9 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     skills = [s for s in a.skills.split(",") if s]
     methods = [m for m in a.methods.split(",") if m]
-    df, _ = run_trials(skills, methods, a.trials, a.seed, a.out, a.jobs, progress=not a.quiet,
-                       scheduler=a.scheduler)
-    with __import__("pandas").option_context("display.width", 200, "display.max_columns", 20):
-        print(df.to_string(index=False))
+    rows, _ = run_trials(skills, methods, a.trials, a.seed, a.out, a.jobs,
+                         progress=not a.quiet, scheduler=a.scheduler)
+    print(format_table(rows, SUMMARY_COLUMNS))
     return 0
 
 

@@ -540,10 +540,8 @@ def trajectory_job(spec: dict) -> TrajectoryRun:
     """One Fig. 8 trial from ``spec`` (``skill``, ``method``, ``seed``): module level and
     picklable, for :func:`lfd.eval.parallel.map_trials`."""
     from lfd.eval.baselines import record_trace, task_frame_name
-    from lfd.eval.trials import load_plugins
     from lfd.sim.tasks import make
 
-    load_plugins()  # lfd.eval.baselines.record_trace looks methods up in the registry
     skill, method, seed = spec["skill"], spec["method"], int(spec["seed"])
     task = make(skill, seed)  # the same scene record_trace builds: its task frame
     name = task_frame_name(task)

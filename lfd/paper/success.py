@@ -42,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd.provenance import versions
+
 __all__ = [
     "TABLE2_SKILLS",
     "TABLE2_METHODS",
@@ -165,8 +167,6 @@ def records_frame(records: Sequence[Mapping]):
 
 
 def _versions() -> dict:
-    from lfd.eval.sweeps import _versions as versions
-
     return versions()
 
 
@@ -181,7 +181,7 @@ def run_table2(trials: int = PAPER_TRIALS, seed: int = TABLE2_SEED,
     press_pcb and mount_gear) gives "N/A" cells.
     """
     from lfd.eval.trials import run_trials
-    from lfd.eval.sweeps import summarize
+    from lfd.paper.tables import summarize
 
     if int(trials) < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
@@ -239,7 +239,7 @@ def load_table2_100(path: str | os.PathLike | None = None,
     and :class:`ValueError` if the sweep lacks a (skill, method) cell or a trial raised
     (:func:`check_cells`).
     """
-    from lfd.eval.sweeps import load_sweep, summarize
+    from lfd.paper.tables import load_sweep, summarize
 
     d, name = resolve_sweep(path)
     for ext in ("csv", "json"):

@@ -38,6 +38,7 @@ import numpy as np
 
 from lfd.demo import Demo
 from lfd.io import load_archive
+from lfd.provenance import versions
 
 __all__ = [
     "TABLE_I_M",
@@ -99,14 +100,7 @@ def content_digest(path: str | Path) -> str:
 
 
 def _package_versions() -> dict[str, str]:
-    import mujoco
-    import pinocchio
-    import scipy
-
-    import lfd
-
-    return {"lfd": lfd.__version__, "mujoco": mujoco.__version__,
-            "pin": pinocchio.__version__, "numpy": np.__version__, "scipy": scipy.__version__}
+    return versions(("lfd", "mujoco", "pin", "numpy", "scipy"))
 
 
 def _plain(o):
