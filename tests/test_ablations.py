@@ -1,5 +1,6 @@
-"""Tests of lfd.eval.ablations: variant names and options, registry, demo selection, the sweep's files
-and the summaries the book reads (no simulation: trials are replaced by a fake where needed)."""
+"""Tests of lfd.eval.ablations: variant names and options, registry, demo selection, the sweep's
+files and the summaries the book reads (no simulation: trials are replaced by a fake where
+needed)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import pytest
 import lfd.eval.ablations as A
 from lfd.demo import load_demos
 from lfd.eval.methods import demo_root
+from lfd.paper.tables import ablations as AT
 from lfd.skill import TABLE_I, ForcefulSkill
 
 _OPTIONS = {n: p.default for n, p in inspect.signature(ForcefulSkill.__init__).parameters.items()
@@ -77,14 +79,13 @@ def test_non_string_name():
 
 # --- registry -------------------------------------------------------------------------------
 def test_registry_names_and_plugin():
-    import lfd.eval.trials as E
     import lfd.eval.methods as M
+    import lfd.eval.trials as E
 
     expected = ({"ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid"}
                 | {f"ours-N{n}" for n in A.N_GRID} | {f"ours-M{m}" for m in A.M_GRID})
     assert set(A.EVALUATION_METHODS) == expected
-    assert "lfd.eval.ablations" in E.PLUGINS
-    E.load_plugins()
+    assert E.METHODS is M.METHODS  # one registry, complete once lfd.eval.trials is imported
     for name in expected:
         assert E.METHODS[name] is A.EVALUATION_METHODS[name]
     assert E.METHODS["ours"] is M.EVALUATION_METHODS["ours"]  # the reference is not replaced
@@ -211,11 +212,11 @@ def test_run_ablations_files(tmp_path, monkeypatch):
     monkeypatch.setattr(A, "_learning_job", _fake_learning)
     kw = dict(skills=["insert_shaft"], curve_skills=["insert_shaft"], n_grid=[6, 23],
               m_grid=[1], variants=["ours-paperobj"], results_dir=tmp_path, progress=False)
-    summary, df, learning = A.run_ablations(3, 5, name="pilot", **kw)
+    summary, df, learning = AT.run_ablations(3, 5, name="pilot", **kw)
     cells = [("insert_shaft", m) for m in ("ours", "ours-paperobj", "ours-N6", "ours-M1")]
     assert list(dict.fromkeys(zip(df["skill"], df["method"]))) == cells
     assert len(df) == 12 and list(learning["method"]) == [m for _, m in cells]
-    trials, learn2, meta = A.load_ablations("pilot", tmp_path)
+    trials, learn2, meta = AT.load_ablations("pilot", tmp_path)
     assert len(trials) == 12 and len(learn2) == 4
     assert learn2["learn_total_s"].dtype.kind == "f" and learn2["value"].dtype.kind == "f"
     bad = learn2[learn2["method"] == "ours-M1"].iloc[0]
@@ -223,7 +224,8 @@ def test_run_ablations_files(tmp_path, monkeypatch):
     assert meta["learning_errors"] == 1
     assert list(learn2["converged"]) == [True, True, True, False]
     assert meta["trials"] == 3 and meta["seed"] == 5 and meta["cells"] == [list(c) for c in cells]
-    assert meta["command"].startswith("python -m lfd.eval.ablations --name pilot --trials 3 --seed 5")
+    assert meta["command"].startswith(
+        "python -m lfd.eval.ablations --name pilot --trials 3 --seed 5")
     assert "--dir" in meta["command"]
     assert meta["ablations"]["ours-paperobj"]["options"] == {"objective": "paper"}
     assert meta["defaults"]["objective"] == _OPTIONS["objective"]
@@ -236,16 +238,16 @@ def test_run_ablations_files(tmp_path, monkeypatch):
 
 def test_run_ablations_bad_input(tmp_path):
     with pytest.raises(ValueError, match="trials"):
-        A.run_ablations(0, results_dir=tmp_path)
+        AT.run_ablations(0, results_dir=tmp_path)
     with pytest.raises(ValueError, match="file stem"):
-        A.run_ablations(1, name="../x", results_dir=tmp_path)
+        AT.run_ablations(1, name="../x", results_dir=tmp_path)
     with pytest.raises(ValueError, match="on_error"):
-        A.run_ablations(1, on_error="ignore", results_dir=tmp_path)
+        AT.run_ablations(1, on_error="ignore", results_dir=tmp_path)
 
 
 def test_load_missing_sweep(tmp_path):
     with pytest.raises(FileNotFoundError, match="python -m lfd.eval.ablations"):
-        A.load_ablations("ablations", tmp_path)
+        AT.load_ablations("ablations", tmp_path)
 
 
 def test_cli_list_and_errors(capsys):
@@ -271,24 +273,24 @@ def test_summaries():
     df = _trials({("insert_shaft", "ours"): (9, 10), ("insert_shaft", "ours-paperobj"): (2, 10),
                   ("insert_shaft", "ours-N6"): (5, 10), ("press_pcb", "ours"): (10, 10),
                   ("press_pcb", "ours-paperobj"): (3, 10)})
-    s = A.variant_summary(df)
+    s = AT.variant_summary(df)
     assert list(s["group"]) == ["reference", "objective", "N", "reference", "objective"]
-    c = A.curve_summary(df, "N")
+    c = AT.curve_summary(df, "N")
     assert list(c["value"]) == [6, 23] and list(c["successes"]) == [5, 9]
     with pytest.raises(ValueError):
-        A.curve_summary(df, "K")
-    cmp = A.compare_to_reference(df)
+        AT.curve_summary(df, "K")
+    cmp = AT.compare_to_reference(df)
     row = cmp[(cmp.skill == "insert_shaft") & (cmp.method == "ours-paperobj")].iloc[0]
     assert row["ours"] == "9/10" and row["variant"] == "2/10"
     assert math.isclose(row["delta_rate"], -0.7) and row["fisher_p"] < 0.01
-    ch = A.choose_objective(df)
+    ch = AT.choose_objective(df)
     assert (ch["default_successes"], ch["default_trials"], ch["paper_successes"]) == (19, 20, 5)
     assert ch["choice"] == "wls" and ch["p"] < 0.05
-    tie = A.choose_objective(_trials({("slide_peg", "ours"): (5, 10),
+    tie = AT.choose_objective(_trials({("slide_peg", "ours"): (5, 10),
                                       ("slide_peg", "ours-paperobj"): (6, 10)}))
     assert tie["choice"] == "wls" and "no significant" in tie["reason"]
     with pytest.raises(ValueError, match="ours-paperobj"):
-        A.choose_objective(_trials({("slide_peg", "ours"): (5, 10)}))
+        AT.choose_objective(_trials({("slide_peg", "ours"): (5, 10)}))
 
 
 def test_learning_curve():
@@ -300,10 +302,10 @@ def test_learning_curve():
         {"skill": "slide_peg", "method": "ours", "group": "reference", "bic": 1.0, "error": ""},
         {"skill": "insert_shaft", "method": "ours-N12", "group": "N", "error": "Boom: x"},
     ])
-    c = A.learning_curve(lrn, "N")
+    c = AT.learning_curve(lrn, "N")
     assert list(c["method"]) == ["ours-N6", "ours", "ours-N30"]
     assert list(c["value"]) == [6, TABLE_I["insert_shaft"][1], 30]
-    m = A.learning_curve(lrn, "M")
+    m = AT.learning_curve(lrn, "M")
     assert list(m["value"]) == [1, 2]
     with pytest.raises(ValueError):
-        A.learning_curve(lrn, "X")
+        AT.learning_curve(lrn, "X")

@@ -1,4 +1,5 @@
-"""Baselines of paper Sec. VI-C (lfd.eval.baselines): manual programs, demo-replay, traces (fast)."""
+"""Baselines of paper Sec. VI-C (lfd.eval.baselines): manual programs, demo-replay, traces
+(fast)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lfd.eval import baselines as B
-from lfd.eval import trials
 from lfd.demo import Demo
+from lfd.eval import baselines as B
+from lfd.eval import trials as evaluate
 from lfd.manifolds import quat_conj, quat_log, quat_mul
+from lfd.paper import tables
 from lfd.sim.tasks import make
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import pose_from, pose_inv, pose_mul, quat_yaw, tcp_down
@@ -122,7 +124,7 @@ def test_manual_refuses_other_skills(skill):
 
 
 def test_evaluate_reports_na():
-    df, recs = evaluate.run_trials(["mount_gear"], ["manual"], 2, seed=0, progress=False)
+    df, recs = tables.run_trials(["mount_gear"], ["manual"], 2, seed=0, progress=False)
     row = df.iloc[0]
     assert row["failures"] == "N/A" and math.isnan(row["rate"]) and row["successes"] is pd.NA
     assert all(not r["applicable"] for r in recs)

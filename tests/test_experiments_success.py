@@ -18,10 +18,11 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
-import lfd.eval.trials  # noqa: E402
 import lfd.eval.sweeps  # noqa: E402
+import lfd.eval.trials  # noqa: E402
+from lfd.eval.sweeps import wilson_interval  # noqa: E402
 from lfd.paper import success as X  # noqa: E402
-from lfd.eval.sweeps import summarize, wilson_interval  # noqa: E402
+from lfd.paper.tables import summarize  # noqa: E402
 
 #: Successes per (skill, method) of the synthetic sweep below (out of N_FAKE), None = N/A.
 N_FAKE = 20
@@ -90,7 +91,6 @@ def test_seeds_are_not_the_tuning_seeds():
 
 
 def test_methods_are_registered():
-    lfd.eval.trials.load_plugins()
     for m in X.TABLE2_METHODS:
         assert m in lfd.eval.trials.METHODS
     # manual programs exist for the paper's two skills only (N/A elsewhere)

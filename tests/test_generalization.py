@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from lfd.eval import new_poses as G
 from lfd.manifolds import quat_to_matrix
+from lfd.paper.tables import new_poses as G
 from lfd.sim.tasks import make
 from lfd.sim.tasks.common import MOVABLE_FIXTURES, pose_inv, pose_mul, yaw_of
 

@@ -1,5 +1,6 @@
 """lfd.eval.parallel (in-process, joblib, Dask give the same results; failures keep their spec) and
-lfd.eval.sweeps (Wilson intervals, summaries, sweeps that write their files)."""
+lfd.eval.sweeps (Wilson intervals, summaries, sweeps that write their files, CSV text as pandas
+writes it, the method registry)."""
 
 from __future__ import annotations
 
@@ -12,9 +13,14 @@ import cloudpickle  # pinned in environment.lock: a missing one is a failure, no
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from lfd.eval import methods as registry
+from lfd.eval import sweeps
 from lfd.eval.parallel import TrialError, TrialsFailed, describe_spec, map_trials
-from lfd.eval.sweeps import load_sweep, run_sweep, summarize, wilson_interval
+from lfd.eval.sweeps import csv_text, read_csv_rows, wilson_interval
+from lfd.paper.tables import load_sweep, run_sweep, summarize
 
 # the cheap trial functions below travel to worker processes by value, so the workers need
 # not import this test module
@@ -73,7 +79,7 @@ def test_dask_matches_in_process(cluster):
 
 
 def test_run_trials_on_dask_matches_in_process(cluster):
-    from lfd.eval.trials import run_trials
+    from lfd.paper.tables import run_trials
 
     df1, rec1 = run_trials(["pick_shaft"], ["oracle"], 1, seed=5, n_jobs=1, progress=False)
     df2, rec2 = run_trials(["pick_shaft"], ["oracle"], 1, seed=5, progress=False,
@@ -164,11 +170,10 @@ def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
     def boom(task, seed):
         raise RuntimeError("no such controller")
 
-    evaluate.load_plugins()
-    monkeypatch.setitem(evaluate.METHODS, "boom", boom)
+    monkeypatch.setitem(trials.METHODS, "boom", boom)
     summary, df = run_sweep("unit", ["pick_shaft"], ["oracle", "boom"], 1, seed=11, n_jobs=1,
                             progress=False, results_dir=tmp_path, on_error="keep")
-    seed0 = evaluate.trial_seed(11, 0)
+    seed0 = trials.trial_seed(11, 0)
     assert list(df[["method", "trial", "seed"]].itertuples(index=False, name=None)) == [
         ("oracle", 0, seed0), ("boom", 0, seed0)]
     ok, bad = df.iloc[0], df.iloc[1]
@@ -178,7 +183,8 @@ def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
     back, meta = load_sweep("unit", tmp_path)
     assert back.loc[0, "metrics"] == json.loads(ok.metrics) and back.loc[0, "seed"] == seed0
     assert meta["seed"] == 11 and meta["errors"] == 1 and meta["trials"] == 1
-    assert set(meta["versions"]) >= {"lfd", "mujoco", "numpy"}
+    assert set(meta["versions"]) >= {"lfd", "mujoco", "numpy", "scipy", "python"}
+    assert len(meta["source_hash"]) == 64 and isinstance(meta["commit"], str)
     assert meta["command"].startswith("python -m lfd.eval.sweeps --name unit --skills pick_shaft")
     assert "--seed 11" in meta["command"] and meta["wall_s"] > 0
     rows = {r["method"]: r for r in meta["summary"]}
@@ -188,3 +194,91 @@ def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
         run_sweep("unit2", ["pick_shaft"], ["boom"], 1, seed=11, n_jobs=1, progress=False,
                   results_dir=tmp_path)
     assert (tmp_path / "unit2.csv").exists() and (tmp_path / "unit2.json").exists()
+
+
+# --- CSV text as pandas writes it -------------------------------------------------------------
+_CELLS = st.one_of(
+    st.none(), st.booleans(), st.integers(-2**63, 2**63 - 1),
+    st.floats(allow_nan=True, allow_infinity=False), st.just(-0.0),
+    st.text(alphabet=st.sampled_from('ab, "\n\r;:{}'), max_size=6))
+
+
+def _column(kind: str):
+    """Values of one column: all of one kind (with missing ones), or anything."""
+    value = {"bool": st.booleans(), "int": st.integers(-2**63, 2**63 - 1),
+             "float": st.floats(allow_infinity=False), "text": st.text(max_size=5),
+             "any": _CELLS}[kind]
+    return st.one_of(value, st.none()) if kind != "any" else value
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_csv_text_is_pandas_to_csv(data):
+    """csv_text writes what ``pd.DataFrame(rows, columns=...).to_csv(index=False)`` writes, for
+    columns of booleans, integers, floats, text or a mix, with missing cells (None, NaN or an
+    absent key), quotes, commas and line breaks."""
+    kinds = data.draw(st.lists(st.sampled_from(["bool", "int", "float", "text", "any"]),
+                               min_size=1, max_size=5))
+    columns = [f"c{i}" for i in range(len(kinds))]
+    n = data.draw(st.integers(1, 6))
+    rows = []
+    for _ in range(n):
+        row = {}
+        for c, k in zip(columns, kinds, strict=True):
+            if not data.draw(st.booleans(), label="absent") or k == "any":
+                row[c] = data.draw(_column(k))
+        rows.append(row)
+    assert csv_text(rows, columns) == pd.DataFrame(rows, columns=columns).to_csv(index=False)
+
+
+def test_csv_text_nullable_int_and_read_back(tmp_path):
+    rows = [{"skill": "a", "successes": 3, "rate": 0.3}, {"skill": "b", "successes": None,
+                                                           "rate": float("nan")}]
+    df = pd.DataFrame(rows)
+    df["successes"] = df["successes"].astype("Int64")
+    text = csv_text(rows, ["skill", "successes", "rate"], nullable_int=["successes"])
+    assert text == df.to_csv(index=False) == "skill,successes,rate\na,3,0.3\nb,,\n"
+    (tmp_path / "x.csv").write_text(text)
+    cols, back = read_csv_rows(tmp_path / "x.csv", {"rate": sweeps.parse_float})
+    assert cols == ["skill", "successes", "rate"]
+    assert back[0] == {"skill": "a", "successes": "3", "rate": 0.3}
+    assert back[1]["successes"] == "" and math.isnan(back[1]["rate"])
+
+
+def test_plain_summary_is_the_frame_summary():
+    """The plain rows of lfd.eval.sweeps.summarize are the DataFrame of lfd.paper.tables'."""
+    rows = ([{"skill": "a", "method": "m", "success": i < 2, "reason": "slip", "applicable": True,
+              "error": ""} for i in range(3)]
+            + [{"skill": "a", "method": "n", "success": False, "reason": "n/a",
+                "applicable": False, "error": ""}])
+    plain = sweeps.summarize(rows)
+    frame = summarize(pd.DataFrame(rows))
+    assert [r["successes"] for r in plain] == [2, None]
+    assert list(frame.columns) == sweeps.SUMMARY_COLUMNS
+    assert str(frame["successes"].dtype) == "Int64"
+    assert frame.iloc[0].to_dict() == {k: v for k, v in plain[0].items()}
+
+
+# --- the method registry ----------------------------------------------------------------------
+def test_one_registry():
+    from lfd.eval import ablations, baselines, trials
+
+    assert trials.METHODS is registry.METHODS
+    for name in ("oracle", "pose-oracle", "ours", "pose", "replay", "manual", "ours-fixedK"):
+        assert name in registry.METHODS
+    assert registry.METHODS["replay"] is baselines.EVALUATION_METHODS["replay"]
+    assert registry.METHODS["ours-N6"] is ablations.EVALUATION_METHODS["ours-N6"]
+    assert registry.applies("manual", "insert_shaft")
+    assert not registry.applies("manual", "press_pcb")
+    with pytest.raises(ValueError, match="unknown method 'nope'; registered: .*oracle"):
+        registry.get_method("nope")
+
+
+def test_register_as_decorator(monkeypatch):
+    monkeypatch.setattr(registry, "METHODS", dict(registry.METHODS))
+
+    @registry.register("_unit")
+    def unit(task, seed):
+        return {}
+
+    assert registry.get_method("_unit") is unit and registry.applies("_unit", "any_skill")

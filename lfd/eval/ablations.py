@@ -46,7 +46,8 @@ The sweep (:func:`run_ablations`, CLI ``python -m lfd.eval.ablations``) runs the
 press_pcb are force-dependent, slide_peg's twist is where rotations and the manifold matter),
 and the N and M curves on :data:`CURVE_SKILLS` (the cell at Table I's value is ``ours`` and is
 not run twice). Trial ``i`` of base seed ``S`` uses ``lfd.eval.trials.trial_seed(S, i)``: every
-variant meets the same scenes. Files, with the conventions of :mod:`lfd.eval.sweeps`:
+variant meets the same scenes. The trials run through the sweep runner
+:func:`lfd.eval.sweeps.run_cells`. Files, with the conventions of :mod:`lfd.eval.sweeps`:
 
 ``<dir>/<name>.csv``
     one row per trial (:data:`lfd.eval.sweeps.TRIAL_COLUMNS`; readable by
@@ -58,7 +59,8 @@ variant meets the same scenes. Files, with the conventions of :mod:`lfd.eval.swe
 ``<dir>/<name>.json``
     ``summary`` (Wilson 95 % intervals), ``seed``, ``cells``, ``trials``, ``ablations`` (the
     options of every method), ``defaults`` (the ForcefulSkill defaults they are relative to),
-    ``extra_demos`` (their seeds and digests), ``versions``, ``command`` (reruns the sweep),
+    ``extra_demos`` (their seeds and digests), ``versions``, ``commit``, ``source_hash``,
+    ``command`` (reruns the sweep),
     ``wall_s`` and ``learn_wall_s``, ``backend``, ``errors``, ``created``.
 """
 
@@ -294,7 +296,7 @@ def ablation_demos(skill: str, m: int, root: str | os.PathLike | None = None,
                    extra_root: str | os.PathLike | None = None) -> list:
     """The first ``m`` demonstrations of ``skill``: those of ``root/skill`` (default
     ``data/demos``, Table I's M) and, beyond them, the next ones of the same seeded teacher
-    from :func:`extra_demo_root` (generated on first use, a few seconds per demonstration)."""
+    from :func:`extra_demo_root` (generated on first use by the simulated teacher)."""
 
     if isinstance(m, bool) or int(m) != m or m < 1:
         raise ValueError(f"the number of demonstrations must be a positive integer, got {m!r}")

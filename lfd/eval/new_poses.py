@@ -40,13 +40,14 @@ Sweep
 -----
 :func:`run_new_poses` runs ``trials`` seeded trials per (skill, method, offset): trial ``i``
 uses ``lfd.eval.trials.trial_seed(seed, i)``, the same scene for every method AND every offset (so
-the levels differ by the offset only), one job per (skill, offset, trial, method) through
-:func:`lfd.eval.parallel.map_trials`. It writes, with the conventions of :mod:`lfd.eval.sweeps`,
+the levels differ by the offset only), one job per (skill, offset, trial, method) through the
+sweep runner :func:`lfd.eval.sweeps.run_cells`. It writes, with the conventions of
+:mod:`lfd.eval.sweeps`,
 ``<dir>/new_poses.csv`` (one row per trial: ``skill, method, shift_m, yaw_deg, dx, dy, trial,
 seed, success, reason, metrics, applicable, error, wall_s``) and ``<dir>/new_poses.json``
-(``summary`` with Wilson 95 % intervals, seeds, levels, direction, versions, the rerun
-``command``, ``wall_s``, backend, errors, created, and the explanation's inputs:
-:func:`frame_weights` and :func:`demo_frame_spread` per skill). CLI::
+(``summary`` with Wilson 95 % intervals, seeds, levels, direction, versions, ``commit`` and
+``source_hash``, the rerun ``command``, ``wall_s``, backend, errors, created, and the
+explanation's inputs: :func:`frame_weights` and :func:`demo_frame_spread` per skill). CLI::
 
     python -m lfd.eval.new_poses --trials 5 --seed 0 --jobs 2
 """
@@ -124,8 +125,8 @@ NAME = "new_poses"
 SKILLS: tuple[str, ...] = ("insert_shaft", "press_pcb", "slide_peg", "mount_gear")
 #: Methods of the sweep (``manual`` applies to insert_shaft and slide_peg only: N/A elsewhere).
 METHODS: tuple[str, ...] = ("ours", "pose", "replay", "manual")
-#: Default shift levels [m] (training randomisation: +-4 mm); denser below 10 cm, where the
-#: pilot run saw the learned skills start to miss.
+#: Default shift levels [m] (training randomisation: +-4 mm); denser below 10 cm, where a
+#: task-parameterised skill is expected to start to miss.
 SHIFTS_M: tuple[float, ...] = (0.0, 0.02, 0.05, 0.10, 0.20, 0.30)
 #: Default yaw levels [deg] (training randomisation: +-3 deg).
 YAWS_DEG: tuple[float, ...] = (0.0, 5.0, 15.0, 30.0, 60.0, 90.0)
