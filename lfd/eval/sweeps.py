@@ -59,7 +59,8 @@ __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
            "SweepResult", "run_cells", "sweep_record", "backend_name", "error_row",
            "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command",
            "sweep_main", "json_default", "json_value", "metrics_json", "write_atomic",
-           "csv_text", "read_csv_rows", "format_table"]
+           "csv_text", "read_csv_rows", "parse_float", "parse_bool", "parse_metrics",
+           "format_table"]
 
 #: Where :func:`run_sweep` writes ``<name>.csv`` and ``<name>.json`` by default.
 DEFAULT_DIR = Path("data/results")
