@@ -41,7 +41,8 @@ import numpy as np
 from lfd.io import FormatError, load_archive, save_archive
 from lfd.manifolds import QUAT_TOL, R3S3
 
-__all__ = ["Demo", "load_demos", "DemoFormatError", "DEMO_KIND", "DEMO_VERSION", "CSV_COLUMNS"]
+__all__ = ["Demo", "load_demos", "DemoFormatError", "ImplausibleDemoError", "check_plausible",
+           "PLAUSIBLE", "DEMO_KIND", "DEMO_VERSION", "CSV_COLUMNS"]
 
 DEMO_KIND = "lfd.demo"
 DEMO_VERSION = 1
@@ -57,6 +58,63 @@ _PART_SUFFIX = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 
 class DemoFormatError(FormatError):
     """A demonstration file or array does not follow the format; the message names field and row."""
+
+
+class ImplausibleDemoError(DemoFormatError):
+    """A well-formed demonstration whose values cannot be a kinesthetic demonstration in SI units
+    (e.g. time in milliseconds, positions in millimetres, forces of a crash); see
+    :func:`check_plausible`."""
+
+
+#: Ranges a kinesthetic demonstration of a table-top skill falls in, in SI units (see
+#: :func:`check_plausible`). They are wide on purpose: they catch wrong units and broken logs,
+#: not unusual skills. ``dt``: median sampling period [s] (the paper logs at 100 Hz; a log at
+#: 10 kHz or below 10 Hz is not one); ``duration`` [s] (a skill of Table I lasts seconds; a time
+#: column in milliseconds makes it thousands); ``reach`` [m]: largest distance of a position
+#: from the world origin (a Panda reaches 0.855 m from its base; 3 m leaves room for a base
+#: placed anywhere in a cell, and catches millimetres); ``force`` [N] / ``torque`` [Nm]: largest
+#: wrench magnitude (a Panda's payload and joint torque limits are far below; a sensor in the
+#: wrong unit or an unfiltered crash is far above).
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "dt": (1e-4, 0.1),
+    "duration": (0.05, 600.0),
+    "reach": (0.0, 3.0),
+    "force": (0.0, 500.0),
+    "torque": (0.0, 100.0),
+}
+
+
+def check_plausible(demo: Demo, source: str | None = None) -> None:
+    """Raise :class:`ImplausibleDemoError` (naming ``source``, the quantity, its value and the
+    range of :data:`PLAUSIBLE`) if ``demo`` cannot be a demonstration in SI units.
+
+    Run before any long computation (:meth:`lfd.skill.ForcefulSkill.fit` calls it before
+    resampling, ``lfd verify`` on every file): a time column in milliseconds would otherwise
+    resample a skill of seconds to hundreds of thousands of steps, and positions in millimetres
+    would drive every learned stiffness to its bound without a word.
+    """
+    src = source or demo.source
+    dt, duration = demo.dt, float(demo.t[-1] - demo.t[0])
+    reach = float(np.max(np.linalg.norm(
+        np.concatenate([demo.pose[:, :3], *[p[:, :3] for p in demo.parts.values()]]), axis=1)))
+    force = float(np.max(np.linalg.norm(demo.wrench[:, :3], axis=1)))
+    torque = float(np.max(np.linalg.norm(demo.wrench[:, 3:], axis=1)))
+    hints = {
+        "dt": "is the time column in seconds?",
+        "duration": "is the time column in seconds?",
+        "reach": "are positions in metres?",
+        "force": "is the wrench in N and Nm, gravity of the tool removed?",
+        "torque": "is the wrench in N and Nm, gravity of the tool removed?",
+    }
+    units = {"dt": "s", "duration": "s", "reach": "m", "force": "N", "torque": "Nm"}
+    values = {"dt": dt, "duration": duration, "reach": reach, "force": force, "torque": torque}
+    for name, value in values.items():
+        lo, hi = PLAUSIBLE[name]
+        if not lo <= value <= hi:
+            u = units[name]
+            raise ImplausibleDemoError(
+                f"{src}: implausible {name} {value:.6g} {u} (expected {lo:g} to {hi:g} {u}); "
+                f"{hints[name]}")
 
 
 def _first_bad_row(mask: np.ndarray) -> int:
@@ -78,6 +136,8 @@ class Demo:
     stage: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    #: Where the demonstration came from (its file, once loaded), for error messages.
+    source: str = field(default="demo", compare=False, repr=False)
 
     def __post_init__(self):
         self.validate()
@@ -200,6 +260,7 @@ class Demo:
         demo.stage = arrays.get("stage")
         demo.meta = dict(meta.get("user", {}))
         demo.extras = {k.split(":", 1)[1]: v for k, v in arrays.items() if k.startswith("extra:")}
+        demo.source = str(path)
         demo.validate(str(path))
         return demo
 
@@ -336,15 +397,20 @@ def _load_csv(path: Path) -> Demo:
             demo.twist = twist
     else:
         demo = Demo(t, pose, twist, accel, wrench, parts, gripper, stage, meta)
+    demo.source = str(path)
     demo.validate(str(path))
     return demo
 
 
-def load_demos(path: str | Path) -> list[Demo]:
+def load_demos(path: str | Path, skill: str | None = None) -> list[Demo]:
     """Load demonstrations from a directory (every ``*.npz`` and ``*.csv``, sorted) or one file.
 
     Every file is checked completely before anything is returned: a malformed file raises
     :class:`DemoFormatError` naming the file, the field and the row, and nothing is half-loaded.
+    ``skill``: the skill the demonstrations must be of; a file whose metadata names another skill
+    is refused (naming the file and both skills), so that a demonstration copied into the wrong
+    folder is never learned silently. Files without a skill in their metadata (a user's CSV) are
+    accepted.
     """
     path = Path(path)
     if path.is_dir():
@@ -355,4 +421,10 @@ def load_demos(path: str | Path) -> list[Demo]:
         files = [path]
     else:
         raise FileNotFoundError(f"no such file or directory: {path}")
-    return [Demo.load(f) for f in files]
+    demos = [Demo.load(f) for f in files]
+    if skill is not None:
+        for d in demos:
+            if d.skill is not None and d.skill != skill:
+                raise DemoFormatError(
+                    f"{d.source}: a demonstration of {d.skill!r}, not of {skill!r}")
+    return demos

@@ -134,7 +134,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd.attractor import attractor, control_input, default_gains
-from lfd.demo import Demo
+from lfd.demo import Demo, check_plausible
 from lfd.frames import Frame
 from lfd.frames import global_gmm as _global_gmm
 from lfd.io import FormatError, load_archive, save_archive
@@ -553,6 +553,10 @@ class ForcefulSkill:
         for m, d in enumerate(demos):
             if not isinstance(d, Demo):
                 raise ValueError(f"demo {m}: expected an lfd.demo.Demo, got {type(d).__name__}")
+            if self.skill and d.skill and d.skill != self.skill:
+                raise ValueError(f"{d.source}: a demonstration of {d.skill!r}, but this skill "
+                                 f"is {self.skill!r}")
+            check_plausible(d)  # before resampling: wrong units would make it run for minutes
         demos = [resample_demo(d, DT) for d in demos]
         N = self.n_components
         for m, d in enumerate(demos):
@@ -788,7 +792,10 @@ class ForcefulSkill:
             with tempfile.TemporaryDirectory() as tmp:
                 p = Path(tmp) / "model.npz"
                 p.write_bytes(arrays["tphsmm_archive"].tobytes())
-                skill.model = TPHSMM.load(p)
+                try:
+                    skill.model = TPHSMM.load(p)
+                except (FormatError, ValueError) as e:  # name the user's file, not the temporary
+                    raise FormatError(f"its TP-HSMM: {str(e).replace(str(p), 'model')}") from None
             N = skill.n_components
             if skill.model.n_components != N:
                 raise FormatError(f"TP-HSMM has {skill.model.n_components} components, "
@@ -823,10 +830,37 @@ class ForcefulSkill:
                 if k in arrays
             }
             skill.fit_warnings = []
+            _validate_loaded(skill)
         except (KeyError, TypeError) as e:
             raise FormatError(f"{path}: inconsistent lfd.skill archive: {e!r}") from None
+        except FormatError as e:
+            raise FormatError(f"{path}: {e}") from None
         skill._fitted = True
         return skill
+
+
+def _validate_loaded(skill: ForcefulSkill) -> None:
+    """Refuse a loaded skill that could not be executed: non-finite arrays, a stiffness that is
+    not symmetric positive definite, non-positive durations (raised as :class:`FormatError`,
+    naming the array and the component; :meth:`ForcefulSkill.load` adds the file)."""
+    arrays = {"K": skill.K, "gripper_width": skill.gripper_width,
+              "motion_term": skill.motion_term, "force_term": skill.force_term,
+              "demo_means": skill.demo_means, "K_p": skill.K_p, "K_d": skill.K_d}
+    for name, a in arrays.items():
+        a = np.asarray(a, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise FormatError(f"array {name!r} holds NaN or inf")
+    K = np.asarray(skill.K, dtype=float)
+    for k in range(K.shape[0]):
+        if not np.allclose(K[k], K[k].T, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(K[k]).max())):
+            raise FormatError(f"stiffness of component {k} is not symmetric")
+        if np.linalg.eigvalsh(K[k]).min() <= 0:
+            raise FormatError(f"stiffness of component {k} is not positive definite")
+    if not (np.isfinite(skill.duration) and skill.duration > 0):
+        raise FormatError(f"duration {skill.duration!r} s is not positive")
+    mu_d = np.asarray(skill.model.dur_mean, dtype=float)
+    if not np.all(np.isfinite(mu_d)) or np.any(mu_d <= 0):
+        raise FormatError("its TP-HSMM has non-positive or non-finite component durations")
 
 
 # ---------------------------------------------------------------------------------------------
