@@ -66,7 +66,7 @@ def figures(session: nox.Session) -> None:
 def data(session: nox.Session) -> None:
     """Regenerate the demonstrations of all seven skills into data/demos (with the manifest)."""
     _install(session)
-    session.run("lfd", "demos", "all", *session.posargs, env=_env())
+    session.run("lfd", "demos", "all", "--force", *session.posargs, env=_env())
 
 
 #: The precomputed sweeps the book reads from data/results (each also records its own command).

@@ -113,3 +113,52 @@ def test_an_error_in_the_nested_model_names_the_users_file(tmp_path, skill_file)
         ForcefulSkill.load(bad)
     text = str(info.value)
     assert text.startswith(f"{bad}: its TP-HSMM: ") and "/tmp" not in text.replace(str(bad), "")
+
+
+# --------------------------------------------------------------------------------------------
+# lfd demos and lfd verify
+# --------------------------------------------------------------------------------------------
+def test_lfd_demos_refuses_an_existing_dataset_before_any_work(tmp_path, monkeypatch):
+    import lfd.sim.teacher as teacher
+    from lfd.cli import main
+
+    monkeypatch.setattr(teacher, "demonstrate", lambda *a, **k: pytest.fail("simulated"))
+    shutil.copytree(DEMOS, tmp_path / "demos")
+    before = sorted(p.name for p in (tmp_path / "demos" / "insert_shaft").iterdir())
+    monkeypatch.setenv("LFD_DEMO_ROOT", str(tmp_path / "demos"))
+    assert main(["demos", "insert_shaft", "--n", "1", "--seed", "3", "--quiet"]) == 2
+    assert sorted(p.name for p in (tmp_path / "demos" / "insert_shaft").iterdir()) == before
+
+
+def test_lfd_demos_writes_under_LFD_DEMO_ROOT(tmp_path, monkeypatch):
+    from lfd.cli import data
+
+    monkeypatch.setenv("LFD_DEMO_ROOT", str(tmp_path / "mine"))
+    assert data.demo_output_root() == tmp_path / "mine"
+    monkeypatch.delenv("LFD_DEMO_ROOT")
+    assert data.demo_output_root() == Path("data/demos")
+
+
+def test_lfd_verify(tmp_path, capsys):
+    from lfd.cli import main
+
+    assert main(["verify", str(DEMOS)]) == 0
+    assert capsys.readouterr().out.strip().endswith(": ok")
+    shutil.copytree(DEMOS, tmp_path / "demos")
+    shutil.copy(DEMOS / "press_pcb" / "demo_000.npz",
+                tmp_path / "demos" / "insert_shaft" / "demo_005.npz")
+    (tmp_path / "demos" / "slide_peg" / "extra.csv").write_text("t,x\n0,1\n")
+    assert main(["verify", str(tmp_path / "demos")]) == 1
+    out = capsys.readouterr().out
+    assert "demo_005.npz: a demonstration of 'press_pcb', not of 'insert_shaft'" in out
+    assert "insert_shaft: demo_005.npz is not in the manifest" in out
+    assert "slide_peg: extra.csv is not in the manifest" in out
+
+
+@pytest.mark.parametrize("text", ["", "[]", "null", '{"format": "lfd.demos.manifest"}'])
+def test_a_malformed_manifest_is_a_problem_not_a_crash(tmp_path, text):
+    from lfd.sim.datasets import verify_manifest
+
+    (tmp_path / "manifest.json").write_text(text)
+    problems = verify_manifest(tmp_path)
+    assert len(problems) == 1 and "manifest" in problems[0]

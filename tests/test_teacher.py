@@ -22,11 +22,11 @@ from lfd.sim.datasets import (
     MANIFEST_NAME,
     TABLE_I_M,
     content_digest,
-    demos_main,
     derive_seed,
     generate_demos,
     verify_manifest,
 )
+from lfd.cli.data import demos_main
 from lfd.demo import load_demos
 from lfd.manifolds import quat_conj, quat_log, quat_mul
 
@@ -222,6 +222,14 @@ def test_generate_demos_discards_failures_and_reproduces(tmp_path, monkeypatch):
     monkeypatch.setattr(teacher, "demonstrate", flaky)
     (tmp_path / "grasp_gear").mkdir()
     (tmp_path / "grasp_gear" / "demo_007.npz").write_bytes(b"stale")
+    # a file that lfd demos did not write is refused before any simulation, even with overwrite
+    with pytest.raises(FileExistsError, match="already holds 1 demonstration"):
+        generate_demos("grasp_gear", 1, 5, tmp_path / "grasp_gear", progress=False)
+    with pytest.raises(FileExistsError, match="demo_007.npz was not written by lfd demos"):
+        generate_demos("grasp_gear", 1, 5, tmp_path / "grasp_gear", progress=False,
+                       overwrite=True)
+    assert calls == [] and (tmp_path / "grasp_gear" / "demo_007.npz").read_bytes() == b"stale"
+    (tmp_path / "grasp_gear" / "demo_007.npz").unlink()
     demos, entry = generate_demos("grasp_gear", 1, 5, tmp_path / "grasp_gear", progress=False)
     assert len(demos) == 1 and entry["kept"] == 1 and entry["discarded"] == 1
     assert entry["discards"][0]["reason"] == "not_grasped"

@@ -26,7 +26,6 @@ content does not. The manifest has no timestamps: regenerating reproduces it byt
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -36,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd.demo import Demo
+from lfd.demo import Demo, DemoFormatError, check_plausible, load_demos
 from lfd.io import load_archive
 
 __all__ = [
@@ -47,7 +46,7 @@ __all__ = [
     "content_digest",
     "generate_demos",
     "verify_manifest",
-    "demos_main",
+    "verify_dataset",
 ]
 
 #: Number of demonstrations per skill (paper Table I, column M), in Table I order.
@@ -143,7 +142,8 @@ def _read_manifest(path: Path) -> dict:
         m = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: corrupt manifest ({e}); delete it to start afresh") from None
-    if m.get("format") != MANIFEST_FORMAT or m.get("version") != MANIFEST_VERSION:
+    if (not isinstance(m, dict) or m.get("format") != MANIFEST_FORMAT
+            or m.get("version") != MANIFEST_VERSION or not isinstance(m.get("skills"), dict)):
         raise ValueError(f"{path}: not an {MANIFEST_FORMAT} v{MANIFEST_VERSION} manifest")
     return m
 
@@ -158,6 +158,7 @@ def generate_demos(
     params=None,
     max_attempts: int | None = None,
     manifest: str | Path | bool | None = None,
+    overwrite: bool = False,
 ) -> tuple[list[Demo], dict]:
     """Record ``n`` successful demonstrations of ``skill`` and write them to ``out_dir``.
 
@@ -170,9 +171,7 @@ def generate_demos(
     seed:
         Dataset seed; the attempts' task and teacher seeds derive from it (:func:`derive_seed`).
     out_dir:
-        Directory of the files (default ``data/demos/<skill>``); created if needed. Existing
-        ``demo_*.npz`` files not rewritten by this run are removed (they would otherwise be
-        loaded with the new ones).
+        Directory of the files (default ``data/demos/<skill>``); created if needed.
     progress:
         Show a progress bar (tqdm) on stderr.
     params:
@@ -183,6 +182,12 @@ def generate_demos(
     manifest:
         Path of the manifest to update (default ``<out_dir>/../manifest.json``); ``False``
         writes none.
+    overwrite:
+        A directory that already holds demonstrations is refused (``FileExistsError``, before
+        any simulation) unless ``overwrite`` is true. Even then only files that an earlier run
+        wrote (listed in the manifest's entry for this skill) are replaced or, when this run
+        keeps fewer, removed (they would otherwise be loaded with the new ones); any other
+        ``demo_*.npz`` is refused, never deleted.
 
     Returns
     -------
@@ -202,6 +207,10 @@ def generate_demos(
     params = TeacherParams() if params is None else params
     out_dir = DEFAULT_ROOT / skill if out_dir is None else Path(out_dir)
     max_attempts = 3 * n + 5 if max_attempts is None else int(max_attempts)
+    mpath = None
+    if manifest is not False:
+        mpath = out_dir.parent / MANIFEST_NAME if manifest in (None, True) else Path(manifest)
+    replaceable = _check_out_dir(skill, out_dir, mpath, overwrite)
 
     kept: list[tuple[int, int, int, Demo]] = []
     discards: list[dict] = []
@@ -257,7 +266,7 @@ def generate_demos(
             "check": _plain(demo.meta["check"]),
         })
     for stale in sorted(out_dir.glob("demo_*.npz")):
-        if stale.name not in written:
+        if stale.name not in written and stale.name in replaceable:
             stale.unlink()
     demos = [d for _, _, _, d in kept]
     entry = {
@@ -275,8 +284,7 @@ def generate_demos(
         "teacher": _plain(params.to_dict()),
         "packages": _package_versions(),
     }
-    if manifest is not False:
-        mpath = out_dir.parent / MANIFEST_NAME if manifest in (None, True) else Path(manifest)
+    if mpath is not None:
         m = _read_manifest(mpath)
         m["skills"][skill] = entry
         m["skills"] = dict(sorted(m["skills"].items(), key=lambda kv: list(TABLE_I_M).index(kv[0])
@@ -285,21 +293,57 @@ def generate_demos(
     return demos, entry
 
 
+def _check_out_dir(skill: str, out_dir: Path, mpath: Path | None, overwrite: bool) -> set[str]:
+    """The files of ``out_dir`` that a run may replace or remove (see ``overwrite`` of
+    :func:`generate_demos`); raises ``FileExistsError`` before any work otherwise."""
+    present = sorted(p.name for p in out_dir.glob("demo_*.npz")) if out_dir.is_dir() else []
+    if not present:
+        return set()
+    shown = ", ".join(present[:3]) + (", ..." if len(present) > 3 else "")
+    if not overwrite:
+        raise FileExistsError(
+            f"{out_dir} already holds {len(present)} demonstration(s) ({shown}); pass --force "
+            "to replace them, or choose another --out")
+    listed: set[str] = set()
+    if mpath is not None and mpath.exists():
+        entry = _read_manifest(mpath)["skills"].get(skill) or {}
+        if entry.get("dir", skill) == out_dir.name:
+            listed = {f["file"] for f in entry.get("files", [])}
+    foreign = [f for f in present if f not in listed]
+    if foreign:
+        raise FileExistsError(
+            f"{out_dir / foreign[0]} was not written by lfd demos (it is not in "
+            f"{mpath or 'a manifest'}); move it away, lfd demos replaces only its own files")
+    return listed
+
+
 def verify_manifest(root: str | Path = DEFAULT_ROOT) -> list[str]:
     """Problems of the dataset under ``root`` w.r.t. its manifest (empty list: all good):
-    missing or extra files, content digests or step counts that differ."""
+    missing or extra files (every ``*.npz`` and ``*.csv`` that :func:`lfd.demo.load_demos`
+    would load), content digests or step counts that differ, a malformed manifest."""
     root = Path(root)
-    if not (root / MANIFEST_NAME).exists():
-        return [f"{root / MANIFEST_NAME}: no manifest"]
-    m = _read_manifest(root / MANIFEST_NAME)
+    mpath = root / MANIFEST_NAME
+    if not mpath.exists():
+        return [f"{mpath}: no manifest"]
+    try:
+        m = _read_manifest(mpath)
+    except ValueError as e:
+        return [str(e)]
     problems = []
     for skill, entry in m["skills"].items():
-        d = root / entry.get("dir", skill)
-        listed = {f["file"] for f in entry["files"]}
-        present = {p.name for p in d.glob("demo_*.npz")} if d.is_dir() else set()
+        try:
+            d = root / entry.get("dir", skill)
+            files = entry["files"]
+            listed = {f["file"] for f in files}
+            kept = entry["kept"]
+        except (AttributeError, KeyError, TypeError) as e:
+            problems.append(f"{mpath}: entry {skill!r} is malformed ({type(e).__name__}: {e})")
+            continue
+        present = ({p.name for p in d.iterdir() if p.suffix.lower() in (".npz", ".csv")}
+                   if d.is_dir() else set())
         for extra in sorted(present - listed):
             problems.append(f"{skill}: {extra} is not in the manifest")
-        for f in entry["files"]:
+        for f in files:
             p = d / f["file"]
             if not p.exists():
                 problems.append(f"{skill}: {f['file']} is missing")
@@ -309,48 +353,37 @@ def verify_manifest(root: str | Path = DEFAULT_ROOT) -> list[str]:
             steps = len(load_archive(p, _DEMO_KIND, (1,))[0]["t"])
             if steps != f["steps"]:
                 problems.append(f"{skill}: {f['file']} has {steps} steps, manifest {f['steps']}")
-        if entry["kept"] != len(entry["files"]):
-            problems.append(f"{skill}: kept = {entry['kept']} but {len(entry['files'])} files")
+        if kept != len(files):
+            problems.append(f"{skill}: kept = {kept} but {len(files)} files")
     return problems
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="lfd demos",
-        description="Record demonstrations from the simulated kinesthetic teacher (only those "
-        "that pass the task's physical check are kept) and update the manifest.",
-    )
-    p.add_argument("skill", help=f"one of {', '.join(TABLE_I_M)}, or 'all'")
-    p.add_argument("--n", type=int, default=None,
-                   help="demonstrations to keep (default: the paper's M of Table I)")
-    p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output directory: the skill's directory (default data/demos/<skill>); "
-                   "with 'all', the root holding one directory per skill (default data/demos). "
-                   "The manifest is written to the parent of the skill directories.")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
-
-
-def demos_main(argv: list[str] | None = None) -> int:
-    """``lfd demos SKILL|all [--n M] [--seed S] [--out DIR] [--quiet]``; returns the exit code."""
-    args = _parser().parse_args(argv)
-    if args.skill == "all":
-        skills = list(TABLE_I_M)
-        root = DEFAULT_ROOT if args.out is None else args.out
-        outs = {s: root / s for s in skills}
-    elif args.skill in TABLE_I_M:
-        skills = [args.skill]
-        outs = {args.skill: DEFAULT_ROOT / args.skill if args.out is None else args.out}
-    else:
-        raise ValueError(f"unknown skill {args.skill!r}; known: {', '.join(TABLE_I_M)}, all")
-    for s in skills:
-        demos, entry = generate_demos(s, args.n, args.seed, outs[s], progress=not args.quiet)
-        steps = [d.T for d in demos]
-        print(f"{s}: kept {entry['kept']}, discarded {entry['discarded']}, steps {steps} "
-              f"-> {outs[s]}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(demos_main())
+def verify_dataset(path: str | Path) -> list[str]:
+    """Problems of a dataset (empty list: all good), for ``lfd verify``: ``path`` is a dataset
+    root (one directory per skill, optionally a manifest) or one skill's directory. Every file
+    must load (:func:`lfd.demo.load_demos`), be of the skill its directory names and be
+    plausible (:func:`lfd.demo.check_plausible`); with a manifest, :func:`verify_manifest` too."""
+    path = Path(path)
+    if not path.is_dir():
+        return [f"{path}: not a directory"]
+    dirs = [path] if any(p.suffix.lower() in (".npz", ".csv") for p in path.iterdir()) else \
+        sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+    if not dirs:
+        return [f"{path}: no demonstrations (*.npz, *.csv) and no skill directories"]
+    problems = []
+    for d in dirs:
+        skill = d.name if d.name in TABLE_I_M else None
+        try:
+            demos = load_demos(d, skill=skill)
+        except (DemoFormatError, FileNotFoundError) as e:
+            problems.append(str(e))
+            continue
+        for demo in demos:
+            try:
+                check_plausible(demo)
+            except DemoFormatError as e:
+                problems.append(str(e))
+    root = path if (path / MANIFEST_NAME).exists() else path.parent
+    if (root / MANIFEST_NAME).exists():
+        problems += verify_manifest(root)
+    return problems
