@@ -169,8 +169,8 @@ def benchmark_learning(skill: str | None = None, repeats: int = 3,
     the median of ``repeats`` fits (1 when ``quick``): wall time ``learn_s``, process CPU time
     ``learn_cpu_s`` and the split of :attr:`lfd.skill.ForcefulSkill.learn_times`.
     """
-    from lfd.eval.baselines import demo_root
     from lfd.demo import load_demos
+    from lfd.eval.baselines import demo_root
     from lfd.skill import TABLE_I, ForcefulSkill
 
     if int(repeats) != repeats or repeats < 1:

@@ -21,13 +21,22 @@
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
+
+from lfd.cli import ArgumentParser, CliError, checks
+from lfd.demo import load_demos
+from lfd.eval.methods import demo_root, learned_skill
+from lfd.eval.trials import METHODS, load_plugins
+from lfd.execution import ExecutionConfig, SkillExecutor
+from lfd.sim.datasets import MANIFEST_NAME, verify_manifest
+from lfd.sim.render import VideoRecorder
+from lfd.sim.tasks import SKILLS, make
+from lfd.skill import TABLE_I, ForcefulSkill, stiffness_report
 
 __all__ = ["learn_main", "run_main", "DISTURBANCES", "make_disturbance"]
 
@@ -70,8 +79,8 @@ def make_disturbance(name: str, task):
 
 
 # ---------------------------------------------------------------------------------------------
-def _learn_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="lfd learn", description="Learn a skill (paper Sec. V-A) "
+def _learn_parser() -> ArgumentParser:
+    p = ArgumentParser(prog="lfd learn", description="Learn a skill (paper Sec. V-A) "
                                 "from its demonstrations and report timings and stiffness.")
     p.add_argument("skill")
     p.add_argument("--n-components", type=int, default=None,
@@ -81,8 +90,24 @@ def _learn_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose", action="store_true", help="the pose-based baseline (no force)")
     p.add_argument("--demos", default=None, help="demonstration root (default data/demos)")
     p.add_argument("--out", default=None, help="save the learned skill to this file")
+    p.add_argument("--no-verify", action="store_true",
+                   help="do not check the demonstrations against the dataset's manifest")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     return p
+
+
+def _verify_against_manifest(root: Path, skill: str) -> None:
+    """Refuse to learn from a skill directory that differs from its manifest (when there is
+    one): a changed, added or missing file would be learned without a word otherwise."""
+    if not (root / MANIFEST_NAME).exists():
+        return
+    problems = [p for p in verify_manifest(root) if p.startswith(f"{skill}:")
+                or p.startswith(str(root / MANIFEST_NAME))]
+    if problems:
+        more = f" (+{len(problems) - 1} more; `lfd verify {root}` lists them)" \
+            if len(problems) > 1 else ""
+        raise CliError(f"{root / skill} does not match its manifest: {problems[0]}{more}; "
+                       "pass --no-verify to learn anyway")
 
 
 def _fmt_eig(v) -> str:
@@ -91,15 +116,17 @@ def _fmt_eig(v) -> str:
 
 def learn_main(argv: Sequence[str] | None = None) -> int:
     """``lfd learn``: see the module docstring. Returns the exit status."""
-    from lfd.demo import load_demos
-    from lfd.eval.methods import demo_root
-    from lfd.skill import TABLE_I, ForcefulSkill, stiffness_report
 
     a = _learn_parser().parse_args(argv)
     if a.skill not in TABLE_I:
-        raise ValueError(f"unknown skill {a.skill!r}; Table I has {', '.join(TABLE_I)}")
-    root = demo_root() if a.demos is None else __import__("pathlib").Path(a.demos)
-    demos = load_demos(root / a.skill)
+        raise CliError(f"unknown skill {a.skill!r}; Table I has {', '.join(TABLE_I)}")
+    if a.n_components is not None:
+        checks.count(a.n_components, "--n-components", 1, 1000)
+    checks.output_file(a.out, "--out")
+    root = demo_root() if a.demos is None else Path(a.demos)
+    if not a.no_verify:
+        _verify_against_manifest(root, a.skill)
+    demos = load_demos(root / a.skill, skill=a.skill)
     opts = {"objective": a.objective}
     if a.n_components is not None:
         opts["n_components"] = a.n_components
@@ -138,8 +165,8 @@ def learn_main(argv: Sequence[str] | None = None) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-def _run_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="lfd run", description="Execute one trial of a skill.")
+def _run_parser() -> ArgumentParser:
+    p = ArgumentParser(prog="lfd run", description="Execute one trial of a skill.")
     p.add_argument("skill")
     p.add_argument("--method", default="ours", help="ours, pose, replay, manual, oracle, ...")
     p.add_argument("--seed", type=int, default=0)
@@ -155,31 +182,47 @@ def _run_parser() -> argparse.ArgumentParser:
 
 def run_main(argv: Sequence[str] | None = None) -> int:
     """``lfd run``: see the module docstring. Returns 0 on success, 1 on failure."""
-    from lfd.eval.trials import METHODS, load_plugins
-    from lfd.sim.tasks import make
 
     a = _run_parser().parse_args(argv)
     load_plugins()
     if a.method not in METHODS:
-        raise ValueError(f"unknown method {a.method!r}; registered: {', '.join(sorted(METHODS))}")
+        raise CliError(f"unknown method {a.method!r}; registered: {', '.join(sorted(METHODS))}")
+    if a.skill not in SKILLS:
+        raise CliError(f"unknown skill {a.skill!r}; known: {', '.join(SKILLS)}")
+    checks.seed(a.seed)
+    learned = a.method in ("ours", "pose")
+    for option, value in (("--trace", a.trace), ("--skill-file", a.skill_file),
+                          ("--replan-hz", a.replan_hz)):
+        if value is not None and not learned:
+            raise CliError(f"{option} applies to the learned methods (ours, pose), not to "
+                           f"{a.method!r}")
+    if a.replan_hz is not None and not a.replan_hz > 0:
+        raise CliError(f"--replan-hz must be positive, got {a.replan_hz}")
+    checks.output_file(a.trace, "--trace")
+    checks.video_file(a.video)
+    if a.video:
+        checks.rendering_available()
+    loaded = None
+    if a.skill_file:
+        loaded = ForcefulSkill.load(a.skill_file)
+        if loaded.skill and loaded.skill != a.skill:
+            raise CliError(f"--skill-file {a.skill_file} is a skill for {loaded.skill!r}, not "
+                           f"for {a.skill!r}")
+        if loaded.use_force != (a.method == "ours"):
+            kind = "force-based (ours)" if loaded.use_force else "pose-based (pose)"
+            raise CliError(f"--skill-file {a.skill_file} holds a {kind} skill; run it with "
+                           f"--method {'ours' if loaded.use_force else 'pose'}")
     task = make(a.skill, a.seed)
     if a.disturb:
         task.world.pre_hooks.append(make_disturbance(a.disturb, task))
     rec = None
     if a.video:
-        from lfd.sim.render import VideoRecorder
-
         rec = VideoRecorder(task.world, a.camera)
         task.world.post_hooks.append(rec)
     t0 = time.perf_counter()
     trace = None
     if a.method in ("ours", "pose") and (a.trace or a.skill_file or a.replan_hz is not None):
-        from lfd.execution import ExecutionConfig, SkillExecutor
-        from lfd.eval.methods import learned_skill
-        from lfd.skill import ForcefulSkill
-
-        skill = (ForcefulSkill.load(a.skill_file) if a.skill_file
-                 else learned_skill(a.skill, a.method))
+        skill = loaded if loaded is not None else learned_skill(a.skill, a.method)
         cfg = ExecutionConfig() if a.replan_hz is None else ExecutionConfig(replan_hz=a.replan_hz)
         trace = SkillExecutor(skill, task.world, task.frames, task.T, cfg,
                               meta={"method": a.method, "seed": a.seed,
@@ -220,6 +263,3 @@ def run_main(argv: Sequence[str] | None = None) -> int:
                                 "metrics": metrics, "method_out": out, "wall_s": wall})))
     return 0 if ok else 1
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(run_main())
