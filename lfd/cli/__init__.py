@@ -43,7 +43,7 @@ EXIT_CODES: dict[int, str] = {
 }
 
 
-class CliError(Exception):
+class CliError(ValueError):
     """An error of the user's input that a command reports as one line (exit status 2)."""
 
 
