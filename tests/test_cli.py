@@ -147,3 +147,15 @@ def test_rendering_check_names_what_to_install(monkeypatch):
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     with pytest.raises(CliError, match="apt-get install libegl1"):
         checks.rendering_available()
+
+
+def test_bench_refuses_zero_repeats_and_writes_strict_json(capsys):
+    import json
+
+    from lfd.cli import bench
+
+    code, _, err = run(["bench", "--repeats", "0", "--json"], capsys)
+    assert code == 2 and "--repeats must be between 1 and" in err
+    text = json.dumps(bench._strict({"a": float("nan"), "b": [1.0, float("inf")], "c": 2}),
+                      allow_nan=False)
+    assert json.loads(text) == {"a": None, "b": [1.0, None], "c": 2}

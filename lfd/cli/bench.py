@@ -41,7 +41,6 @@ still run.
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import os
@@ -54,6 +53,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+
+from lfd.cli import ArgumentParser, checks
 
 __all__ = [
     "run_benchmarks",
@@ -433,13 +434,24 @@ def _table(res: dict) -> str:
 def main(json_out: bool = False, repeats: int = 50, quick: bool = False, **kwargs) -> int:
     res = run_benchmarks(repeats=repeats, quick=quick, progress=not json_out, **kwargs)
     print(_table(res))
-    if json_out:
-        print(json.dumps(res, sort_keys=True))
+    if json_out:  # strict JSON: a figure that could not be measured is null, never NaN
+        print(json.dumps(_strict(res), sort_keys=True, allow_nan=False))
     return 1 if res.get("errors") else 0
 
 
+def _strict(o):
+    """``o`` with every non-finite float replaced by None (JSON has no NaN or infinity)."""
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_strict(v) for v in o]
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    return o
+
+
 def bench_main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="lfd bench", description=__doc__.splitlines()[0])
+    ap = ArgumentParser(prog="lfd bench", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     ap.add_argument("--repeats", type=int, default=50, help="repetitions of the timed kernels")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
@@ -454,6 +466,9 @@ def bench_main(argv=None) -> int:
     ap.add_argument("--only", default=None,
                     help="comma-separated sections: synthetic, learn, replan_exec, sim")
     a = ap.parse_args(argv)
+    checks.count(a.repeats, "--repeats", 1, 100_000)
+    checks.count(a.learn_repeats, "--learn-repeats", 1, 1000)
+    checks.seed(a.replan_seed, "--replan-seed")
     return main(json_out=a.json, repeats=a.repeats, quick=a.quick, learn_skill=a.learn_skill,
                 learn_repeats=a.learn_repeats,
                 replan_skills=[s for s in a.replan_skills.split(",") if s],
