@@ -10,7 +10,8 @@
 
 Command line (the ``book`` nox session runs it after the build)::
 
-    python -m lfd.cli.book_check book/_build/html --out /tmp/shots [--pages fig1_skills fig4_workcell]
+    python -m lfd.cli.book_check book/_build/html --out /tmp/shots \
+        [--pages fig1_skills fig4_workcell]
 
 prints one line per problem and per screenshot; exit status 1 if a page has a problem or a
 screenshot failed.
