@@ -25,7 +25,7 @@ __all__ = ["main", "COMMANDS", "EXIT_CODES", "ArgumentParser", "CliError"]
 #: Modules are imported when their command runs, so that ``lfd --help`` stays instant.
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "bench": ("lfd.cli.bench", "bench_main", "benchmarks at the paper's sizes (--json: JSON last)"),
-    "evaluate": ("lfd.eval.trials", "evaluate_main", "seeded trials of skills x methods -> CSV"),
+    "evaluate": ("lfd.cli.evaluate", "evaluate_main", "seeded trials of skills x methods -> CSV"),
     "demos": ("lfd.cli.data", "demos_main", "record demonstrations with the simulated teacher"),
     "verify": ("lfd.cli.data", "verify_main", "check a dataset (files, skill, units, manifest)"),
     "learn": ("lfd.cli.skill", "learn_main", "learn a skill from data/demos; timings, stiffness"),

@@ -114,18 +114,21 @@ def _lost(index: int, spec: Any, e: BaseException) -> TrialError:
                       "".join(traceback.format_exception(e)))
 
 
-def _run_local(fn, specs, n_jobs, bar) -> list:
-    """In-process (``n_jobs == 1``) or joblib (loky) backend; returns guarded outcomes in order."""
+def _run_local(fn, specs, n_jobs, bar, done) -> list:
+    """In-process (``n_jobs == 1``) or joblib (loky) backend; returns guarded outcomes in order,
+    calling ``done(outcome)`` in this process as each one arrives."""
     out: list = [None] * len(specs)
     if n_jobs == 1:
         for i, s in enumerate(specs):
             out[i] = _guarded(fn, i, s)
+            done(out[i])
             bar.update()
         return out
     par = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
     try:
         for i, ok, value in par(delayed(_guarded)(fn, i, s) for i, s in enumerate(specs)):
             out[i] = (i, ok, value)
+            done(out[i])
             bar.update()
     except Exception as e:  # a worker crashed: joblib abandons the remaining trials
         for i, s in enumerate(specs):
@@ -145,8 +148,9 @@ def _client(scheduler):
     return Client(address), True
 
 
-def _run_dask(fn, specs, scheduler, bar) -> list:
-    """Dask backend: one task per spec; returns guarded outcomes in order."""
+def _run_dask(fn, specs, scheduler, bar, done) -> list:
+    """Dask backend: one task per spec; returns guarded outcomes in order, calling
+    ``done(outcome)`` as each one arrives."""
     from dask.distributed import as_completed  # deferred: Dask starts slowly; only for a cluster
 
     client, owned = _client(scheduler)
@@ -161,6 +165,7 @@ def _run_dask(fn, specs, scheduler, bar) -> list:
                 out[i] = fut.result()
             except Exception as e:  # task lost (e.g. KilledWorker) or result not picklable
                 out[i] = (i, False, _lost(i, specs[i], e))
+            done(out[i])
             bar.update()
         return out
     finally:
@@ -170,7 +175,8 @@ def _run_dask(fn, specs, scheduler, bar) -> list:
 
 def map_trials(fn: Callable[[Any], Any], specs: Sequence[Any], *, n_jobs: int = -1,
                scheduler: Any = None, progress: bool = True, desc: str = "trials",
-               on_error: str = "raise") -> list:
+               on_error: str = "raise",
+               on_result: Callable[[int, Any], None] | None = None) -> list:
     """Return ``[fn(spec) for spec in specs]``, computed on the chosen backend.
 
     Parameters
@@ -191,6 +197,10 @@ def map_trials(fn: Callable[[Any], Any], specs: Sequence[Any], *, n_jobs: int = 
         ``"raise"``: raise :class:`TrialsFailed` after all trials if any failed (the
         exception keeps all results); ``"return"``: return failed trials as
         :class:`TrialError` in their position.
+    on_result
+        Called in this process as ``on_result(index, result)`` for each trial that finished
+        without error, as it arrives (completion order): e.g. to append it to a journal
+        (:mod:`lfd.eval.journal`), so that an interruption loses no finished trial.
 
     Returns
     -------
@@ -202,11 +212,17 @@ def map_trials(fn: Callable[[Any], Any], specs: Sequence[Any], *, n_jobs: int = 
     if scheduler is None and (not isinstance(n_jobs, int) or n_jobs == 0):
         raise ValueError(f"n_jobs must be a nonzero integer, not {n_jobs!r}")
     specs = list(specs)
+
+    def done(outcome) -> None:
+        i, ok, value = outcome
+        if ok and on_result is not None:
+            on_result(i, value)
+
     with tqdm(total=len(specs), desc=desc, disable=not progress) as bar:
         if scheduler is not None:
-            outcomes = _run_dask(fn, specs, scheduler, bar)
+            outcomes = _run_dask(fn, specs, scheduler, bar, done)
         else:
-            outcomes = _run_local(fn, specs, n_jobs, bar)
+            outcomes = _run_local(fn, specs, n_jobs, bar, done)
     results = [value for _, _, value in outcomes]
     failures = [value for _, ok, value in outcomes if not ok]
     if failures and on_error == "raise":

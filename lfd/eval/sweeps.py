@@ -52,11 +52,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 from statistics import NormalDist
 
+from lfd.eval.journal import TrialJournal, journal_path
 from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
 from lfd.provenance import git_commit, source_hash, versions
 
-__all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval", "summarize",
-           "SweepResult", "run_cells", "sweep_record", "backend_name", "error_row",
+__all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
+           "summarize", "SweepResult", "run_cells", "map_journalled", "sweep_record",
+           "backend_name", "error_row",
            "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command",
            "sweep_main", "json_default", "json_value", "metrics_json", "write_atomic",
            "csv_text", "read_csv_rows", "parse_float", "parse_bool", "parse_metrics",
@@ -360,6 +362,27 @@ class SweepResult:
     failures: list[TrialError] = field(default_factory=list)
 
 
+def map_journalled(fn: Callable[[dict], object], specs: Sequence[dict], journal: Path | None,
+                   *, resume: bool = False, **backend) -> list:
+    """:func:`lfd.eval.parallel.map_trials` (``on_error="return"``) with an optional journal
+    (:class:`lfd.eval.journal.TrialJournal` at ``journal``): the trials it holds are taken from
+    it, the others run and are appended to it as they finish. The journal is left in place;
+    the caller removes it once its outputs are written."""
+    if journal is None:
+        return map_trials(fn, specs, on_error="return", **backend)
+    with TrialJournal(journal, specs, resume=resume) as jr:
+        resumed = dict(jr.done)
+        pending = jr.pending
+        new = map_trials(fn, [specs[i] for i in pending], on_error="return",
+                         on_result=lambda k, r: jr.append(pending[k], r), **backend)
+    out: list = [None] * len(specs)
+    for i, r in resumed.items():
+        out[i] = r
+    for k, i in enumerate(pending):
+        out[i] = new[k]
+    return out
+
+
 def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict], *,
               columns: Sequence[str], params: Mapping, command: str,
               results_dir: str | Path | None = None, n_jobs: int = -1, scheduler=None,
@@ -371,6 +394,7 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
               counts: Mapping | None = None,
               extra: Callable[[list[dict]], dict] | None = None,
               extra_files: Mapping[str, tuple[list[dict], Sequence[str]]] | None = None,
+              journal: bool = False, resume: bool = False,
               ) -> SweepResult:
     """Run the trials of a sweep and keep its files (the one runner; see the module docstring).
 
@@ -403,13 +427,21 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
         ``wall_s``, ``counts`` after ``errors``, ``extra(rows)`` after ``created``.
     extra_files
         Further CSV files to write with the sweep: file name -> (rows, columns).
+    journal, resume
+        ``journal``: append every finished trial to ``<name>.csv.partial.jsonl`` as it
+        completes (:mod:`lfd.eval.journal`; removed once the sweep has finished without
+        errors), so that an interruption loses nothing; ``resume``: continue such a journal
+        (the trials in it are not run again, and the files are exactly those of an
+        uninterrupted run). An existing journal without ``resume`` is refused.
     """
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
     t0 = time.perf_counter()
-    out = map_trials(trial_fn, list(specs), n_jobs=n_jobs, scheduler=scheduler,
-                     progress=progress, desc=name, on_error="return")
+    out = map_journalled(trial_fn, list(specs),
+                         journal_path(results_dir / f"{name}.csv") if journal else None,
+                         resume=resume, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
+                         desc=name)
     wall = time.perf_counter() - t0
     failures = [r for r in out if isinstance(r, TrialError)]
     if cells is not None:
@@ -427,6 +459,8 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
     for fname, (frows, fcols) in (extra_files or {}).items():
         write_atomic(results_dir / fname, csv_text(frows, fcols))
     write_atomic(results_dir / f"{name}.json", json.dumps(record, indent=2) + "\n")
+    if journal and not failures:
+        journal_path(results_dir / f"{name}.csv").unlink(missing_ok=True)
     if failures and on_error == "raise":
         raise TrialsFailed(out, failures)
     return SweepResult(summary, rows, record, out, failures)
@@ -454,8 +488,8 @@ def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], tria
 
 def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
               seed: int = 0, *, n_jobs: int = -1, scheduler=None, progress: bool = True,
-              results_dir: str | Path | None = None, on_error: str = "raise"
-              ) -> tuple[list[dict], list[dict]]:
+              results_dir: str | Path | None = None, on_error: str = "raise",
+              journal: bool = False, resume: bool = False) -> tuple[list[dict], list[dict]]:
     """Run ``trials`` seeded trials of every skill x method and keep the results (see the module
     docstring).
 
@@ -476,6 +510,8 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
         As for :func:`run_cells`: a trial that raises is a row with reason ``error`` (counted in
         the summary's ``errors``, not in ``trials``); ``"raise"`` (default) raises
         :class:`lfd.eval.parallel.TrialsFailed` after the files are written, ``"keep"`` returns.
+    journal, resume
+        As for :func:`run_cells`: journal every finished trial; continue a journal.
 
     Returns
     -------
@@ -498,7 +534,8 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
                     command=_command(name, skills, methods, trials, seed, results_dir),
                     results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler,
                     progress=progress, on_error=on_error,
-                    cells=[(s, m) for s in skills for m in methods])
+                    cells=[(s, m) for s in skills for m in methods],
+                    journal=journal, resume=resume)
     return res.summary, res.rows
 
 

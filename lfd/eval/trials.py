@@ -22,22 +22,31 @@ independent of the number of trials or jobs.
 
 from __future__ import annotations
 
-import argparse
+import os
 import time
 from collections import Counter
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from lfd.eval import ablations, baselines  # noqa: F401 - they register their methods
+from lfd.eval.journal import journal_path
 from lfd.eval.methods import METHODS, MethodFn, applies, get_method, register
-from lfd.eval.parallel import map_trials
-from lfd.eval.sweeps import csv_text, format_table, write_atomic
+from lfd.eval.parallel import TrialError, TrialsFailed
+from lfd.eval.sweeps import (
+    TRIAL_COLUMNS,
+    csv_text,
+    error_row,
+    map_journalled,
+    metrics_json,
+    write_atomic,
+)
 from lfd.sim import oracle
 from lfd.sim.tasks import SKILLS, make
 
 __all__ = ["METHODS", "MethodFn", "register", "run_trials", "run_trial", "trial_seed",
-           "resolve_names", "SUMMARY_COLUMNS", "evaluate_main"]
+           "resolve_names", "SUMMARY_COLUMNS", "trial_rows", "trials_csv_path"]
 
 #: Columns of :func:`run_trials`' summary (the CSV of ``lfd evaluate --out``), in order.
 SUMMARY_COLUMNS = ["skill", "method", "trials", "successes", "rate", "failures", "seed",
@@ -133,7 +142,7 @@ def resolve_names(skills: Sequence[str], methods: Sequence[str]) -> tuple[list[s
 
 def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed: int = 0,
                out_csv: str | None = None, n_jobs: int = 1, progress: bool = True,
-               scheduler=None) -> tuple[list[dict], list[dict]]:
+               scheduler=None, *, resume: bool = False) -> tuple[list[dict], list[dict]]:
     """Run ``trials`` seeded trials of every skill x method; one summary row per (skill, method).
 
     Columns (:data:`SUMMARY_COLUMNS`): ``skill, method, trials, successes, rate, failures``
@@ -143,18 +152,26 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
     in order when ``n_jobs == 1`` (default), on the local cores with joblib otherwise (``-1`` =
     all), or on the Dask cluster ``scheduler`` (address, ``Client`` or cluster) when given; the
     records come back in job order, identical on every backend. A failing job does not stop the
-    others: :class:`lfd.eval.parallel.TrialsFailed` is raised at the end, naming each failed
-    job's skill, methods and seed. ``out_csv``: also write the summary there (atomically).
-    Returns ``(summary rows, list of per-trial records)``.
+    others: :class:`lfd.eval.parallel.TrialsFailed` is raised at the end (after the files are
+    written), naming each failed job's skill, methods and seed.
+
+    ``out_csv``: also write the summary there and the per-trial rows to ``<stem>.trials.csv``
+    (:data:`lfd.eval.sweeps.TRIAL_COLUMNS`, a failed job's trials with reason ``error``), both
+    atomically at the end; meanwhile every finished job is journalled to
+    ``<out_csv>.partial.jsonl`` (:mod:`lfd.eval.journal`, removed after a run without errors),
+    and ``resume`` continues an interrupted or failed run from it (exactly the rows of an
+    uninterrupted run). Returns ``(summary rows, list of per-trial records)``.
     """
     skills, methods = resolve_names(skills, methods)
     import lfd.eval.trials as this  # deferred: picklable by reference even when run as __main__
 
     jobs = [{"skill": s, "methods": list(methods), "trial": i, "seed": trial_seed(seed, i)}
             for s in skills for i in range(int(trials))]
-    records: list[dict] = [r for recs in map_trials(this._job_spec, jobs, n_jobs=n_jobs,
-                                                    scheduler=scheduler, progress=progress)
-                           for r in recs]
+    journal = journal_path(out_csv) if out_csv else None
+    out = map_journalled(this._job_spec, jobs, journal, resume=resume, n_jobs=n_jobs,
+                         scheduler=scheduler, progress=progress)
+    failures = [r for r in out if isinstance(r, TrialError)]
+    records: list[dict] = [r for recs in out if not isinstance(recs, TrialError) for r in recs]
     rows = []
     for s in skills:
         for m in methods:
@@ -175,32 +192,40 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
                                                          for r in rs])), 3),
             })
     if out_csv:
+        per_trial = trial_rows(jobs, out, skills, methods)
+        write_atomic(trials_csv_path(out_csv), csv_text(per_trial, TRIAL_COLUMNS))
         write_atomic(out_csv, csv_text(rows, SUMMARY_COLUMNS, nullable_int=["successes"]))
+        if not failures:
+            journal.unlink(missing_ok=True)
+    if failures:
+        raise TrialsFailed(out, failures)
     return rows, records
 
 
-def evaluate_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``lfd evaluate --skills LIST|all --methods LIST --trials N --seed S --out FILE.csv
-    [--jobs J] [--scheduler ADDRESS]``. Prints the summary table; returns the exit status."""
-    ap = argparse.ArgumentParser(prog="lfd evaluate", description=__doc__.splitlines()[0])
-    ap.add_argument("--skills", default="all", help="comma-separated skills, or 'all'")
-    ap.add_argument("--methods", default="oracle,pose-oracle", help="comma-separated methods")
-    ap.add_argument("--trials", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=None, help="CSV file of the summary")
-    ap.add_argument("--jobs", type=int, default=-1,
-                    help="local worker processes (default -1: all cores; 1: in this process)")
-    ap.add_argument("--scheduler", default=None,
-                    help="Dask scheduler address (e.g. tcp://host:8786); overrides --jobs")
-    ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    a = ap.parse_args(argv)
-    skills = [s for s in a.skills.split(",") if s]
-    methods = [m for m in a.methods.split(",") if m]
-    rows, _ = run_trials(skills, methods, a.trials, a.seed, a.out, a.jobs,
-                         progress=not a.quiet, scheduler=a.scheduler)
-    print(format_table(rows, SUMMARY_COLUMNS))
-    return 0
+def trials_csv_path(out_csv: str | os.PathLike) -> Path:
+    """The per-trial file of a summary ``out_csv``: ``f.csv`` -> ``f.trials.csv``."""
+    p = Path(out_csv)
+    return p.with_name(f"{p.stem}.trials{p.suffix or '.csv'}")
 
 
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(evaluate_main())
+def trial_rows(jobs: Sequence[dict], out: Sequence, skills: Sequence[str],
+               methods: Sequence[str]) -> list[dict]:
+    """Per-trial rows (:data:`lfd.eval.sweeps.TRIAL_COLUMNS`) of :func:`run_trials`' jobs and
+    their results (a list of records, or a :class:`~lfd.eval.parallel.TrialError` whose trials
+    become rows with reason ``error``), ordered by skill, method, trial."""
+    rows = []
+    for job, res in zip(jobs, out, strict=True):
+        for k, m in enumerate(job["methods"]):
+            base = {"skill": job["skill"], "method": m, "trial": job["trial"],
+                    "seed": job["seed"]}
+            if isinstance(res, TrialError):
+                rows.append(error_row(res, **base))
+                continue
+            r = res[k]
+            rows.append({**base, "success": bool(r["success"]), "reason": r["reason"],
+                         "metrics": metrics_json(r["metrics"]),
+                         "applicable": bool(r.get("applicable", True)), "error": "",
+                         "wall_s": round(r["build_s"] + r["run_s"], 4)})
+    rows = [{c: r.get(c) for c in TRIAL_COLUMNS} for r in rows]
+    order = {(s, m): i for i, (s, m) in enumerate((s, m) for s in skills for m in methods)}
+    return sorted(rows, key=lambda r: (order[(r["skill"], r["method"])], r["trial"]))
