@@ -62,8 +62,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 
 from lfd.demo import Demo, load_demos
+from lfd.paper.glue import Md, signed_percent, span
 from lfd.paper.learning import SkillFit, component_stages, model_attractors
 from lfd.manifolds import quat_to_matrix
 from lfd.sim.tasks import params as P
@@ -75,6 +77,11 @@ __all__ = [
     "METHOD_LABELS",
     "OUTCOME_METRICS",
     "SPEED_DIP",
+    "FORCE_MATCH_TOL",
+    "LONG_PRESS_S",
+    "ONSET_IMPACT_RATIO",
+    "fig3_press_values",
+    "fig3_values",
     "scene_seeds",
     "skill_fit",
     "to_frame",
@@ -405,6 +412,118 @@ def press_table(data: Fig3Data):
     if not rows:
         raise ValueError("press_table: no press found in any record")
     return pd.DataFrame(rows).set_index(["source", "press"])
+
+
+#: The execution "presses at the level of the demonstrations" (the paper: "the exerted force
+#: profile during execution matches the demonstrations well") when the median wrist force of its
+#: long presses is within this fraction of the demonstrations' median. The paper gives no
+#: number; the breakaway each press must overcome is drawn per scene, so a press that follows
+#: the scene's breakaway shelf differs from the teacher's by the pins' scatter alone.
+FORCE_MATCH_TOL = 0.15
+#: Presses of at least this duration [s] are the intended presses of a site; shorter contacts
+#: with the board are grazes (a touch during the transfer between the sites).
+LONG_PRESS_S = 0.3
+#: The first press's median peak above this multiple of the demonstrations' is called an impact
+#: at the contact onset (the reference already below the board when the fingers arrive).
+ONSET_IMPACT_RATIO = 1.1
+
+
+def fig3_press_values(table, n_ok: int, n_seeds: int) -> dict:
+    """The values and verdicts of the Fig. 3 page that follow from :func:`press_table` (rows
+    ``"demo m"`` and ``"seed s"``) and the number of successful executions: spans of the
+    demonstrations' and the long presses' forces and attractor heights, the median force
+    ratio, the onset note and the two verdicts of "What matches the paper". Numbers are plain
+    floats, phrases :class:`lfd.paper.glue.Md`."""
+    source = table.index.get_level_values("source")
+    demo_rows = table[source.str.startswith("demo")]
+    exec_rows = table[source.str.startswith("seed")]
+    long = exec_rows[exec_rows["duration [s]"] >= LONG_PRESS_S]
+    short = exec_rows[exec_rows["duration [s]"] < LONG_PRESS_S]
+    ratio = long["median f_z [N]"].median() / demo_rows["median f_z [N]"].median() - 1
+    first = long.xs(1, level="press") if 1 in long.index.get_level_values("press") else long
+    d_first = demo_rows.xs(1, level="press")
+    impact = first["peak f_z [N]"].median() > ONSET_IMPACT_RATIO * d_first["peak f_z [N]"].median()
+    return {
+        "d_peak": span(demo_rows["peak f_z [N]"].min(), demo_rows["peak f_z [N]"].max()),
+        "d_med": span(demo_rows["median f_z [N]"].min(), demo_rows["median f_z [N]"].max()),
+        "need_hi": demo_rows["needed [N]"].max(),
+        "d_att": span(demo_rows["attractor min [mm]"].min(),
+                      demo_rows["attractor min [mm]"].max()),
+        "d_below": demo_rows["attractor below pose [mm]"].median(),
+        "d_tip": demo_rows["fingertip min [mm]"].min(),
+        "n_long": len(long),
+        "x_peak": span(long["peak f_z [N]"].min(), long["peak f_z [N]"].max()),
+        "x_med": span(long["median f_z [N]"].min(), long["median f_z [N]"].max()),
+        "x_att": span(long["attractor min [mm]"].min(), long["attractor min [mm]"].max()),
+        "x_below": long["attractor below pose [mm]"].median(),
+        "short_note": Md(
+            "no other contact with the board" if short.empty else
+            f"{len(short)} further short contact(s) with the board of at most "
+            f"{short['duration [s]'].max() * 1e3:.0f} ms and {short['peak f_z [N]'].max():.0f} N "
+            f"(fingertips down to {short['fingertip min [mm]'].min():.1f} mm)"),
+        "med_ratio": signed_percent(ratio),
+        "x_peak1": first["peak f_z [N]"].median(),
+        "d_peak1": d_first["peak f_z [N]"].median(),
+        "onset_note": Md(
+            "(the fingers arrive on the board with the reference already below it: a short "
+            "impact, whose 20 ms mean at the board is in the largest board forces above)"
+            if impact else "(no larger impact than the teacher's)"),
+        "force_match": Md(
+            "the execution presses at the level of the demonstrations"
+            if abs(ratio) < FORCE_MATCH_TOL else
+            "the execution does **not** press at the demonstrations' level"),
+        "check_match": Md(
+            "every execution seated the pins without damaging the board, as the paper's 9/10 "
+            "for press_pcb (Table II) leads one to expect" if n_ok == n_seeds else
+            f"{n_seeds - n_ok} of the {n_seeds} executions failed the check "
+            "(see *Table II* for the success rate over more scenes)"),
+    }
+
+
+def fig3_values(data: Fig3Data, table) -> dict:
+    """Every value the Fig. 3 page glues into its text, from the runs (``data``) and their
+    :func:`press_table`: the settings (demonstration, seed, gains, the scene's thresholds), the
+    outcome of the checks, :func:`fig3_press_values`, the paper's single-pass attractors, the
+    board force against the wrist sensor and the press start times of the drawn execution."""
+    seeds = [e.seed for e in data.executions]
+    e0 = data.execution(seeds[0])
+    n_ok = sum(e.success for e in data.executions)
+    reasons = pd.Series([e.reason for e in data.executions if not e.success]).value_counts()
+    paper_min = min(1e3 * fingertip_height(y[:, 2], d.parts["site1"][0, 2]).min()
+                    for y, d in zip(data.paper_attractors, data.fit.demos, strict=True))
+    paper_below = np.median([
+        1e3 * np.median(d.pose[a:b + 1, 2] - y[a:b + 1, 2])
+        for y, d in zip(data.paper_attractors, data.fit.demos, strict=True)
+        for a, b in press_intervals(d.t, d.wrench[:, 2])])
+    d_board = [d.meta["check"]["metrics"]["peak_force"] for d in data.fit.demos]
+    x_board = [e.metrics["peak_force"] for e in data.executions]
+    seated = [min(e.metrics["pin_depth_mm"]) >= 1e3 * (P.PCB_TRAVEL - P.PCB_SEAT_TOL)
+              for e in data.executions]
+    dists = [d for e in data.executions for d in e.metrics["press_site_dist_mm"]]
+    diffs = []
+    for e in data.executions:
+        tr = e.trace
+        board = np.interp(tr.time, e.board_t, e.board_force)
+        for a, b in press_intervals(tr.time, tr.wrench[:, 2]):
+            diffs.append(np.abs(tr.wrench[a:b + 1, 2] - board[a:b + 1]))
+    return {
+        "demo_i": data.demo, "seed0": seeds[0], "kp": float(data.fit.model.K_p[2, 2]),
+        "detect": P.PCB_PRESS_DETECT, "gap_ms": 1e3 * P.PCB_PRESS_GAP,
+        "damage": P.PCB_DAMAGE_FORCE, "n_seeds": len(seeds), "n_demos": len(data.fit.demos),
+        "n_ok": n_ok,
+        "fail_list": Md(", ".join(f"`{k}` ({v})" for k, v in reasons.items()) or "none"),
+        "outcome0": Md("succeeded" if e0.success else f"failed (`{e0.reason}`)"),
+        **fig3_press_values(table, n_ok, len(seeds)),
+        "paper_att": paper_min, "paper_below": paper_below,
+        "d_board": span(min(d_board), max(d_board)),
+        "x_board": span(min(x_board), max(x_board)),
+        "damage_vs": Md("below" if max(x_board) <= P.PCB_DAMAGE_FORCE else "**above**"),
+        "n_seated": int(sum(seated)), "travel_mm": 1e3 * P.PCB_TRAVEL,
+        "site_max": max(dists), "site_tol": 1e3 * P.PCB_SITE_TOL,
+        "wrist_board": np.median(np.concatenate(diffs)),
+        "t_press0_demo": table.loc[(f"demo {data.demo}", 1), "t0 [s]"],
+        "t_press0_exec": table.loc[f"seed {seeds[0]}"].iloc[0]["t0 [s]"],
+    }
 
 
 def _stage_strip(ax, t, stage, names, y, h, label):
