@@ -65,6 +65,7 @@ import numpy as np
 import pandas as pd
 
 from lfd.demo import Demo, load_demos
+from lfd.eval.baselines import DEFAULT_K
 from lfd.paper.glue import Md, signed_percent, span
 from lfd.paper.learning import SkillFit, component_stages, model_attractors
 from lfd.manifolds import quat_to_matrix
@@ -82,6 +83,9 @@ __all__ = [
     "ONSET_IMPACT_RATIO",
     "fig3_press_values",
     "fig3_values",
+    "TREMOR_SAME_BAND",
+    "one_decimal",
+    "fig8_values",
     "scene_seeds",
     "skill_fit",
     "to_frame",
@@ -828,6 +832,99 @@ def fig8_summary(table):
                 row[f"median {c}"] = float(vals.median())
         rows.append(row)
     return pd.DataFrame(rows).set_index(["skill", "method"])
+
+
+#: The executed tremor of ours is "about as much as" the replay's while the ratio of their
+#: medians stays within this band of 1 (above: "more than", below: "less than"); a reading of
+#: a few trials, so only a clear factor is called a difference.
+TREMOR_SAME_BAND = 0.2
+
+
+def one_decimal(v: float) -> str:
+    """``v`` with one decimal, without ``"-0.0"``."""
+    v = round(float(v), 1)
+    return f"{v if v else 0.0:.1f}"
+
+
+def fig8_values(table, summary, n_seeds: int) -> dict:
+    """Every value the Fig. 8 page glues into its text, from :func:`fig8_table` and
+    :func:`fig8_summary` of ``n_seeds`` scenes per skill and method: the outcomes, per skill and
+    method the medians of the measures (``<skill>_<method>_acc``, ``_trem``, ``_xtrem``,
+    ``_off``, ``_len``, ``_dips``), which method has the largest set-point acceleration and
+    tremor, and which of the paper's three outcomes hold. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    labels = METHOD_LABELS
+
+    def cell(skill, method, col):
+        return summary.loc[(skill, labels[method]), col]
+
+    band = tremor_band()
+    values = {"band": Md(f"{band[0]:g}-{band[1]:g} Hz"), "n": n_seeds, "dip": 1e3 * SPEED_DIP}
+    outcomes = []
+    for skill in FIG8_PLANES:
+        parts = []
+        for m in FIG8_METHODS:
+            fails = cell(skill, m, "failures")
+            note = "" if fails == "-" else f" ({', '.join(f'`{f}`' for f in fails.split(', '))})"
+            parts.append(f"{labels[m]} {int(cell(skill, m, 'successes'))}/{n_seeds}{note}")
+        outcomes.append(f"{skill}: " + ", ".join(parts))
+    values["outcomes"] = Md("; ".join(outcomes))
+    measures = {"acc": "median set-point peak acc. [m/s^2]",
+                "trem": "median set-point tremor [mm/s]",
+                "xtrem": "median executed tremor [mm/s]", "off": "median final offset [mm]",
+                "len": "median path length [mm]", "dips": "median set-point speed dips"}
+    for skill in FIG8_PLANES:
+        for m in FIG8_METHODS:
+            for key, col in measures.items():
+                values[f"{skill}_{m}_{key}"] = cell(skill, m, col)
+    values["ins_rad"] = Md(", ".join(
+        f"{labels[m]} {cell('insert_shaft', m, 'median tip_radial_mm'):.2f}"
+        for m in FIG8_METHODS))
+    values["peg_rad"] = Md(", ".join(
+        f"{labels[m]} {cell('slide_peg', m, 'median peg_radial_mm'):.2f}" for m in FIG8_METHODS))
+    values["ins_travel"] = Md(", ".join(
+        f"{labels[m]} {one_decimal(cell('insert_shaft', m, 'median plunger_travel_mm'))}"
+        for m in FIG8_METHODS))
+    values["ins_above"] = Md(", ".join(
+        f"{labels[m]} {one_decimal(cell('insert_shaft', m, 'median tip_above_plunger_mm'))}"
+        for m in FIG8_METHODS))
+    rep = table[(table.skill == "insert_shaft") & (table.method == labels["replay"])]
+    values["rep_ins_noclick"] = Md(
+        "did not click the shaft in" if (rep.reason == "no_click").all() else
+        "ended with " + ", ".join(f"`{r}`" for r in rep.reason.unique()))
+    top = {key: {s: max(FIG8_METHODS, key=lambda m, s=s, c=measures[key]: cell(s, m, c))
+                 for s in FIG8_PLANES} for key in ("acc", "trem")}
+    values["acc_top"] = Md(
+        "the manual program, on both skills" if set(top["acc"].values()) == {"manual"} else
+        "; ".join(f"{labels[m]} on {s}" for s, m in top["acc"].items()))
+    values["trem_top"] = Md(
+        "the replay, on both skills" if set(top["trem"].values()) == {"replay"} else
+        "; ".join(f"{labels[m]} on {s}" for s, m in top["trem"].items()))
+    for key, m in (("ours_ok", "ours"), ("man_ok", "manual"), ("rep_ok", "replay")):
+        values[key] = int(sum(cell(s, m, "successes") for s in FIG8_PLANES))
+    values["n_all"] = n_seeds * len(FIG8_PLANES)
+    ok = {(s, m): int(cell(s, m, "successes")) for s in FIG8_PLANES for m in FIG8_METHODS}
+    items = []
+    if ok[("insert_shaft", "replay")] == 0:
+        items.append("the replay fails where force is needed (the shaft's click)")
+    if all(ok[(s, "manual")] == n_seeds for s in FIG8_PLANES):
+        items.append("the manual programs are reliable, with a piecewise-linear, cornered motion")
+    if all(ok[(s, "ours")] == n_seeds for s in FIG8_PLANES):
+        items.append("ours is reliable, with a motion shaped by the demonstrations")
+    values["match_list"] = Md("; ".join(items) if items else
+                              "none of the three outcomes of the paper holds in these trials")
+    xr = [cell(s, "ours", measures["xtrem"]) / cell(s, "replay", measures["xtrem"])
+          for s in FIG8_PLANES]
+    values["xtrem_cmp"] = Md("more than" if min(xr) > 1 + TREMOR_SAME_BAND else
+                             "less than" if max(xr) < 1 - TREMOR_SAME_BAND else
+                             "about as much as")
+    values["peg_latch"] = P.PEG_LATCH_FORCE
+    values["k_default"] = DEFAULT_K[2]
+    values["peg_err"] = 1e3 * P.PEG_LATCH_FORCE / DEFAULT_K[2]
+    peg_rep = ok[("slide_peg", "replay")]
+    values["peg_rep_note"] = Md("succeeded" if peg_rep == n_seeds else
+                                f"succeeded {peg_rep} times of {n_seeds}")
+    return values
 
 
 def fig8_speed(runs: Sequence[TrajectoryRun], seed: int | None = None,
