@@ -41,6 +41,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import fisher_exact
+
+from lfd.eval.sweeps import wilson_interval
+from lfd.paper.glue import Md
 
 __all__ = [
     "TABLE2_SKILLS",
@@ -66,6 +70,9 @@ __all__ = [
     "failure_table",
     "metric_table",
     "compare_with_paper",
+    "comparison_display",
+    "wilson_half_width",
+    "many_trials_values",
     "plot_rates",
     "sweep_info",
     "peak_contact",
@@ -403,6 +410,84 @@ def compare_with_paper(summary, alpha: float = 0.05) -> object:
                                              <= r["ci_high"] + 1e-12),
                          "p_fisher": pv, "verdict": verdict})
     return pd.DataFrame(rows)
+
+
+def comparison_display(compare) -> object:
+    """:func:`compare_with_paper` as the *Many trials* page shows it: labelled cells, counts as
+    ``k/n``, intervals as ``[lo, hi]``, indexed by (skill, method)."""
+    c = compare
+    show = c.assign(
+        skill=c["skill"].map(SKILL_LABELS), method=c["method"].map(METHOD_LABELS),
+        lfd=[f"{k}/{t}" for k, t in zip(c["successes"], c["trials"], strict=True)],
+        **{"lfd 95 % CI": [f"[{a:.2f}, {b:.2f}]"
+                           for a, b in zip(c["ci_low"], c["ci_high"], strict=True)],
+           "paper": [f"{k}/{PAPER_TRIALS}" for k in c["paper"]],
+           "paper 95 % CI": [f"[{a:.2f}, {b:.2f}]"
+                             for a, b in zip(c["paper_ci_low"], c["paper_ci_high"], strict=True)]})
+    return show[["skill", "method", "lfd", "rate", "lfd 95 % CI", "paper", "paper 95 % CI",
+                 "paper_in_ci", "p_fisher", "verdict"]].round(3).set_index(["skill", "method"])
+
+
+def wilson_half_width(k: int, n: int) -> float:
+    """Half width of the Wilson 95 % interval of ``k`` successes in ``n``, in percentage
+    points."""
+    lo, hi = wilson_interval(k, n)
+    return 50 * (hi - lo)
+
+
+def many_trials_values(res: SuccessResults, compare) -> dict:
+    """Every value the *Many trials* page glues into its text, from the sweep ``res`` and its
+    :func:`compare_with_paper` (``compare``): ours' totals and weakest cell, the force-blind
+    baselines on the forceful skills, the manual programs, the interval widths at the sweep's
+    and the paper's number of trials, the verdicts against the paper, ours against manual
+    (Fisher's exact test) and the cost. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    n = res.meta["trials"]
+    cells = res.summary.set_index(["skill", "method"])
+    ours = cells.xs("ours", level="method").loc[list(TABLE2_SKILLS)]
+    worst = ours["rate"].idxmin()
+    base = cells[cells.index.get_level_values("method").isin(["pose", "replay"])]
+    forceful = base[base.index.get_level_values("skill") != "slide_peg"]
+    man = cells.xs("manual", level="method").loc[["insert_shaft", "slide_peg"]]
+    v = {"n": n, "seed": res.meta["seed"],
+         "ours_min_rate": 100 * ours["rate"].min(), "ours_min_skill": Md(SKILL_LABELS[worst]),
+         "ours_min_lo": 100 * ours.loc[worst, "ci_low"],
+         "ours_min_hi": 100 * ours.loc[worst, "ci_high"],
+         "ours_lo_min": 100 * ours["ci_low"].min(),
+         "ours_total": int(ours["successes"].sum()), "ours_n": int(ours["trials"].sum()),
+         "base_forceful_hi": 100 * forceful["ci_high"].max(),
+         "base_forceful_k": int(forceful["successes"].sum()),
+         "base_forceful_n": int(forceful["trials"].sum()),
+         "replay_peg": 100 * cells.loc[("slide_peg", "replay"), "rate"],
+         "replay_peg_lo": 100 * cells.loc[("slide_peg", "replay"), "ci_low"],
+         "replay_peg_hi": 100 * cells.loc[("slide_peg", "replay"), "ci_high"],
+         "man_ins": 100 * man.loc["insert_shaft", "rate"],
+         "man_peg": 100 * man.loc["slide_peg", "rate"],
+         "half10": wilson_half_width(9, 10), "halfn": wilson_half_width(round(0.9 * n), n)}
+    for k in (9, 6):
+        lo, hi = wilson_interval(k, 10)
+        v[f"ci{k}_lo"], v[f"ci{k}_hi"] = 100 * lo, 100 * hi
+    v["n_cells"] = len(compare)
+    for key, verdict in (("n_consistent", "consistent"), ("n_higher", "lfd higher"),
+                         ("n_lower", "lfd lower")):
+        v[key] = int((compare["verdict"] == verdict).sum())
+    for verdict, key in (("lfd higher", "higher_cells"), ("lfd lower", "lower_cells")):
+        d = compare[compare["verdict"] == verdict]
+        v[key] = Md("; ".join(
+            f"{METHOD_LABELS[r.method]} on {SKILL_LABELS[r.skill]} "
+            f"({r.successes}/{r.trials} against {r.paper}/{PAPER_TRIALS}, p = {r.p_fisher:.2g})"
+            for r in d.itertuples()) if len(d) else "none")
+    ours_vs = []
+    for s in ("insert_shaft", "slide_peg"):
+        a, b = cells.loc[(s, "ours")], cells.loc[(s, "manual")]
+        p = fisher_exact([[int(a["successes"]), int(a["trials"] - a["successes"])],
+                          [int(b["successes"]), int(b["trials"] - b["successes"])]])[1]
+        ours_vs.append(f"{SKILL_LABELS[s]}: ours {int(a['successes'])}/{int(a['trials'])}, "
+                       f"manual {int(b['successes'])}/{int(b['trials'])} (p = {p:.2g})")
+    v["ours_vs_manual"] = Md("; ".join(ours_vs))
+    v["trial_s"] = float(np.nanmedian(res.trials["wall_s"]))
+    v["sweep_h"] = res.meta["wall_s"] / 3600
+    return v
 
 
 # --- figure -----------------------------------------------------------------------------------
