@@ -41,10 +41,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from scipy.stats import fisher_exact
 
+from lfd.eval.baselines import DEFAULT_K, record_trace
 from lfd.eval.sweeps import wilson_interval
 from lfd.paper.glue import Md
+from lfd.sim.tasks import params as P
 
 __all__ = [
     "TABLE2_SKILLS",
@@ -73,6 +76,10 @@ __all__ = [
     "comparison_display",
     "wilson_half_width",
     "many_trials_values",
+    "median_metric",
+    "table2_values",
+    "peg_mechanism_text",
+    "peg_mechanism",
     "plot_rates",
     "sweep_info",
     "peak_contact",
@@ -488,6 +495,103 @@ def many_trials_values(res: SuccessResults, compare) -> dict:
     v["trial_s"] = float(np.nanmedian(res.trials["wall_s"]))
     v["sweep_h"] = res.meta["wall_s"] / 3600
     return v
+
+
+def median_metric(trials, skill: str, method: str, key: str) -> float:
+    """Median of one metric of the check over the trials of a cell."""
+    g = trials[(trials["skill"] == skill) & (trials["method"] == method)]
+    return float(np.median([m[key] for m in g["metrics"]]))
+
+
+def table2_values(res: SuccessResults, compare) -> dict:
+    """Every value the *Table II* page glues into its text (except :func:`peg_mechanism`), from
+    the run ``res`` and its :func:`compare_with_paper` (``compare``): the counts per cell
+    (``k_<method>_<skill>``), the totals of ours and of the force-blind baselines beside the
+    paper's, the agreement with the paper, the Wilson intervals of 9/10 and 0/10, the
+    cells that differ, the median force-dependent metrics per method (``f_pcb_``, ``latch_``,
+    ``plunger_``, ``washer_<method>``), the scenes' thresholds (:mod:`lfd.sim.tasks.params`),
+    and what the baselines' failures on Mount-Gear are. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    cells = res.summary.set_index(["skill", "method"])
+    n = res.meta["trials"]
+    v = {}
+    for s in TABLE2_SKILLS:
+        for m in TABLE2_METHODS:
+            k = cells.loc[(s, m), "successes"]
+            if not pd.isna(k):
+                v[f"k_{m}_{s}"] = int(k)
+    ours = [int(cells.loc[(s, "ours"), "successes"]) for s in TABLE2_SKILLS]
+    base = [(s, m) for s in TABLE2_SKILLS for m in ("pose", "replay")]
+    forceful = [c for c in base if c[0] != "slide_peg"]
+    v.update({"seed": res.meta["seed"], "n_per_cell": n, "n_ours": 4 * n, "n_base": 8 * n,
+              "n_base_forceful": 6 * n, "ours_min": min(ours), "ours_total": sum(ours),
+              "paper_ours_total": sum(PAPER_TABLE2["ours"].values()),
+              "base_total": sum(int(cells.loc[c, "successes"]) for c in base),
+              "paper_base_total": sum(PAPER_TABLE2[m][s] for s, m in base),
+              "base_forceful_total": sum(int(cells.loc[c, "successes"]) for c in forceful),
+              "paper_base_forceful_total": sum(PAPER_TABLE2[m][s] for s, m in forceful),
+              "n_cells": len(compare),
+              "n_consistent": int((compare["verdict"] == "consistent").sum()),
+              "n_in_ci": int(compare["paper_in_ci"].sum()),
+              "ci9_lo": wilson_interval(9, 10)[0], "ci9_hi": wilson_interval(9, 10)[1],
+              "ci0_hi": wilson_interval(0, 10)[1]})
+    diff = compare[compare["verdict"] != "consistent"]
+    v["diff_cells"] = Md("; ".join(
+        f"{METHOD_LABELS[r.method]} on {SKILL_LABELS[r.skill]}: {r.successes}/{r.trials}"
+        f" here, {r.paper}/{PAPER_TRIALS} in the paper (p = {r.p_fisher:.3f})"
+        for r in diff.itertuples()) if len(diff) else "none")
+    t = res.trials
+    for m in TABLE2_METHODS:
+        if m != "manual":
+            v[f"f_pcb_{m}"] = median_metric(t, "press_pcb", m, "peak_force")
+            v[f"latch_{m}"] = median_metric(t, "mount_gear", m, "latch_travel_mm")
+        v[f"plunger_{m}"] = median_metric(t, "insert_shaft", m, "plunger_travel_mm")
+        v[f"washer_{m}"] = median_metric(t, "slide_peg", m, "washer_travel_mm")
+    v.update({"pcb_need": 2 * P.PCB_PIN_FORCE, "pcb_damage": P.PCB_DAMAGE_FORCE,
+              "pcb_travel": 1e3 * P.PCB_TRAVEL, "click_force": P.SHAFT_CLICK_FORCE,
+              "click_done": 1e3 * P.SHAFT_CLICK_DONE, "mount_latch": P.MOUNT_LATCH_FORCE,
+              "peg_latch": P.PEG_LATCH_FORCE, "peg_click": 1e3 * P.PEG_LATCH_CLICK,
+              "spread": 100 * P.BREAKAWAY_SPREAD, "k_default": float(DEFAULT_K[2])})
+    mg = t[(t["skill"] == "mount_gear") & t["method"].isin(["pose", "replay"])]
+    mg_fail = mg[~mg["success"].astype(bool)]
+    mg_reasons = mg_fail["reason"].value_counts()
+    v["mount_note"] = Md(
+        "every failure of the two is `not_seated`: the gear reaches the end of the tunnel but "
+        "the pose-only reference at the default stiffness does not push the seat latch"
+        if len(mg_fail) and set(mg_reasons.index) == {"not_seated"} else
+        "their failures are " + ", ".join(f"`{r}` {c}" for r, c in mg_reasons.items())
+        if len(mg_fail) else "they do not fail here")
+    v["run_s"] = res.meta["wall_s"]
+    v["n_trials"] = int(t["applicable"].sum())
+    return v
+
+
+def peg_mechanism_text(seed: int | None, contact: Mapping | None) -> Md:
+    """How the replay pushed the washer of Slide-Peg, from :func:`peak_contact` of its first
+    successful trial (scene ``seed``): beyond its set-point (the arm's momentum pushes) or
+    short of it (the spring pushes)."""
+    if seed is None:
+        return Md("no replay of Slide-Peg succeeded in this run")
+    pc = contact
+    return Md(
+        f"in the first successful replay (scene seed {seed}) the contact force peaks at "
+        f"{pc['force']:.0f} N, {pc['t']:.2f} s into the replay, while the TCP moves at "
+        f"{abs(pc['v']) * 1e3:.0f} mm/s and is {pc['beyond_mm']:.1f} mm "
+        + ("*beyond* its set-point: the spring pulls back, the push comes from the arm's "
+           "momentum" if pc["beyond_mm"] > 0 else
+           "short of its set-point: here the spring does push"))
+
+
+def peg_mechanism(trials) -> dict:
+    """``{"peg_mech": ...}``: :func:`peg_mechanism_text` of the first successful replay of
+    Slide-Peg in ``trials``, re-executed with :func:`lfd.eval.baselines.record_trace`."""
+    ok = trials[(trials["skill"] == "slide_peg") & (trials["method"] == "replay")
+                & trials["success"].astype(bool)]
+    if not len(ok):
+        return {"peg_mech": peg_mechanism_text(None, None)}
+    seed0 = int(ok["seed"].iloc[0])
+    return {"peg_mech": peg_mechanism_text(
+        seed0, peak_contact(record_trace("slide_peg", "replay", seed0)))}
 
 
 # --- figure -----------------------------------------------------------------------------------
