@@ -67,6 +67,7 @@ import numpy as np
 from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
 from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul
+from lfd.paper.glue import Md
 from lfd.skill import DEFAULT_PRIOR, DT, TABLE_I, ForcefulSkill, resample_demo, stiffness_report
 from lfd.stiffness import StiffnessBounds, StiffnessPrior
 
@@ -79,6 +80,8 @@ __all__ = [
     "fit_skill",
     "table1",
     "table1_side_by_side",
+    "table1_values",
+    "table1_paper_values",
     "component_stages",
     "component_times",
     "stage_table",
@@ -284,6 +287,52 @@ def table1_side_by_side(df):
 # ---------------------------------------------------------------------------------------------
 # Components, stages and times (the stage labels are used for evaluation only)
 # ---------------------------------------------------------------------------------------------
+def table1_values(df) -> dict:
+    """Every value the *Table I* page glues into its text from :func:`table1` (``df``, lfd's
+    default): our whole-fit times, the paper's, the speed-up of the two models' sum, the
+    attractor model's share of the time, the largest difference of the demonstrations'
+    duration ``T`` from the paper's, the cold first fit, and how many skills have Table I's
+    ``M``, ``N`` and frames. Numbers are plain values, names :class:`lfd.paper.glue.Md`."""
+    tot_ours = df["t_total_s"]
+    tot_paper = df["paper t(Θ_y) [s]"] + df["paper t(K*) [s]"]
+    speedup = tot_paper / (df["t_attractor_s"] + df["t_stiffness_s"])
+    share_ours = df["t_attractor_s"] / (df["t_attractor_s"] + df["t_stiffness_s"])
+    share_paper = df["paper t(Θ_y) [s]"] / tot_paper
+    dT = (df["T [s]"] - df["paper T [s]"]) / df["paper T [s]"]
+    first = df["skill"].iloc[0]
+    return {
+        "mean_total": tot_ours.mean(), "max_total": tot_ours.max(),
+        "max_total_skill": Md(df.loc[tot_ours.idxmax(), "skill"]), "min_total": tot_ours.min(),
+        "paper_mean_attr": df["paper t(Θ_y) [s]"].mean(),
+        "paper_mean_stiff": df["paper t(K*) [s]"].mean(), "paper_mean_total": tot_paper.mean(),
+        "speedup_min": speedup.min(), "speedup_max": speedup.max(),
+        "speedup_median": speedup.median(),
+        "share_ours_min": 100 * share_ours.min(), "share_ours_max": 100 * share_ours.max(),
+        "share_paper_min": 100 * share_paper.min(), "share_paper_max": 100 * share_paper.max(),
+        "dT_max": 100 * dT.abs().max(), "dT_skill": Md(df.loc[dT.abs().idxmax(), "skill"]),
+        "warm_first": df.attrs["warmup_total_s"][first], "first_skill": Md(first),
+        "ncpu": int(df.attrs["cpu_count"]),
+        "n_match": int(((df["M"] == df["paper M"]) & (df["N"] == df["paper N"])
+                        & (df["frames"] == df["paper TP"])).sum()),
+    }
+
+
+def table1_paper_values(df, dfp) -> dict:
+    """The *Table I* page's values of the paper's procedure (``dfp``, :func:`table1` with
+    :func:`paper_procedure`) beside lfd's default (``df``): its speed-up over the paper's
+    times, its whole-fit times, the attractor model's share and what the default's extra
+    passes cost (median ratio of the whole fits)."""
+    tot_paper = df["paper t(Θ_y) [s]"] + df["paper t(K*) [s]"]
+    sp = tot_paper.to_numpy() / (dfp["t_attractor_s"] + dfp["t_stiffness_s"]).to_numpy()
+    share_p = dfp["t_attractor_s"] / (dfp["t_attractor_s"] + dfp["t_stiffness_s"])
+    return {"p_speedup_min": sp.min(), "p_speedup_max": sp.max(),
+            "p_speedup_median": np.median(sp), "p_mean_total": dfp["t_total_s"].mean(),
+            "p_max_total": dfp["t_total_s"].max(), "p_share_min": 100 * share_p.min(),
+            "p_share_max": 100 * share_p.max(),
+            "default_over_paper": np.median(df["t_total_s"].to_numpy()
+                                            / dfp["t_total_s"].to_numpy())}
+
+
 def _stage_names(demos: Sequence[Demo]) -> list[str]:
     names = demos[0].meta.get("stage_names")
     if not names or any(d.stage is None for d in demos):
