@@ -54,6 +54,7 @@ import numpy as np
 
 from lfd.execution import ExecutionConfig, SkillExecutor, Trace
 from lfd.manifolds import R3S3
+from lfd.paper.glue import Md
 from lfd.sim.disturbances import ContactForce, Push
 from lfd.skill import DT, ForcefulSkill
 
@@ -63,7 +64,8 @@ if TYPE_CHECKING:
 __all__ = [
     "FIG6_SEED", "FIG7_SEED", "FIG6_CONFIG", "FIG6_PUSH", "EXTRA_DISTURBANCES",
     "FIG7_CONDITIONS", "UnsensedPush", "ReplanSnapshot", "RecordingExecutor", "AdaptationRun",
-    "make_disturbances", "run_adaptation", "fig6_run", "fig6_numbers",
+    "make_disturbances", "run_adaptation", "fig6_run", "fig6_numbers", "REPLAN_BUDGET_MS",
+    "fig6_values", "fig7_values",
     "demo_push_force", "deviation_metrics", "force_metrics", "FIG7_PAGE", "fig7_runs",
     "fig7_table",
     "draw_fig6_scheme", "draw_fig6_timeline", "draw_fig7", "draw_fig7_forces",
@@ -464,6 +466,51 @@ def fig6_numbers(run: AdaptationRun, snap: ReplanSnapshot | None = None) -> dict
 # ---------------------------------------------------------------------------------------------
 # Fig. 7 metrics
 # ---------------------------------------------------------------------------------------------
+#: The re-plan time budget [ms] the text compares with: a re-plan at 100 Hz should take at
+#: most 1 ms (the target of ``lfd bench``), a tenth of the control period.
+REPLAN_BUDGET_MS = 1.0
+
+
+def _outcome(run: AdaptationRun) -> Md:
+    return Md("succeeds" if run.success else f"fails ({run.reason})")
+
+
+def _max_observation_offset_mm(run: AdaptationRun) -> float:
+    """Largest distance along x [mm] of the virtual attractor observations from the reference."""
+    y = run.trace.samples
+    return 1e3 * float(np.abs(y["observation"][:, 0] - y["ref_pose"][:, 0]).max())
+
+
+def fig6_values(run: AdaptationRun, default: AdaptationRun, sensed: AdaptationRun,
+                num: dict) -> dict:
+    """Every value the Fig. 6 page glues into its text: :func:`fig6_numbers` of the drawn
+    re-plan (``num``, as ``f6_<key>``), the outcome of the run with the page's gate
+    (``run``), with the default gate (``default``) and with the push below the sensor
+    (``sensed``), their numbers of transitions, whether ``d_y`` reached the cap
+    ``max_transition``, the share of re-plans over :data:`REPLAN_BUDGET_MS` and how far the
+    virtual observations ran from the reference. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    v = {f"f6_{k}": num[k] for k in (
+        "t", "d_y", "d_y_s", "x_minus_y_mm", "ref_minus_y_mm", "ref_minus_x_mm",
+        "horizon_steps", "changed_fraction", "transitions", "transition_first",
+        "transition_last", "replans", "replan_median_ms", "replan_p90_ms", "replan_max_ms",
+        "snapshot_ms", "push_start", "push_end")}
+    cap = ExecutionConfig().max_transition
+    ms = run.trace.replans["replan_ms"][1:]
+    v.update({
+        "f6_comp": num["component"] + 1, "f6_changed_pct": 100 * num["changed_fraction"],
+        "f6_success": _outcome(run),
+        "f6_dy_capped": Md("the cap `max_transition`" if num["d_y_s"] >= cap - 1e-9
+                           else "below the cap `max_transition`"),
+        "f6_over1": 100 * float(np.mean(ms > REPLAN_BUDGET_MS)), "f6_seed": run.seed,
+        "f6_sensed_transitions": int((sensed.trace.replans["d_y"] > 0).sum()),
+        "f6_default_transitions": int((default.trace.replans["d_y"] > 0).sum()),
+        "f6_default_success": _outcome(default), "f6_sensed_success": _outcome(sensed),
+        "f6_sensed_obs_mm": _max_observation_offset_mm(sensed),
+        "f6_obs_mm": _max_observation_offset_mm(run)})
+    return v
+
+
 def demo_push_force(demos, last: float = 0.5) -> np.ndarray:
     """Per demonstration, the steady pushing force: the median force along z [N] over the last
     ``last`` seconds of its "push" stage (the sensed force; no disturbance in the
@@ -624,6 +671,36 @@ def fig7_table(runs: dict, demos) -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 _C = {"init": "0.55", "ref": "tab:blue", "trans": "tab:green", "x": "k", "y": "tab:orange",
       "push": "#cdebc5", "force": "#cfe0f5", "gauss": "#9ecae1", "hidden": "#f3e3bd"}
+
+
+def fig7_values(table, level: np.ndarray, seed: int = FIG7_SEED) -> dict:
+    """Every value the Fig. 7 page glues into its text, from :func:`fig7_table` (``table``)
+    and the demonstrations' steady pushing force (``level``, :func:`demo_push_force`): the
+    deviation and recovery under the x push (ours and the pose baseline), the lift's effect on
+    the part, the steady push against the demonstrations', the push down, the outcomes and the
+    number of transitions. Numbers are plain values, outcomes :class:`lfd.paper.glue.Md`."""
+    o, p = table.loc[("ours", "fig7")], table.loc[("pose", "fig7")]
+    d = table.loc[("ours", "force-z-down-push")]
+    ok = table["success"]
+    return {
+        "f7_seed": seed, "f7_xmax": o["max |x - y*| along x [mm]"], "f7_xrec": o["recovery [s]"],
+        "f7_ymoved": o["y* moved [mm]"], "f7_pxmax": p["max |x - y*| along x [mm]"],
+        "f7_pxrec": p["recovery [s]"], "f7_lift": o["applied z [N]"],
+        "f7_lift_change": o["part force change [N]"],
+        "f7_lift_share": 100 * -o["part force change [N]"] / o["applied z [N]"],
+        "f7_steady": o["steady push [N]"], "f7_demo": level.mean(),
+        "f7_demo_min": level.min(), "f7_demo_max": level.max(),
+        "f7_steady_rel": 100 * (o["steady push [N]"] / level.mean() - 1),
+        "f7_ours": Md("succeeds" if o["success"] else "fails"),
+        "f7_pose": Md("succeeds" if p["success"] else f"fails ({p['reason']})"),
+        "f7_pose_steady": p["steady push [N]"],
+        "f7_down_change": d["part force change [N]"], "f7_down_steady": d["steady push [N]"],
+        "f7_down": Md("succeeds" if d["success"] else "fails"),
+        "f7_none_steady": table.loc[("ours", "none"), "steady push [N]"],
+        "f7_transitions": int(table.loc["ours", "transitions"].sum()),
+        "f7_ours_ok": int(ok.loc["ours"].sum()), "f7_ours_n": int(len(ok.loc["ours"])),
+        "f7_pose_ok": int(ok.loc["pose"].sum()), "f7_pose_n": int(len(ok.loc["pose"])),
+    }
 
 
 def _shade(ax, run: AdaptationRun):
