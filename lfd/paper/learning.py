@@ -62,7 +62,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 
 from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
@@ -107,6 +109,16 @@ __all__ = [
     "plot_table1",
     "fig5",
     "plot_excitation",
+    "STEADY_RHO",
+    "fig5_tables",
+    "push_components",
+    "fig5_paper_values",
+    "fig5_consistent_values",
+    "fig5_excitation_values",
+    "fig5_ablation_values",
+    "prior_sweep",
+    "fig5_prior_values",
+    "plot_prior_excitation",
 ]
 
 #: Paper Table I, typed from the paper: M, T [s], N, task parameters (r: robot, g: global,
@@ -1121,4 +1133,224 @@ def plot_table1(df):
     axr.set_ylabel("$t(\\Theta_y) / (t(\\Theta_y) + t(K^\\star))$")
     axr.set_title("attractor model's share", fontsize=10)
     axr.legend(fontsize=9)
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# The Fig. 5 page's values
+# ---------------------------------------------------------------------------------------------
+#: A component of insert_shaft's *steady* push: the share of fluctuation in its input along
+#: the push, rho, is below 1 % (the force is large and nearly constant; the contact onset has a
+#: large rho).
+STEADY_RHO = 0.01
+
+
+def fig5_tables(fits: Mapping[str, Mapping[str, SkillFit]]) -> dict:
+    """:func:`stage_table` of every fit of every procedure: ``{(procedure, skill): table}``."""
+    return {(proc, s): stage_table(f) for proc, by_skill in fits.items()
+            for s, f in by_skill.items()}
+
+
+def push_components(analysis):
+    """The translational rows of :func:`excitation_analysis` of insert_shaft in its push, and
+    those of the steady push (rho below :data:`STEADY_RHO`)."""
+    a = analysis.xs("translational", level="block")
+    push = a[a["stage"] == "push"]
+    return push, push[push["rho (mean)"] < STEADY_RHO]
+
+
+def fig5_paper_values(tabs: Mapping, ana: Mapping, motion: Mapping) -> dict:
+    """The Fig. 5 page's values of the paper's procedure: the stage stiffness of insert_shaft's
+    push, approach and wiggle and of slide_peg's twist (``tabs``, :func:`fig5_tables`), the
+    contact onset and the steady push (``ana``, :func:`excitation_analysis` per skill), the
+    rotational eigenvalues, and what the demonstrations do in the push and the twist
+    (``motion``, :func:`stage_motion` per (skill, stage))."""
+    ins, peg = tabs[("paper", "insert_shaft")], tabs[("paper", "slide_peg")]
+    push, steady = push_components(ana["insert_shaft"])
+    onset = push["k_learned (mean)"].idxmax()
+    rot_all = pd.concat([a.xs("rotational", level="block") for a in ana.values()])
+    mp = motion[("insert_shaft", "push")]
+    tw = motion[("slide_peg", "twist")]["rotation about z [deg]"].abs()
+    push_zz = ins.loc["push", "K_t,zz learned"]
+    return {
+        "ins_push_zz": push_zz, "ins_push_zz_true": ins.loc["push", "K_t,zz teacher"],
+        "ins_app_zz": ins.loc["approach", "K_t,zz learned"],
+        "ins_wig_zz": ins.loc["wiggle", "K_t,zz learned"],
+        "push_vs": Md("less" if push_zz < min(ins.loc["approach", "K_t,zz learned"],
+                                              ins.loc["wiggle", "K_t,zz learned"])
+                      else "not more"),
+        "onset_k": int(onset), "onset_K": push.loc[onset, "k_learned (mean)"],
+        "onset_rho": push.loc[onset, "rho (mean)"], "steady_n": len(steady),
+        "steady_first": int(steady.index[0]), "steady_min": steady["k_learned (mean)"].min(),
+        "steady_max": steady["k_learned (mean)"].max(), "steady_f": steady["|ubar|"].median(),
+        "steady_perp": steady["k_learned (perp)"].min(),
+        "max_eig_min": min(float(a.xs("translational", level="block")["K max eig"].min())
+                           for a in ana.values()),
+        "twist_rz": peg.loc["twist", "K_r,zz learned"],
+        "twist_rz_true": peg.loc["twist", "K_r,zz teacher"],
+        "rot_min": rot_all["K min eig"].min(), "rot_med": rot_all["K min eig"].median(),
+        "ins_push_rot": ins.loc["push", "K_r,zz learned"],
+        "push_dz": -mp["dz [mm]"].mean(), "push_fz": mp["median f_z [N]"].mean(),
+        "push_off": -mp["median y_z - x_z [mm]"].mean(),
+        "twist_max": tw.max(), "twist_min": tw.min(),
+    }
+
+
+def fig5_consistent_values(tabs: Mapping, shaft: SkillFit) -> dict:
+    """The Fig. 5 page's values of the self-consistent mean without a prior (``tabs`` of
+    :func:`fig5_tables` with procedure ``"lfd"``; ``shaft``: that fit of insert_shaft): stage
+    stiffness of both skills, whether the push is the stiffest stage and the twist the softest
+    rotation, the push's attractor offset and the default bounds."""
+    li, lp = tabs[("lfd", "insert_shaft")], tabs[("lfd", "slide_peg")]
+    others = [lp.loc[s, "K_r,zz learned"] for s in lp.index if s != "twist"]
+    b = shaft.model.bounds
+    lm = stage_motion(shaft, "push")
+    return {
+        "l_push_zz": li.loc["push", "K_t,zz learned"],
+        "l_push_min": float(li.loc["push", "K_t eig learned [N/m]"].split(" / ")[0]),
+        "l_app_zz": li.loc["approach", "K_t,zz learned"],
+        "l_app_true": li.loc["approach", "K_t,zz teacher"],
+        "l_wig_zz": li.loc["wiggle", "K_t,zz learned"],
+        "l_push_rot": li.loc["push", "K_r,zz learned"],
+        "l_twist_rz": lp.loc["twist", "K_r,zz learned"],
+        "l_twist_tz": lp.loc["twist", "K_t,zz learned"],
+        "l_peg_push_zz": lp.loc["push", "K_t,zz learned"],
+        "l_peg_push_true": lp.loc["push", "K_t,zz teacher"],
+        "l_rot_others_min": min(others),
+        "l_twist_vs": Md("the lowest of all its stages" if lp.loc["twist", "K_r,zz learned"]
+                         < min(others) else "not lower than in its other stages"),
+        "l_push_vs": Md("higher than" if li.loc["push", "K_t,zz learned"]
+                        > max(li.loc["approach", "K_t,zz learned"],
+                              li.loc["wiggle", "K_t,zz learned"]) else "not higher than"),
+        "l_push_off": -lm["median y_z - x_z [mm]"].mean(),
+        "l_kmax": float(np.max(b.trans_max)), "l_kmin": float(np.min(b.trans_min)),
+        "l_rmin": float(np.min(b.rot_min)),
+        "l_twist_ratio": lp.loc["twist", "K_r,zz learned"] / lp.loc["twist", "K_r,zz teacher"],
+        "l_bound_note": Md("would not let it reach the teacher's value anyway"
+                           if np.min(b.rot_min) > lp.loc["twist", "K_r,zz teacher"]
+                           else "would let it go lower"),
+    }
+
+
+def fig5_excitation_values(ana: Mapping, freq: Mapping, fits: Mapping[str, SkillFit]) -> dict:
+    """The Fig. 5 page's values of the excitation analysis (``ana`` per skill, the paper's
+    procedure; ``freq``: :func:`fluctuation_frequency` per skill; ``fits``: the paper's fits,
+    for the teacher's tremor): what the mean says, how well the 1-D formula predicts the SDP,
+    the share of components at a bound, the tremor line and its stiffness, and the steady push's
+    rho, its iterations to move (:func:`iterations_to_move`) and how often its fluctuations
+    say "stiffer than the bound"."""
+    both = pd.concat(ana, names=["skill"])
+    tr = both.xs("translational", level="block")
+    ro = both.xs("rotational", level="block")
+    ratio = np.exp(np.abs(np.log(tr["k_learned (mean)"] / tr["k_1d (mean)"])))
+    f_all = np.concatenate(list(freq.values()))
+    f_true = np.array([d.meta["teacher"]["tremor"]["f0_hz"] for f in fits.values()
+                       for d in f.demos])
+    kf = ro["k_fluct (perp)"][np.isfinite(ro["k_fluct (perp)"])]
+    _, steady = push_components(ana["insert_shaft"])
+    its = iterations_to_move(steady["rho (mean)"])
+    return {
+        "kmean_med": both["k_mean (mean)"].median(),
+        "kmean_q25": both["k_mean (mean)"].quantile(0.25),
+        "kmean_q75": both["k_mean (mean)"].quantile(0.75),
+        "pred_med": 100 * (ratio.median() - 1), "pred_q90": 100 * (ratio.quantile(0.9) - 1),
+        "perp_bound": 100 * tr["at bound (perp)"].mean(),
+        "rot_bound": 100 * ro["at bound (mean)"].mean(),
+        "f_min": f_all.min(), "f_max": f_all.max(),
+        "f_true_min": f_true.min(), "f_true_max": f_true.max(),
+        "k_trem_min": float(oscillation_stiffness(f_all.min())),
+        "k_trem_max": float(oscillation_stiffness(f_all.max())),
+        "kf_rot_med": kf.median(),
+        "steady_rho_max": steady["rho (mean)"].max(),
+        "steady_rho_min": steady["rho (mean)"].min(),
+        "its_min": its.min(), "its_max": its.max(),
+        "steady_kf_inf": 100 * np.mean(~np.isfinite(steady["k_fluct (mean)"])
+                                       | (steady["k_fluct (mean)"] > ANALYSIS_BOUNDS.trans_max)),
+    }
+
+
+def fig5_ablation_values(abl: Mapping, variants: Mapping) -> dict:
+    """The Fig. 5 page's values of the ablations (``abl``: :func:`stiffness_ablation` per
+    skill; ``variants``: the fits of :func:`fit_variants` per skill): the push's K_zz for each
+    initial gain, iteration count and objective, the twist's rotational K_zz, the
+    self-consistent mean (NaN if the skill does not support it) and the push components after
+    five attractor iterations."""
+    shaft, peg = abl["insert_shaft"], abl["slide_peg"]
+
+    def zz(name, stage="push", col="K_t,zz", table=shaft):
+        return table.loc[(name, stage), col]
+
+    paper_obj = "paper objective ||sum eps|| (eq. 7 literally)"
+    have_sc = "self-consistent mean, 1 pass" in shaft.index.get_level_values(0)
+    a5 = excitation_analysis(variants["insert_shaft"]["model mean, 5 attractor iterations"])
+    a5 = a5.xs("translational", level="block")
+    a5_push = a5[a5["stage"] == "push"]
+    return {
+        "kp150": zz("model mean, K_p = 150 N/m"), "kp400": zz("paper: model mean, 1 pass"),
+        "kp1000": zz("model mean, K_p = 1000 N/m"),
+        "it1": zz("model mean, 1 attractor iteration"),
+        "it5": zz("model mean, 5 attractor iterations"),
+        "paper_zz": zz(paper_obj), "paper_min": zz(paper_obj, col="K_t eig min"),
+        "kr20_twist": zz("model mean, K_p,rot = 20 Nm/rad", "twist", "K_r,zz", peg),
+        "paper_twist_rz": zz(paper_obj, "twist", "K_r,zz", peg),
+        "sc400": zz("self-consistent mean, 1 pass") if have_sc else np.nan,
+        "sc1000": zz("self-consistent mean, K_p = 1000 N/m") if have_sc else np.nan,
+        "sc_twist_rz": (zz("self-consistent mean, 1 pass", "twist", "K_r,zz", peg) if have_sc
+                        else np.nan),
+        "it5_steady_max": a5_push[a5_push["rho (mean)"] < STEADY_RHO]["k_learned (mean)"].max(),
+        "it5_onset_max": a5_push["k_learned (mean)"].max(),
+    }
+
+
+def prior_sweep(consistent: Mapping[str, SkillFit], prior: Mapping[str, SkillFit],
+                variances: Sequence[float] = (1.0, 10.0)):
+    """:func:`fig5_pattern` for the prior's strength: variance 0 (no prior, the fits
+    ``consistent``), the default 3 (``prior``) and ``variances`` (fitted here from the same
+    demonstrations). A DataFrame indexed by variant, sorted by the variance."""
+    sweep = {s: fit_variants(s, prior_variants(tuple(variances)), demos=f.demos)
+             for s, f in consistent.items()}
+    sweep = {s: {"prior var = 0": consistent[s], **sweep[s], "prior var = 3": prior[s]}
+             for s in sweep}
+    rows = []
+    for name in sweep["insert_shaft"]:
+        pk = fig5_pattern(sweep["insert_shaft"][name], sweep["slide_peg"][name])
+        rows.append({"variant": name,
+                     **{k: round(v, 2 if "ratio" in k else 0) for k, v in pk.items()}})
+    rows.sort(key=lambda r: float(r["variant"].split("= ")[1]))
+    return pd.DataFrame(rows).set_index("variant")
+
+
+def fig5_prior_values(pattern: Mapping, pattern0: Mapping) -> dict:
+    """The Fig. 5 page's values of the MAP prior: its settings (:data:`FIG5_PRIOR`) and
+    :func:`fig5_pattern` with (``pr_``) and without (``pr0_``) it."""
+    v = {"pr_var": FIG5_PRIOR.var_trans, "pr_k0": FIG5_PRIOR.K_trans, "pr_r0": FIG5_PRIOR.K_rot}
+    for key in ("push_trans", "shaft_other_trans", "push_ratio", "twist_rot", "peg_other_rot",
+                "twist_ratio"):
+        v[f"pr_{key}"] = pattern[key]
+        v[f"pr0_{key}"] = pattern0[key]
+    return v
+
+
+def plot_prior_excitation(prior: Mapping[str, SkillFit]):
+    """Each component's largest learned eigenvalue against the largest variance of its centred
+    input u (``StiffnessResult.excitation``), per block, coloured by the teacher's stage that
+    owns the component; the dashed line is the prior's variance."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for skill, mk in (("insert_shaft", "o"), ("slide_peg", "s")):
+        st = prior[skill].model.stiffness
+        owner = component_stages(prior[skill])
+        names = _stage_names(prior[skill].demos)
+        for b, (ax, unit) in enumerate(zip(axes, ("N/m", "Nm/rad"), strict=True)):
+            kmax = np.linalg.eigvalsh(st.K[:, 3 * b:3 * b + 3, 3 * b:3 * b + 3])[:, -1]
+            for s_i, s_name in enumerate(names):
+                sel = owner == s_i
+                if sel.any():
+                    ax.scatter(st.excitation[sel, b, -1], kmax[sel], marker=mk, s=22,
+                               label=f"{skill}: {s_name}")
+            ax.axvline(FIG5_PRIOR.var_trans, color="k", lw=0.8, ls="--")
+            ax.set(xscale="log", xlabel="largest variance of u in the component [N² / Nm²]",
+                   ylabel=f"largest learned eigenvalue [{unit}]",
+                   title=("translational", "rotational")[b])
+    axes[1].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
     return fig
