@@ -62,6 +62,7 @@ __all__ = [
     "skill_shots",
     "fig1_skills",
     "fig1_caption",
+    "fig1_values",
     "Panel",
     "workcell_panels",
     "fig4_workcell",
@@ -608,6 +609,19 @@ def fig1_caption(shots: Sequence[SkillShot]) -> str:
             f"moment of its oracle execution ({moments}). Trial seed(s): "
             f"{', '.join(map(str, seeds))}; renders {shots[0].image.shape[1]}x"
             f"{shots[0].image.shape[0]} px, MuJoCo offscreen (EGL).")
+
+
+def fig1_values(shots: Sequence[SkillShot]) -> dict:
+    """The numbers the Fig. 1 page's text quotes: the mechanisms' forces and tolerances
+    (:mod:`lfd.sim.tasks.params`) and the wrist force of the press_pcb and insert_shaft tiles."""
+    return {"click": P.SHAFT_CLICK_FORCE, "clear_mm": 2e3 * (P.HOLE_RADIUS - P.SHAFT_RADIUS),
+            "latch": P.MOUNT_LATCH_FORCE,
+            "play_mm": 0.5e3 * (P.TUNNEL_WIDTH - P.GEAR_KEY_SIZE[0]),
+            "washer": P.PEG_LATCH_FORCE, "attach_mm": 1e3 * P.PEG_ATTACH_TOL,
+            "pin": P.PCB_PIN_FORCE, "damage": P.PCB_DAMAGE_FORCE,
+            "site_mm": 1e3 * P.PCB_SITE_TOL, "gear_kg": P.GEAR_MASS,
+            "press_f": shots[SKILLS.index("press_pcb")].force,
+            "push_f": shots[SKILLS.index("insert_shaft")].force}
 
 
 # ------------------------------------------------------------------------------------------
