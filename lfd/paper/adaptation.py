@@ -50,12 +50,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
+from matplotlib.patches import Rectangle
 
+from lfd.eval.methods import VARIANTS, learned_skill
 from lfd.execution import ExecutionConfig, SkillExecutor, Trace
 from lfd.manifolds import R3S3
 from lfd.paper.glue import Md
 from lfd.sim.disturbances import ContactForce, Push
+from lfd.sim.tasks import make
 from lfd.skill import DT, ForcefulSkill
 
 if TYPE_CHECKING:
@@ -325,9 +330,6 @@ def run_adaptation(skill: str = "insert_shaft", method: str = "ours", seed: int 
     one of the contact-triggered kinds, and their forces must not overlap in time: the world
     holds one external wrench), with :class:`RecordingExecutor`; settle and check the scene.
     ``skill_model`` overrides the learned skill."""
-    from lfd.eval.methods import VARIANTS, learned_skill
-    from lfd.sim.tasks import make
-
     if method not in VARIANTS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(VARIANTS)}")
     seed = int(seed)
@@ -638,8 +640,6 @@ def fig7_table(runs: dict, demos) -> pd.DataFrame:
     applied force and the mean change of the force on the part against the undisturbed run
     (:func:`force_metrics`); the steady pushing force beside the demonstrations'
     (:func:`demo_push_force`, their mean); the number of transitions ``k_y``."""
-    import pandas as pd  # noqa: F811
-
     level = demo_push_force(demos)
     rows = []
     for (m, c), r in runs.items():
@@ -720,9 +720,6 @@ def draw_fig6_scheme(run: AdaptationRun, snap: ReplanSnapshot | None = None,
     (mean +- 2 sigma over each segment's steps), the transition ``k_y`` (green: its ramp of
     means and the reference over its ``d_y`` steps) and the LQT reference ``y*`` after it
     (blue), and, thin, what was executed afterwards. Returns the figure."""
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
     tr = run.trace
     snap = _first_snapshot(run) if snap is None else snap
     if axes is None:
@@ -797,8 +794,6 @@ def draw_fig6_timeline(run: AdaptationRun, snap: ReplanSnapshot | None = None, a
     the executed ``s*_t`` (``k_y``'s steps carry ``s*_t``'s index); (bottom) the wall time of
     every re-plan with its median and 90th percentile, transitions marked. Returns the
     figure."""
-    import matplotlib.pyplot as plt
-
     tr = run.trace
     snap = _first_snapshot(run) if snap is None else snap
     if axes is None:
@@ -857,8 +852,6 @@ def draw_fig7(run: AdaptationRun, demo_level: np.ndarray, baseline: AdaptationRu
     stiffness ``K_xx``, ``K_zz``, and the force on the part along z with the demonstrations'
     pushing force (band: min-max of the per-demonstration medians). Green band: the x push;
     blue band: the z force. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if axes is None:
         fig, axes = plt.subplots(4, 1, figsize=(9.5, 9.0), sharex=True)
     else:
@@ -924,8 +917,6 @@ def draw_fig7_forces(runs: dict, demo_level: np.ndarray,
     """The force on the part along z for each z disturbance (one panel each) and method,
     beside the undisturbed run (``none``, dotted) and the demonstrations' pushing force.
     Returns the figure."""
-    import matplotlib.pyplot as plt
-
     conditions = [c for c in conditions if any((m, c) in runs for m in methods)]
     if not conditions:
         raise ValueError("no run of the requested conditions")

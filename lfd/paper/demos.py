@@ -6,12 +6,18 @@ and draws into the axes it is given (or a new figure); no algorithm lives here.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 from scipy import signal
 
-from lfd.demo import Demo
+from lfd.demo import Demo, load_demos
+from lfd.sim.tasks import params as P
+from lfd.sim.teacher import HAND_STIFFNESS, PUSH_FORCE, STAGE_NAMES
 
 __all__ = [
     "force_thresholds",
@@ -41,8 +47,6 @@ def force_thresholds(skill: str) -> list[tuple[float, str, str]]:
     """The scene's force thresholds of ``skill`` as ``(value [N], label, colour)``, from
     :mod:`lfd.sim.tasks.params` (nominal values; each trial spreads them by
     ``BREAKAWAY_SPREAD``)."""
-    from lfd.sim.tasks import params as P
-
     s = P.BREAKAWAY_SPREAD
     if skill == "insert_shaft":
         return [(P.SHAFT_CLICK_FORCE * (1 + s), f"click breakaway (max, {P.SHAFT_CLICK_FORCE:g} N"
@@ -81,8 +85,6 @@ def shade_stages(ax, demo: Demo, labels: bool = True) -> None:
 
 
 def _ax(ax, figsize=(6, 3)):
-    import matplotlib.pyplot as plt
-
     if ax is None:
         _, ax = plt.subplots(figsize=figsize)
     return ax
@@ -108,8 +110,6 @@ def plot_paths(demos: Sequence[Demo], axes=None, part: str | None = None):
     """Top (x-y, equal axes) and side (x-z) views of the TCP paths in mm; a dot at each start,
     and in the top view the start position of ``part`` (e.g. the skill's second frame) as a
     cross."""
-    import matplotlib.pyplot as plt
-
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(7, 3))
     for m, d in enumerate(demos):
@@ -195,8 +195,6 @@ def velocity_psd(demo: Demo, nperseg: int = 128) -> tuple[np.ndarray, np.ndarray
 def plot_tremor(demo: Demo, axes=None, t0: float | None = None, span: float = 0.5):
     """Left: a ``span``-second zoom of the high-passed velocity (mm/s); right: its spectrum
     with the 8-12 Hz physiological tremor band shaded and the teacher's tremor centre drawn."""
-    import matplotlib.pyplot as plt
-
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(8, 2.8))
     v = 1e3 * tremor_velocity(demo)
@@ -225,8 +223,6 @@ def plot_tremor(demo: Demo, axes=None, t0: float | None = None, span: float = 0.
 def skill_overview(demos: Sequence[Demo], skill: str | None = None):
     """One figure per skill: positions over time, top and side views of the paths, the z force
     with the scene's thresholds, and the teacher's stage stiffness (z)."""
-    import matplotlib.pyplot as plt
-
     skill = skill or demos[0].skill
     fig = plt.figure(figsize=(12, 6.2), layout="constrained")
     gs = fig.add_gridspec(2, 4)
@@ -242,13 +238,6 @@ def skill_overview(demos: Sequence[Demo], skill: str | None = None):
 def dataset_table(root, skills: Sequence[str]):
     """A pandas DataFrame summarising the dataset under ``root`` (its manifest and files):
     M, steps, discards, and the largest measured push force per skill."""
-    import json
-    from pathlib import Path
-
-    import pandas as pd
-
-    from lfd.demo import load_demos
-
     root = Path(root)
     manifest = json.loads((root / "manifest.json").read_text())["skills"]
     rows = []
@@ -271,10 +260,6 @@ def dataset_table(root, skills: Sequence[str]):
 def stiffness_table():
     """The teacher's stage stiffness (:data:`lfd.sim.teacher.HAND_STIFFNESS`) as a DataFrame:
     translational (x, y, z) in N/m and rotational (x, y, z) in Nm/rad, task frame."""
-    import pandas as pd
-
-    from lfd.sim.teacher import HAND_STIFFNESS, PUSH_FORCE, STAGE_NAMES
-
     rows = []
     for skill, names in STAGE_NAMES.items():
         for name in dict.fromkeys(names):
@@ -289,8 +274,6 @@ def stiffness_table():
 
 def _trial_thresholds(d: Demo) -> dict[str, float]:
     """The breakaway forces of this demonstration's trial (nominal x its random scale)."""
-    from lfd.sim.tasks import params as P
-
     info, skill = d.meta.get("task", {}), d.skill
     if skill == "insert_shaft":
         return {"click": P.SHAFT_CLICK_FORCE * info["click_force_scale"]}
@@ -309,8 +292,6 @@ def push_force_summary(dataset: dict[str, Sequence[Demo]]):
     """Per demonstration of the forceful skills: the trial's breakaway force(s), the peak and the
     final (last 0.2 s, median) measured ``f_z`` of each push/press stage, and the teacher's
     target. A pandas DataFrame."""
-    import pandas as pd
-
     rows = []
     for skill, demos in dataset.items():
         for m, d in enumerate(demos):

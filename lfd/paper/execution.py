@@ -9,8 +9,8 @@ Fig. 3 (:func:`fig3_data`, :func:`press_table`, :func:`fig3`)
     Paper: "Top: trajectories in z-axis for the press-PCB skill: one demonstration, the learned
     attractor, and one execution. Bottom: the recorded force in z-axis during demonstration and
     one execution." The skill is learned from ``data/demos/press_pcb`` as every later chapter
-    executes it (``lfd.eval.methods.learned_skill("press_pcb", "ours")``, Table I's frames and N) and
-    executed with online adaptation (Alg. 1, :mod:`lfd.execution`) on new scenes
+    executes it (``lfd.eval.methods.learned_skill("press_pcb", "ours")``, Table I's frames and
+    N) and executed with online adaptation (Alg. 1, :mod:`lfd.execution`) on new scenes
     (``lfd.sim.tasks.make("press_pcb", seed)``); the physical check of the scene then says
     whether the pins were seated and the board survived. Heights are the **fingertip height
     above the seated board top** at the press sites (TCP z minus
@@ -37,9 +37,9 @@ Fig. 8 (:func:`run_fig8`, :func:`fig8_table`, :func:`fig8`)
     (:func:`lfd.eval.baselines.record_trace`: the executed TCP at 100 Hz through the evaluator's
     settling time, and the check's outcome). The trials' scenes differ (fixture and part
     jitter), so the trajectories are drawn in the skill's task frame of each trial
-    (:func:`lfd.eval.baselines.task_frame_name`: insert_shaft's ``global`` frame = the casing, origin
-    on the hole axis at the table; slide_peg's ``object`` frame = the shaft's top, x along a
-    tooth gap), and the demonstrations in the same frame of their own scene. Beside the
+    (:func:`lfd.eval.baselines.task_frame_name`: insert_shaft's ``global`` frame = the casing,
+    origin on the hole axis at the table; slide_peg's ``object`` frame = the shaft's top, x
+    along a tooth gap), and the demonstrations in the same frame of their own scene. Beside the
     check's outcome and its physical metrics, :func:`trajectory_metrics` measures the
     paper's two observations on the commanded set-point and on the executed motion: the
     "harsh transitions" of linearly interpolated waypoints (the set-point's peak acceleration)
@@ -61,15 +61,26 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from scipy import signal
+from scipy.signal import find_peaks
 
 from lfd.demo import Demo, load_demos
-from lfd.eval.baselines import DEFAULT_K
+from lfd.eval.baselines import DEFAULT_K, load_skill_demos, record_trace, task_frame_name
+from lfd.eval.methods import demo_root, learned_skill
+from lfd.eval.parallel import map_trials
+from lfd.eval.trials import METHODS, load_plugins, resolve_names, trial_seed
+from lfd.execution import execute_skill
+from lfd.manifolds import quat_to_matrix
+from lfd.paper.demos import STAGE_COLORS
 from lfd.paper.glue import Md, signed_percent, span
 from lfd.paper.learning import SkillFit, component_stages, model_attractors
-from lfd.manifolds import quat_to_matrix
+from lfd.sim.tasks import make
 from lfd.sim.tasks import params as P
+from lfd.sim.teacher import TeacherParams
+from lfd.skill import DT, TABLE_I, resample_demo
 
 __all__ = [
     "FIG3_SKILL",
@@ -141,8 +152,6 @@ _COLORS = {"replay": "tab:orange", "manual": "tab:purple", "ours": "tab:blue",
 def scene_seeds(base: int, n: int) -> list[int]:
     """The scene seeds of trials ``0 .. n-1`` of base seed ``base``
     (:func:`lfd.eval.trials.trial_seed`, the seeds ``lfd evaluate --seed base`` uses)."""
-    from lfd.eval.trials import trial_seed
-
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ValueError(f"need a positive number of seeds, got {n!r}")
     return [trial_seed(int(base), i) for i in range(int(n))]
@@ -153,9 +162,6 @@ def skill_fit(skill: str, method: str = "ours", **options) -> SkillFit:
     cached per process; ``options`` change the :class:`~lfd.skill.ForcefulSkill` options, e.g.
     the paper's single pass) with the resampled demonstrations it was learned from, as a
     :class:`lfd.paper.learning.SkillFit` (so that its analyses apply)."""
-    from lfd.eval.methods import demo_root, learned_skill
-    from lfd.skill import DT, resample_demo
-
     model = learned_skill(skill, method, **options)
     demos = [resample_demo(d, DT) for d in load_demos(demo_root() / skill)]
     if len(demos) != len(model.demo_lengths) or any(
@@ -269,9 +275,6 @@ def execute_press_pcb(seed: int, fit: SkillFit | None = None, config=None) -> Pr
     (Alg. 1 with the default :class:`lfd.execution.ExecutionConfig` or ``config``), as
     :func:`lfd.eval.methods.run_skill_method` does; then settle as the evaluator does and check.
     Records the force at the board."""
-    from lfd.execution import execute_skill
-    from lfd.sim.tasks import make
-
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     fit = skill_fit(FIG3_SKILL) if fit is None else fit
@@ -398,8 +401,6 @@ def press_table(data: Fig3Data):
     model's attractor; executions: the reference ``y*``), the median attractor depth below the
     pose, and for executions the peak 20 ms board force. A pandas DataFrame, indexed by
     ``(source, press)``; sources ``"demo m"`` and ``"seed s"``."""
-    import pandas as pd
-
     rows = []
     for m, d in enumerate(data.fit.demos):
         top = _demo_board_top(d)
@@ -531,8 +532,6 @@ def fig3_values(data: Fig3Data, table) -> dict:
 
 
 def _stage_strip(ax, t, stage, names, y, h, label):
-    from lfd.paper.demos import STAGE_COLORS
-
     t = np.asarray(t, dtype=float)
     stage = np.asarray(stage, dtype=int)
     cuts = np.flatnonzero(np.diff(stage)) + 1
@@ -557,8 +556,6 @@ def fig3(data: Fig3Data, seed: int | None = None, ax=None):
     wrist z force of both, the board force of the execution (20 ms mean) and the scene's
     thresholds. Strips above the axes: the teacher's stages of the demonstration, and the stage
     of the execution's active component. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     e = data.execution(seed)
     fit = data.fit
     d = fit.demos[data.demo]
@@ -662,10 +659,6 @@ class TrajectoryRun:
 def trajectory_job(spec: dict) -> TrajectoryRun:
     """One Fig. 8 trial from ``spec`` (``skill``, ``method``, ``seed``): module level and
     picklable, for :func:`lfd.eval.parallel.map_trials`."""
-    from lfd.eval.baselines import record_trace, task_frame_name
-    from lfd.eval.trials import load_plugins
-    from lfd.sim.tasks import make
-
     load_plugins()  # lfd.eval.baselines.record_trace looks methods up in the registry
     skill, method, seed = spec["skill"], spec["method"], int(spec["seed"])
     task = make(skill, seed)  # the same scene record_trace builds: its task frame
@@ -681,9 +674,6 @@ def run_fig8(seeds: Sequence[int], skills: Sequence[str] | None = None,
     """Every method on every skill's scene of every seed (Fig. 8), through
     :func:`lfd.eval.parallel.map_trials` (``n_jobs=1``: in this process; ``J > 1``: joblib); the
     runs in the order skill, method, seed."""
-    from lfd.eval.trials import METHODS, resolve_names
-    from lfd.eval.parallel import map_trials
-
     skills = list(FIG8_PLANES) if skills is None else list(skills)
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -705,9 +695,6 @@ def demo_trajectories(skill: str, root=None) -> list[np.ndarray]:
     """The demonstrations' TCP positions (T, 3), each in the skill's task frame
     (:func:`lfd.eval.baselines.task_frame_name`'s frame: ``global`` or ``object``) of its own scene
     (the frame's pose at the demonstration's first sample)."""
-    from lfd.eval.baselines import load_skill_demos
-    from lfd.skill import TABLE_I
-
     frames = [f for f in TABLE_I[skill][0] if f != "robot"]
     if not frames:
         raise ValueError(f"{skill}: no task frame besides 'robot'")
@@ -728,8 +715,6 @@ def _plane_idx(axes: str) -> list[int]:
 def tremor_band() -> tuple[float, float]:
     """The band [Hz] of the simulated teacher's physiological tremor: its centre range
     ``TeacherParams.tremor_f0`` widened by the band-pass half width (8-12 Hz by default)."""
-    from lfd.sim.teacher import TeacherParams
-
     prm = TeacherParams()
     return (prm.tremor_f0[0] - prm.tremor_halfwidth, prm.tremor_f0[1] + prm.tremor_halfwidth)
 
@@ -738,8 +723,6 @@ def band_rms(v: np.ndarray, dt: float, band: tuple[float, float]) -> float:
     """RMS [same unit as ``v``] of the vector signal ``v`` (n, d) sampled every ``dt`` within
     the frequency ``band`` (4th-order Butterworth band-pass, applied forwards and backwards):
     ``sqrt(mean_t |v_band(t)|^2)``."""
-    from scipy import signal
-
     v = np.asarray(v, dtype=float)
     lo, hi = band
     nyq = 0.5 / dt
@@ -771,8 +754,6 @@ def trajectory_metrics(run: TrajectoryRun, demo_end: np.ndarray | None = None) -
       the reference slows down and speeds up again (an LQT through a sequence of component
       means passes each mean almost at rest).
     """
-    from scipy.signal import find_peaks
-
     tr = run.trace
     t = np.asarray(tr.t, dtype=float)
     if t.size < 30:
@@ -805,8 +786,6 @@ def _demo_end(skill: str) -> np.ndarray:
 def fig8_table(runs: Sequence[TrajectoryRun]):
     """One row per trial (:func:`trajectory_metrics`, the final offset from the
     demonstrations' mean final TCP position in the task frame). A pandas DataFrame."""
-    import pandas as pd
-
     if not runs:
         raise ValueError("fig8_table: no runs")
     ends = {s: _demo_end(s) for s in {r.skill for r in runs}}
@@ -816,8 +795,6 @@ def fig8_table(runs: Sequence[TrajectoryRun]):
 def fig8_summary(table):
     """Per skill and method: successes out of the trials drawn, the failure reasons, and the
     medians of the numeric measures of :func:`fig8_table`."""
-    import pandas as pd
-
     rows = []
     for (skill, method), g in table.groupby(["skill", "method"], sort=False):
         fails = g.loc[~g["success"], "reason"].value_counts()
@@ -932,8 +909,6 @@ def fig8_speed(runs: Sequence[TrajectoryRun], seed: int | None = None,
     """Speed of the commanded set-point over time, one panel per skill, one line per method,
     for the trials of ``seed`` (default: the first seed of the runs); the executed TCP's speed
     thin. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if not runs:
         raise ValueError("fig8_speed: no runs")
     seed = runs[0].seed if seed is None else int(seed)
@@ -968,8 +943,6 @@ def fig8(runs: Sequence[TrajectoryRun], skills: Sequence[str] | None = None,
     line per seed, the end marked: circle = success, cross = failure, the reason in the
     legend), the demonstrations in their own task frame (grey), and with ``show_target`` the
     set-point (thin). Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if not runs:
         raise ValueError("fig8: no runs")
     skills = list(dict.fromkeys(r.skill for r in runs)) if skills is None else list(skills)

@@ -65,10 +65,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.patches import Ellipse
 
 from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
 from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul
+from lfd.paper.demos import DEMO_COLORS, STAGE_COLORS, velocity_psd
 from lfd.paper.glue import Md
 from lfd.skill import DEFAULT_PRIOR, DT, TABLE_I, ForcefulSkill, resample_demo, stiffness_report
 from lfd.stiffness import StiffnessBounds, StiffnessPrior
@@ -214,8 +216,6 @@ def table1(repeats: int = 3, *, root: str | os.PathLike | None = None,
     average of the machine before and after (``loadavg_1min``: on a shared machine other work
     slows the fits down), the CPU count and the platform.
     """
-    import pandas as pd
-
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"repeats must be a positive integer, got {repeats!r}")
     skills = list(TABLE_I) if skills is None else list(skills)
@@ -274,8 +274,6 @@ def table1_side_by_side(df):
     """The DataFrame of :func:`table1` in the layout of the paper's Table I, each cell
     ``"ours / paper"`` (strings), indexed by skill; our times in seconds to the millisecond.
     The last column is our whole fit against the sum of the paper's two times."""
-    import pandas as pd
-
     def t(v):
         return f"{v:.3f}"
 
@@ -404,8 +402,6 @@ def stage_table(fit: SkillFit, stages: Sequence[str] | None = None):
     DataFrame indexed by stage: components, eigenvalues (ascending) of the translational and
     rotational blocks, the ``zz`` entries (world z: the push and twist axis), and the relative
     Frobenius errors. ``stages``: names to keep (default all)."""
-    import pandas as pd
-
     rep = stiffness_report(fit.model, fit.demos)
     rows = []
     for r in rep:
@@ -431,8 +427,6 @@ def stage_motion(fit: SkillFit, stage: str):
     the median measured ``f_z`` [N], and the attractor's median offset ``y_z - x_z`` [mm]
     (the attractors the model was fitted to, :func:`model_attractors`). A DataFrame indexed by
     demonstration."""
-    import pandas as pd
-
     names = _stage_names(fit.demos)
     s = names.index(stage)
     ys = model_attractors(fit)
@@ -491,8 +485,6 @@ def excitation_analysis(fit: SkillFit, bound_tol: float = 0.05):
     learned stiffness along ``d`` is within ``bound_tol`` (relative) of a bound. A DataFrame
     with one row per (component, block), indexed by ``k`` and ``block``.
     """
-    import pandas as pd
-
     sk = fit.model
     if sk.stiffness is None:
         raise ValueError("excitation_analysis: the skill has no learned stiffness")
@@ -592,8 +584,6 @@ def fluctuation_frequency(demos: Sequence[Demo], band: tuple[float, float] = (3.
     """Frequency [Hz] of the strongest fast fluctuation of each demonstration, from the data
     only: the peak in ``band`` of the Welch spectrum of the high-passed TCP velocity
     (:func:`lfd.paper.demos.velocity_psd`; resolution ``1 / (nperseg dt)``, 0.39 Hz here)."""
-    from lfd.paper.demos import velocity_psd
-
     out = []
     for d in demos:
         f, P = velocity_psd(d, nperseg=nperseg)
@@ -772,8 +762,6 @@ def stiffness_ablation(fits: Mapping[str, SkillFit], stages: Sequence[str] | Non
     (variant, stage) with the translational and rotational eigenvalues (min, max) and ``zz``
     entries (responsibility-weighted over the stage's components, as in
     :func:`lfd.skill.stiffness_report`) and each fit's learning time."""
-    import pandas as pd
-
     fits = dict(fits)
     if not fits:
         raise ValueError("stiffness_ablation: no fits given")
@@ -813,8 +801,6 @@ def plot_variants(fits: Mapping[str, SkillFit], stages: Sequence[str] | None = N
     """``K_zz`` (translational, left; rotational, right) along demonstration 0 through the most
     responsible component, for each variant of ``fits`` (:func:`fit_variants`), and the
     teacher's stage truth (black); time relative to the start of the first of ``stages``."""
-    import matplotlib.pyplot as plt
-
     fits = dict(fits)
     first = next(iter(fits.values()))
     stages = FIG5_STAGES.get(first.skill) if stages is None else tuple(stages)
@@ -904,10 +890,6 @@ def _teacher_along_time(demo: Demo) -> np.ndarray:
 
 
 def _draw_column(axes, fit: SkillFit, stages: Sequence[str], pre: float, colors):
-    from matplotlib.patches import Ellipse
-
-    from lfd.paper.demos import STAGE_COLORS
-
     sk = fit.model
     names, idx, starts, comps = _window(fit, stages)
     ax_z, ax_yaw, ax_kt, ax_kr = axes
@@ -1018,10 +1000,6 @@ def fig5(fits: Mapping[str, SkillFit] | None = None, *, root: str | os.PathLike 
     ``options``); ``title``: a line above the figure (e.g. :func:`describe` of the fits).
     Returns the matplotlib Figure.
     """
-    import matplotlib.pyplot as plt
-
-    from lfd.paper.demos import DEMO_COLORS
-
     stages = dict(FIG5_STAGES if stages is None else stages)
     fits = dict(fits or {})
     for s in stages:
@@ -1047,10 +1025,6 @@ def plot_excitation(analysis, skill: str = "", stages: Sequence[str] | None = No
     fluctuations' verdicts, the teacher's) and the learned one orthogonal to it, on a log
     scale, and ``rho`` (bottom). ``stages``: restrict to components of these stages;
     ``tremor_hz``: draw :func:`oscillation_stiffness` of that frequency (dotted)."""
-    import matplotlib.pyplot as plt
-
-    from lfd.paper.demos import STAGE_COLORS
-
     df = analysis.reset_index()
     if stages is not None:
         df = df[df["stage"].isin(stages)]
@@ -1105,8 +1079,6 @@ def plot_table1(df):
     Xeon), attractor model and stiffness model side by side, log scale. Right: the attractor
     model's share ``t(Theta_y) / (t(Theta_y) + t(K*))`` (the paper: "split the time equally").
     ``df`` is the DataFrame of :func:`table1`."""
-    import matplotlib.pyplot as plt
-
     fig, (ax, axr) = plt.subplots(1, 2, figsize=(9.5, 4.0), layout="constrained",
                                   width_ratios=(1.8, 1))
     x = np.arange(len(df))

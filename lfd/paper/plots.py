@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import FancyBboxPatch
 
 __all__ = ["method_diagram", "covariance_ellipse", "plot_gaussians_2d"]
 
 
 def _box(ax, xy, w, h, text, color, fontsize=9):
-    from matplotlib.patches import FancyBboxPatch
-
     x, y = xy
     patch = FancyBboxPatch(
         (x, y), w, h, boxstyle="round,pad=0.02,rounding_size=0.04", linewidth=1.2,
@@ -36,8 +36,6 @@ def method_diagram(ax=None):
     Each box names the ``lfd`` function that implements it, so the figure doubles as a map of the
     library.
     """
-    import matplotlib.pyplot as plt
-
     if ax is None:
         _, ax = plt.subplots(figsize=(11, 4.6))
     ax.set_xlim(0, 11)

@@ -37,13 +37,18 @@ import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 
+import matplotlib  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
+from lfd.sim import world as sim_world  # noqa: E402
 from lfd.sim.oracle import Recording, execute, plan  # noqa: E402
 from lfd.sim.tasks import FORCEFUL_SKILLS, SKILLS, Task, make  # noqa: E402
 from lfd.sim.tasks import params as P  # noqa: E402
 from lfd.sim.tasks.common import pose_from, pose_mul  # noqa: E402
+from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP  # noqa: E402
 
 __all__ = [
     "MOMENTS",
@@ -545,8 +550,6 @@ def _timeline(ax, shot: SkillShot) -> dict[str, str]:
 def fig1_skills(shots: Sequence[SkillShot], ncols: int = 2):
     """The Fig. 1 grid: one tile per skill (image, title, stage timeline, what is seen);
     the last free cell (if any) holds the legend."""
-    import matplotlib.pyplot as plt
-
     n = len(shots)
     nrows = math.ceil((n + 1) / ncols) if n % ncols == 0 else math.ceil(n / ncols)
     h, w = shots[0].image.shape[:2]
@@ -739,7 +742,6 @@ def workcell_panels(seed: int = 0, overview_size: tuple[int, int] = (960, 540),
     _run(sp)
     target = _fixture_point(sp, (0, 0, P.CASING_TOP + 0.045))
     view = View(tuple(target), 0.34, -140.0, -26.0)
-    from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP
 
     m = sp.model
     peg_glass = {g: (*m.geom_rgba[g][:3], 0.4) for g in _named_geoms(sp, ("peg_",))}
@@ -862,8 +864,6 @@ def _fit(fig, placed: list[tuple]) -> None:
 
 def fig4_workcell(panels: dict[str, Panel]):
     """The Fig. 4 layout: the overview on top, the four close-ups in a 2 x 2 grid below."""
-    import matplotlib.pyplot as plt
-
     ov = panels["overview"].shot.image
     cu = panels["motor"].shot.image
     width = 7.2  # inches: shown about 1:1 in the book's column
@@ -902,8 +902,6 @@ def _fmt_cm(dims) -> str:
 
 def part_sizes():
     """Part sizes, paper (Sec. VI-A) vs simulation (:mod:`lfd.sim.tasks.params`) [cm]."""
-    import pandas as pd
-
     ours = {
         "motor": ((*P.MOTOR_BASE_SIZE, P.CASING_TOP),
                   "casing footprint x top-face height (shaft and peg stick out above)"),
@@ -930,8 +928,6 @@ def part_sizes():
 def skill_mechanisms():
     """What makes each skill forceful: the paper's words and the simulated mechanism with its
     numbers (from :mod:`lfd.sim.tasks.params`)."""
-    import pandas as pd
-
     clear_mm = 2e3 * (P.HOLE_RADIUS - P.SHAFT_RADIUS)
     play = 0.5e3 * (P.TUNNEL_WIDTH - P.GEAR_KEY_SIZE[0])
     rows = [
@@ -965,14 +961,10 @@ def skill_mechanisms():
 def workcell_layout():
     """Where things are in the simulated cell (world frame: robot base at the origin, table top
     at z = 0) and how a trial randomises them (:mod:`lfd.sim.tasks.params`)."""
-    import pandas as pd
-
-    from lfd.sim import world as W
-
-    tx, ty, tz = W.TABLE_SIZE
+    tx, ty, tz = sim_world.TABLE_SIZE
     rows = [
         ("robot base (Panda link 0)", "(0, 0) on the table", "fixed"),
-        ("table top", f"{100 * tx:.0f} x {100 * ty:.0f} cm, {100 * W.TABLE_HEIGHT:.0f} cm "
+        ("table top", f"{100 * tx:.0f} x {100 * ty:.0f} cm, {100 * sim_world.TABLE_HEIGHT:.0f} cm "
          "above the floor", "fixed"),
         ("assembly area (motor casing, PCB base)",
          f"({100 * P.ASSEMBLY_XY[0]:.0f}, {100 * P.ASSEMBLY_XY[1]:.0f}) cm",
@@ -991,8 +983,6 @@ def workcell_layout():
 
 def stage_table(shots: Sequence[SkillShot]):
     """Stages per skill: the paper's names and the oracle's, with the moment shown in Fig. 1."""
-    import pandas as pd
-
     rows = []
     for s in shots:
         rows.append({"skill": s.skill, "T [s]": f"{s.T:g}",
@@ -1005,10 +995,7 @@ def stage_table(shots: Sequence[SkillShot]):
 def save_figures(out_dir: str, seed: int = 0) -> dict[str, str]:
     """Write ``fig1_skills.png`` and ``fig4_workcell.png`` (and their captions as ``.txt``)
     into ``out_dir``; returns the paths."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     os.makedirs(out_dir, exist_ok=True)
     out = {}

@@ -40,12 +40,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from scipy.stats import fisher_exact
 
+from lfd.eval import sweeps
 from lfd.eval.baselines import DEFAULT_K, record_trace
-from lfd.eval.sweeps import wilson_interval
+from lfd.eval.sweeps import load_sweep, summarize, wilson_interval
+from lfd.eval.trials import run_trials
 from lfd.paper.glue import Md
 from lfd.sim.tasks import params as P
 
@@ -160,8 +163,6 @@ def records_frame(records: Sequence[Mapping]):
     The trial index within a (skill, method) cell is the order of appearance, which is the
     trial order of :func:`~lfd.eval.trials.run_trials`.
     """
-    import pandas as pd
-
     count: Counter = Counter()
     rows = []
     for r in records:
@@ -194,9 +195,6 @@ def run_table2(trials: int = PAPER_TRIALS, seed: int = TABLE2_SEED,
     trials with Wilson intervals. A method that does not apply to a skill (``manual`` on
     press_pcb and mount_gear) gives "N/A" cells.
     """
-    from lfd.eval.trials import run_trials
-    from lfd.eval.sweeps import summarize
-
     if int(trials) < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     t0 = time.perf_counter()
@@ -219,9 +217,7 @@ def sweep_command(name: str = SWEEP_NAME, trials: int = SWEEP_TRIALS, seed: int 
     """The command (run from the repository root) that writes the sweep
     ``<results_dir>/<name>.csv|json`` with :func:`lfd.eval.sweeps.run_sweep` (default: the
     100-trial sweep ``data/results/table2_100``)."""
-    from lfd.eval.sweeps import sweep_command as command
-
-    return command(name, skills, methods, trials, seed, results_dir)
+    return sweeps.sweep_command(name, skills, methods, trials, seed, results_dir)
 
 
 def resolve_sweep(path: str | os.PathLike | None = None) -> tuple[Path, str]:
@@ -253,8 +249,6 @@ def load_table2_100(path: str | os.PathLike | None = None,
     and :class:`ValueError` if the sweep lacks a (skill, method) cell or a trial raised
     (:func:`check_cells`).
     """
-    from lfd.eval.sweeps import load_sweep, summarize
-
     d, name = resolve_sweep(path)
     for ext in ("csv", "json"):
         f = d / f"{name}.{ext}"
@@ -297,8 +291,6 @@ def _cell(summary, skill: str, method: str):
 
 def _na(row) -> bool:
     """True for a cell where the method does not apply (successes <NA>)."""
-    import pandas as pd
-
     return bool(pd.isna(row["successes"]))
 
 
@@ -306,8 +298,6 @@ def success_table(summary, paper: bool = True) -> object:
     """Table II: methods (the paper's names and order) x skills, ``k/n`` per cell ("N/A" where
     the method does not apply); with ``paper``, each skill has two columns, ``lfd`` and the
     paper's ``paper``."""
-    import pandas as pd
-
     data = {}
     for s in TABLE2_SKILLS:
         ours, theirs = [], []
@@ -331,8 +321,6 @@ def success_table(summary, paper: bool = True) -> object:
 def failure_table(summary) -> object:
     """Failure reasons of the physical check per cell (``reason count, ...``; ``-`` if every
     trial succeeded; ``N/A`` where the method does not apply)."""
-    import pandas as pd
-
     data = {}
     for s in TABLE2_SKILLS:
         col = []
@@ -353,8 +341,6 @@ def metric_table(trials) -> object:
     """Per cell, the median and range of the skill's :data:`KEY_METRICS`
     measurement over the trials, as ``"median [min, max]"``: e.g. the peak press force of
     Press-PCB, the travel of the click plunger of Insert-Shaft."""
-    import pandas as pd
-
     data = {}
     for s in TABLE2_SKILLS:
         key, label = KEY_METRICS[s]
@@ -391,11 +377,6 @@ def compare_with_paper(summary, alpha: float = 0.05) -> object:
     interval, and Fisher's exact test (two-sided) of the two counts: ``p_fisher`` and
     ``verdict`` ("consistent" if ``p_fisher >= alpha``, else "lfd higher" or "lfd lower").
     "N/A" cells (no manual program) are left out."""
-    import pandas as pd
-    from scipy.stats import fisher_exact
-
-    from lfd.eval.sweeps import wilson_interval
-
     rows = []
     for s in TABLE2_SKILLS:
         for m in TABLE2_METHODS:
@@ -604,8 +585,6 @@ def plot_rates(summary, ax=None, paper: bool = True, title: str | None = None):
     """Success rate per skill (groups) and method (colours) with its Wilson 95 % interval as
     bars; the paper's rate (out of 10) as a black cross beside each point; "N/A" cells
     marked. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if ax is None:
         fig, ax = plt.subplots(figsize=(9.0, 4.0), layout="constrained")
     else:
@@ -643,8 +622,6 @@ def plot_rates(summary, ax=None, paper: bool = True, title: str | None = None):
 
 
 def _trials_label(summary, method: str) -> str:
-    import pandas as pd
-
     g = summary[(summary["method"] == method) & ~pd.isna(summary["successes"])]
     n = {int(t) for t in g["trials"]}
     return "n = " + "/".join(str(v) for v in sorted(n)) if n else "n/a"
@@ -670,8 +647,8 @@ def sweep_info(meta: Mapping) -> dict:
 # --- the mechanism behind a success -------------------------------------------------------------
 def peak_contact(trace, axis: int = 2) -> dict:
     """Where the contact force along ``axis`` (default z) of an executed trajectory
-    (:class:`lfd.eval.baselines.Trace`, from :func:`lfd.eval.baselines.record_trace`) peaks: its time
-    ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
+    (:class:`lfd.eval.baselines.Trace`, from :func:`lfd.eval.baselines.record_trace`) peaks: its
+    time ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
     is *beyond* its impedance set-point along the push at that moment, ``beyond_mm`` (> 0: the
     arm has overshot the set-point, carried by its momentum, so the force is not the
     spring's ``K (x_d - x)``), the TCP velocity ``v`` [m/s] (finite differences) and the
