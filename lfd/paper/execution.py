@@ -422,8 +422,9 @@ def press_table(data: Fig3Data):
 #: The execution "presses at the level of the demonstrations" (the paper: "the exerted force
 #: profile during execution matches the demonstrations well") when the median wrist force of its
 #: long presses is within this fraction of the demonstrations' median. The paper gives no
-#: number; the breakaway each press must overcome is drawn per scene, so a press that follows
-#: the scene's breakaway shelf differs from the teacher's by the pins' scatter alone.
+#: number; the breakaway each press must overcome is drawn per scene
+#: (:data:`lfd.sim.tasks.params.BREAKAWAY_SPREAD`), so a press that follows its scene's breakaway
+#: differs from the teacher's by that scatter, which the tolerance must admit.
 FORCE_MATCH_TOL = 0.15
 #: Presses of at least this duration [s] are the intended presses of a site; shorter contacts
 #: with the board are grazes (a touch during the transfer between the sites).

@@ -26,8 +26,8 @@ __all__ = ["HOLD_THRESHOLD", "METHOD_COLORS", "REACH_MARKS", "sweep_values", "pl
            "plot_frame_weights", "moved_table", "plot_reach", "plot_offsets"]
 
 #: A method "holds" a skill up to the largest level (shift or yaw) below which every level keeps
-#: at least this success rate: the Table II rates of the forceful skills are about 0.8-1.0, so a
-#: cell under 0.8 is clearly below what the method does unmoved.
+#: at least this success rate: the page asks where a method stops working, not where it loses a
+#: trial, so one failure in a few trials per cell does not end the range, a clear drop does.
 HOLD_THRESHOLD = 0.8
 #: Colours of the methods in the figures.
 METHOD_COLORS = {"ours": "C0", "pose": "C1", "replay": "C2", "manual": "C3"}
