@@ -9,8 +9,8 @@ Fig. 3 (:func:`fig3_data`, :func:`press_table`, :func:`fig3`)
     Paper: "Top: trajectories in z-axis for the press-PCB skill: one demonstration, the learned
     attractor, and one execution. Bottom: the recorded force in z-axis during demonstration and
     one execution." The skill is learned from ``data/demos/press_pcb`` as every later chapter
-    executes it (``lfd.eval.methods.learned_skill("press_pcb", "ours")``, Table I's frames and N) and
-    executed with online adaptation (Alg. 1, :mod:`lfd.execution`) on new scenes
+    executes it (``lfd.eval.methods.learned_skill("press_pcb", "ours")``, Table I's frames and
+    N) and executed with online adaptation (Alg. 1, :mod:`lfd.execution`) on new scenes
     (``lfd.sim.tasks.make("press_pcb", seed)``); the physical check of the scene then says
     whether the pins were seated and the board survived. Heights are the **fingertip height
     above the seated board top** at the press sites (TCP z minus
@@ -37,9 +37,9 @@ Fig. 8 (:func:`run_fig8`, :func:`fig8_table`, :func:`fig8`)
     (:func:`lfd.eval.baselines.record_trace`: the executed TCP at 100 Hz through the evaluator's
     settling time, and the check's outcome). The trials' scenes differ (fixture and part
     jitter), so the trajectories are drawn in the skill's task frame of each trial
-    (:func:`lfd.eval.baselines.task_frame_name`: insert_shaft's ``global`` frame = the casing, origin
-    on the hole axis at the table; slide_peg's ``object`` frame = the shaft's top, x along a
-    tooth gap), and the demonstrations in the same frame of their own scene. Beside the
+    (:func:`lfd.eval.baselines.task_frame_name`: insert_shaft's ``global`` frame = the casing,
+    origin on the hole axis at the table; slide_peg's ``object`` frame = the shaft's top, x
+    along a tooth gap), and the demonstrations in the same frame of their own scene. Beside the
     check's outcome and its physical metrics, :func:`trajectory_metrics` measures the
     paper's two observations on the commanded set-point and on the executed motion: the
     "harsh transitions" of linearly interpolated waypoints (the set-point's peak acceleration)
@@ -61,12 +61,26 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
+from scipy import signal
+from scipy.signal import find_peaks
 
 from lfd.demo import Demo, load_demos
-from lfd.paper.learning import SkillFit, component_stages, model_attractors
+from lfd.eval.baselines import DEFAULT_K, load_skill_demos, record_trace, task_frame_name
+from lfd.eval.methods import demo_root, learned_skill
+from lfd.eval.parallel import map_trials
+from lfd.eval.trials import METHODS, resolve_names, trial_seed
+from lfd.execution import execute_skill
 from lfd.manifolds import quat_to_matrix
+from lfd.paper.demos import STAGE_COLORS
+from lfd.paper.glue import Md, signed_percent, span
+from lfd.paper.learning import SkillFit, component_stages, model_attractors
+from lfd.sim.tasks import make
 from lfd.sim.tasks import params as P
+from lfd.sim.teacher import TeacherParams
+from lfd.skill import DT, TABLE_I, resample_demo
 
 __all__ = [
     "FIG3_SKILL",
@@ -75,6 +89,14 @@ __all__ = [
     "METHOD_LABELS",
     "OUTCOME_METRICS",
     "SPEED_DIP",
+    "FORCE_MATCH_TOL",
+    "LONG_PRESS_S",
+    "ONSET_IMPACT_RATIO",
+    "fig3_press_values",
+    "fig3_values",
+    "TREMOR_SAME_BAND",
+    "one_decimal",
+    "fig8_values",
     "scene_seeds",
     "skill_fit",
     "to_frame",
@@ -130,8 +152,6 @@ _COLORS = {"replay": "tab:orange", "manual": "tab:purple", "ours": "tab:blue",
 def scene_seeds(base: int, n: int) -> list[int]:
     """The scene seeds of trials ``0 .. n-1`` of base seed ``base``
     (:func:`lfd.eval.trials.trial_seed`, the seeds ``lfd evaluate --seed base`` uses)."""
-    from lfd.eval.trials import trial_seed
-
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ValueError(f"need a positive number of seeds, got {n!r}")
     return [trial_seed(int(base), i) for i in range(int(n))]
@@ -142,9 +162,6 @@ def skill_fit(skill: str, method: str = "ours", **options) -> SkillFit:
     cached per process; ``options`` change the :class:`~lfd.skill.ForcefulSkill` options, e.g.
     the paper's single pass) with the resampled demonstrations it was learned from, as a
     :class:`lfd.paper.learning.SkillFit` (so that its analyses apply)."""
-    from lfd.eval.methods import demo_root, learned_skill
-    from lfd.skill import DT, resample_demo
-
     model = learned_skill(skill, method, **options)
     demos = [resample_demo(d, DT) for d in load_demos(demo_root() / skill)]
     if len(demos) != len(model.demo_lengths) or any(
@@ -258,9 +275,6 @@ def execute_press_pcb(seed: int, fit: SkillFit | None = None, config=None) -> Pr
     (Alg. 1 with the default :class:`lfd.execution.ExecutionConfig` or ``config``), as
     :func:`lfd.eval.methods.run_skill_method` does; then settle as the evaluator does and check.
     Records the force at the board."""
-    from lfd.execution import execute_skill
-    from lfd.sim.tasks import make
-
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     fit = skill_fit(FIG3_SKILL) if fit is None else fit
@@ -387,8 +401,6 @@ def press_table(data: Fig3Data):
     model's attractor; executions: the reference ``y*``), the median attractor depth below the
     pose, and for executions the peak 20 ms board force. A pandas DataFrame, indexed by
     ``(source, press)``; sources ``"demo m"`` and ``"seed s"``."""
-    import pandas as pd
-
     rows = []
     for m, d in enumerate(data.fit.demos):
         top = _demo_board_top(d)
@@ -407,9 +419,120 @@ def press_table(data: Fig3Data):
     return pd.DataFrame(rows).set_index(["source", "press"])
 
 
-def _stage_strip(ax, t, stage, names, y, h, label):
-    from lfd.paper.demos import STAGE_COLORS
+#: The execution "presses at the level of the demonstrations" (the paper: "the exerted force
+#: profile during execution matches the demonstrations well") when the median wrist force of its
+#: long presses is within this fraction of the demonstrations' median. The paper gives no
+#: number; the breakaway each press must overcome is drawn per scene
+#: (:data:`lfd.sim.tasks.params.BREAKAWAY_SPREAD`), so a press that follows its scene's breakaway
+#: differs from the teacher's by that scatter, which the tolerance must admit.
+FORCE_MATCH_TOL = 0.15
+#: Presses of at least this duration [s] are the intended presses of a site; shorter contacts
+#: with the board are grazes (a touch during the transfer between the sites).
+LONG_PRESS_S = 0.3
+#: The first press's median peak above this multiple of the demonstrations' is called an impact
+#: at the contact onset (the reference already below the board when the fingers arrive).
+ONSET_IMPACT_RATIO = 1.1
 
+
+def fig3_press_values(table, n_ok: int, n_seeds: int) -> dict:
+    """The values and verdicts of the Fig. 3 page that follow from :func:`press_table` (rows
+    ``"demo m"`` and ``"seed s"``) and the number of successful executions: spans of the
+    demonstrations' and the long presses' forces and attractor heights, the median force
+    ratio, the onset note and the two verdicts of "What matches the paper". Numbers are plain
+    floats, phrases :class:`lfd.paper.glue.Md`."""
+    source = table.index.get_level_values("source")
+    demo_rows = table[source.str.startswith("demo")]
+    exec_rows = table[source.str.startswith("seed")]
+    long = exec_rows[exec_rows["duration [s]"] >= LONG_PRESS_S]
+    short = exec_rows[exec_rows["duration [s]"] < LONG_PRESS_S]
+    ratio = long["median f_z [N]"].median() / demo_rows["median f_z [N]"].median() - 1
+    first = long.xs(1, level="press") if 1 in long.index.get_level_values("press") else long
+    d_first = demo_rows.xs(1, level="press")
+    impact = first["peak f_z [N]"].median() > ONSET_IMPACT_RATIO * d_first["peak f_z [N]"].median()
+    return {
+        "d_peak": span(demo_rows["peak f_z [N]"].min(), demo_rows["peak f_z [N]"].max()),
+        "d_med": span(demo_rows["median f_z [N]"].min(), demo_rows["median f_z [N]"].max()),
+        "need_hi": demo_rows["needed [N]"].max(),
+        "d_att": span(demo_rows["attractor min [mm]"].min(),
+                      demo_rows["attractor min [mm]"].max()),
+        "d_below": demo_rows["attractor below pose [mm]"].median(),
+        "d_tip": demo_rows["fingertip min [mm]"].min(),
+        "n_long": len(long),
+        "x_peak": span(long["peak f_z [N]"].min(), long["peak f_z [N]"].max()),
+        "x_med": span(long["median f_z [N]"].min(), long["median f_z [N]"].max()),
+        "x_att": span(long["attractor min [mm]"].min(), long["attractor min [mm]"].max()),
+        "x_below": long["attractor below pose [mm]"].median(),
+        "short_note": Md(
+            "no other contact with the board" if short.empty else
+            f"{len(short)} further short contact(s) with the board of at most "
+            f"{short['duration [s]'].max() * 1e3:.0f} ms and {short['peak f_z [N]'].max():.0f} N "
+            f"(fingertips down to {short['fingertip min [mm]'].min():.1f} mm)"),
+        "med_ratio": signed_percent(ratio),
+        "x_peak1": first["peak f_z [N]"].median(),
+        "d_peak1": d_first["peak f_z [N]"].median(),
+        "onset_note": Md(
+            "(the fingers arrive on the board with the reference already below it: a short "
+            "impact, whose 20 ms mean at the board is in the largest board forces above)"
+            if impact else "(no larger impact than the teacher's)"),
+        "force_match": Md(
+            "the execution presses at the level of the demonstrations"
+            if abs(ratio) < FORCE_MATCH_TOL else
+            "the execution does **not** press at the demonstrations' level"),
+        "check_match": Md(
+            "every execution seated the pins without damaging the board, as the paper's 9/10 "
+            "for press_pcb (Table II) leads one to expect" if n_ok == n_seeds else
+            f"{n_seeds - n_ok} of the {n_seeds} executions failed the check "
+            "(see *Table II* for the success rate over more scenes)"),
+    }
+
+
+def fig3_values(data: Fig3Data, table) -> dict:
+    """Every value the Fig. 3 page glues into its text, from the runs (``data``) and their
+    :func:`press_table`: the settings (demonstration, seed, gains, the scene's thresholds), the
+    outcome of the checks, :func:`fig3_press_values`, the paper's single-pass attractors, the
+    board force against the wrist sensor and the press start times of the drawn execution."""
+    seeds = [e.seed for e in data.executions]
+    e0 = data.execution(seeds[0])
+    n_ok = sum(e.success for e in data.executions)
+    reasons = pd.Series([e.reason for e in data.executions if not e.success]).value_counts()
+    paper_min = min(1e3 * fingertip_height(y[:, 2], d.parts["site1"][0, 2]).min()
+                    for y, d in zip(data.paper_attractors, data.fit.demos, strict=True))
+    paper_below = np.median([
+        1e3 * np.median(d.pose[a:b + 1, 2] - y[a:b + 1, 2])
+        for y, d in zip(data.paper_attractors, data.fit.demos, strict=True)
+        for a, b in press_intervals(d.t, d.wrench[:, 2])])
+    d_board = [d.meta["check"]["metrics"]["peak_force"] for d in data.fit.demos]
+    x_board = [e.metrics["peak_force"] for e in data.executions]
+    seated = [min(e.metrics["pin_depth_mm"]) >= 1e3 * (P.PCB_TRAVEL - P.PCB_SEAT_TOL)
+              for e in data.executions]
+    dists = [d for e in data.executions for d in e.metrics["press_site_dist_mm"]]
+    diffs = []
+    for e in data.executions:
+        tr = e.trace
+        board = np.interp(tr.time, e.board_t, e.board_force)
+        for a, b in press_intervals(tr.time, tr.wrench[:, 2]):
+            diffs.append(np.abs(tr.wrench[a:b + 1, 2] - board[a:b + 1]))
+    return {
+        "demo_i": data.demo, "seed0": seeds[0], "kp": float(data.fit.model.K_p[2, 2]),
+        "detect": P.PCB_PRESS_DETECT, "gap_ms": 1e3 * P.PCB_PRESS_GAP,
+        "damage": P.PCB_DAMAGE_FORCE, "n_seeds": len(seeds), "n_demos": len(data.fit.demos),
+        "n_ok": n_ok,
+        "fail_list": Md(", ".join(f"`{k}` ({v})" for k, v in reasons.items()) or "none"),
+        "outcome0": Md("succeeded" if e0.success else f"failed (`{e0.reason}`)"),
+        **fig3_press_values(table, n_ok, len(seeds)),
+        "paper_att": paper_min, "paper_below": paper_below,
+        "d_board": span(min(d_board), max(d_board)),
+        "x_board": span(min(x_board), max(x_board)),
+        "damage_vs": Md("below" if max(x_board) <= P.PCB_DAMAGE_FORCE else "**above**"),
+        "n_seated": int(sum(seated)), "travel_mm": 1e3 * P.PCB_TRAVEL,
+        "site_max": max(dists), "site_tol": 1e3 * P.PCB_SITE_TOL,
+        "wrist_board": np.median(np.concatenate(diffs)),
+        "t_press0_demo": table.loc[(f"demo {data.demo}", 1), "t0 [s]"],
+        "t_press0_exec": table.loc[f"seed {seeds[0]}"].iloc[0]["t0 [s]"],
+    }
+
+
+def _stage_strip(ax, t, stage, names, y, h, label):
     t = np.asarray(t, dtype=float)
     stage = np.asarray(stage, dtype=int)
     cuts = np.flatnonzero(np.diff(stage)) + 1
@@ -434,8 +557,6 @@ def fig3(data: Fig3Data, seed: int | None = None, ax=None):
     wrist z force of both, the board force of the execution (20 ms mean) and the scene's
     thresholds. Strips above the axes: the teacher's stages of the demonstration, and the stage
     of the execution's active component. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     e = data.execution(seed)
     fit = data.fit
     d = fit.demos[data.demo]
@@ -539,9 +660,6 @@ class TrajectoryRun:
 def trajectory_job(spec: dict) -> TrajectoryRun:
     """One Fig. 8 trial from ``spec`` (``skill``, ``method``, ``seed``): module level and
     picklable, for :func:`lfd.eval.parallel.map_trials`."""
-    from lfd.eval.baselines import record_trace, task_frame_name
-    from lfd.sim.tasks import make
-
     skill, method, seed = spec["skill"], spec["method"], int(spec["seed"])
     task = make(skill, seed)  # the same scene record_trace builds: its task frame
     name = task_frame_name(task)
@@ -556,9 +674,6 @@ def run_fig8(seeds: Sequence[int], skills: Sequence[str] | None = None,
     """Every method on every skill's scene of every seed (Fig. 8), through
     :func:`lfd.eval.parallel.map_trials` (``n_jobs=1``: in this process; ``J > 1``: joblib); the
     runs in the order skill, method, seed."""
-    from lfd.eval.trials import METHODS, resolve_names
-    from lfd.eval.parallel import map_trials
-
     skills = list(FIG8_PLANES) if skills is None else list(skills)
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -580,9 +695,6 @@ def demo_trajectories(skill: str, root=None) -> list[np.ndarray]:
     """The demonstrations' TCP positions (T, 3), each in the skill's task frame
     (:func:`lfd.eval.baselines.task_frame_name`'s frame: ``global`` or ``object``) of its own scene
     (the frame's pose at the demonstration's first sample)."""
-    from lfd.eval.baselines import load_skill_demos
-    from lfd.skill import TABLE_I
-
     frames = [f for f in TABLE_I[skill][0] if f != "robot"]
     if not frames:
         raise ValueError(f"{skill}: no task frame besides 'robot'")
@@ -603,8 +715,6 @@ def _plane_idx(axes: str) -> list[int]:
 def tremor_band() -> tuple[float, float]:
     """The band [Hz] of the simulated teacher's physiological tremor: its centre range
     ``TeacherParams.tremor_f0`` widened by the band-pass half width (8-12 Hz by default)."""
-    from lfd.sim.teacher import TeacherParams
-
     prm = TeacherParams()
     return (prm.tremor_f0[0] - prm.tremor_halfwidth, prm.tremor_f0[1] + prm.tremor_halfwidth)
 
@@ -613,8 +723,6 @@ def band_rms(v: np.ndarray, dt: float, band: tuple[float, float]) -> float:
     """RMS [same unit as ``v``] of the vector signal ``v`` (n, d) sampled every ``dt`` within
     the frequency ``band`` (4th-order Butterworth band-pass, applied forwards and backwards):
     ``sqrt(mean_t |v_band(t)|^2)``."""
-    from scipy import signal
-
     v = np.asarray(v, dtype=float)
     lo, hi = band
     nyq = 0.5 / dt
@@ -646,8 +754,6 @@ def trajectory_metrics(run: TrajectoryRun, demo_end: np.ndarray | None = None) -
       the reference slows down and speeds up again (an LQT through a sequence of component
       means passes each mean almost at rest).
     """
-    from scipy.signal import find_peaks
-
     tr = run.trace
     t = np.asarray(tr.t, dtype=float)
     if t.size < 30:
@@ -680,8 +786,6 @@ def _demo_end(skill: str) -> np.ndarray:
 def fig8_table(runs: Sequence[TrajectoryRun]):
     """One row per trial (:func:`trajectory_metrics`, the final offset from the
     demonstrations' mean final TCP position in the task frame). A pandas DataFrame."""
-    import pandas as pd
-
     if not runs:
         raise ValueError("fig8_table: no runs")
     ends = {s: _demo_end(s) for s in {r.skill for r in runs}}
@@ -691,8 +795,6 @@ def fig8_table(runs: Sequence[TrajectoryRun]):
 def fig8_summary(table):
     """Per skill and method: successes out of the trials drawn, the failure reasons, and the
     medians of the numeric measures of :func:`fig8_table`."""
-    import pandas as pd
-
     rows = []
     for (skill, method), g in table.groupby(["skill", "method"], sort=False):
         fails = g.loc[~g["success"], "reason"].value_counts()
@@ -709,13 +811,104 @@ def fig8_summary(table):
     return pd.DataFrame(rows).set_index(["skill", "method"])
 
 
+#: The executed tremor of ours is "about as much as" the replay's while the ratio of their
+#: medians stays within this band of 1 (above: "more than", below: "less than"); a reading of
+#: a few trials, so only a clear factor is called a difference.
+TREMOR_SAME_BAND = 0.2
+
+
+def one_decimal(v: float) -> str:
+    """``v`` with one decimal, without ``"-0.0"``."""
+    v = round(float(v), 1)
+    return f"{v if v else 0.0:.1f}"
+
+
+def fig8_values(table, summary, n_seeds: int) -> dict:
+    """Every value the Fig. 8 page glues into its text, from :func:`fig8_table` and
+    :func:`fig8_summary` of ``n_seeds`` scenes per skill and method: the outcomes, per skill and
+    method the medians of the measures (``<skill>_<method>_acc``, ``_trem``, ``_xtrem``,
+    ``_off``, ``_len``, ``_dips``), which method has the largest set-point acceleration and
+    tremor, and which of the paper's three outcomes hold. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    labels = METHOD_LABELS
+
+    def cell(skill, method, col):
+        return summary.loc[(skill, labels[method]), col]
+
+    band = tremor_band()
+    values = {"band": Md(f"{band[0]:g}-{band[1]:g} Hz"), "n": n_seeds, "dip": 1e3 * SPEED_DIP}
+    outcomes = []
+    for skill in FIG8_PLANES:
+        parts = []
+        for m in FIG8_METHODS:
+            fails = cell(skill, m, "failures")
+            note = "" if fails == "-" else f" ({', '.join(f'`{f}`' for f in fails.split(', '))})"
+            parts.append(f"{labels[m]} {int(cell(skill, m, 'successes'))}/{n_seeds}{note}")
+        outcomes.append(f"{skill}: " + ", ".join(parts))
+    values["outcomes"] = Md("; ".join(outcomes))
+    measures = {"acc": "median set-point peak acc. [m/s^2]",
+                "trem": "median set-point tremor [mm/s]",
+                "xtrem": "median executed tremor [mm/s]", "off": "median final offset [mm]",
+                "len": "median path length [mm]", "dips": "median set-point speed dips"}
+    for skill in FIG8_PLANES:
+        for m in FIG8_METHODS:
+            for key, col in measures.items():
+                values[f"{skill}_{m}_{key}"] = cell(skill, m, col)
+    values["ins_rad"] = Md(", ".join(
+        f"{labels[m]} {cell('insert_shaft', m, 'median tip_radial_mm'):.2f}"
+        for m in FIG8_METHODS))
+    values["peg_rad"] = Md(", ".join(
+        f"{labels[m]} {cell('slide_peg', m, 'median peg_radial_mm'):.2f}" for m in FIG8_METHODS))
+    values["ins_travel"] = Md(", ".join(
+        f"{labels[m]} {one_decimal(cell('insert_shaft', m, 'median plunger_travel_mm'))}"
+        for m in FIG8_METHODS))
+    values["ins_above"] = Md(", ".join(
+        f"{labels[m]} {one_decimal(cell('insert_shaft', m, 'median tip_above_plunger_mm'))}"
+        for m in FIG8_METHODS))
+    rep = table[(table.skill == "insert_shaft") & (table.method == labels["replay"])]
+    values["rep_ins_noclick"] = Md(
+        "did not click the shaft in" if (rep.reason == "no_click").all() else
+        "ended with " + ", ".join(f"`{r}`" for r in rep.reason.unique()))
+    top = {key: {s: max(FIG8_METHODS, key=lambda m, s=s, c=measures[key]: cell(s, m, c))
+                 for s in FIG8_PLANES} for key in ("acc", "trem")}
+    values["acc_top"] = Md(
+        "the manual program, on both skills" if set(top["acc"].values()) == {"manual"} else
+        "; ".join(f"{labels[m]} on {s}" for s, m in top["acc"].items()))
+    values["trem_top"] = Md(
+        "the replay, on both skills" if set(top["trem"].values()) == {"replay"} else
+        "; ".join(f"{labels[m]} on {s}" for s, m in top["trem"].items()))
+    for key, m in (("ours_ok", "ours"), ("man_ok", "manual"), ("rep_ok", "replay")):
+        values[key] = int(sum(cell(s, m, "successes") for s in FIG8_PLANES))
+    values["n_all"] = n_seeds * len(FIG8_PLANES)
+    ok = {(s, m): int(cell(s, m, "successes")) for s in FIG8_PLANES for m in FIG8_METHODS}
+    items = []
+    if ok[("insert_shaft", "replay")] == 0:
+        items.append("the replay fails where force is needed (the shaft's click)")
+    if all(ok[(s, "manual")] == n_seeds for s in FIG8_PLANES):
+        items.append("the manual programs are reliable, with a piecewise-linear, cornered motion")
+    if all(ok[(s, "ours")] == n_seeds for s in FIG8_PLANES):
+        items.append("ours is reliable, with a motion shaped by the demonstrations")
+    values["match_list"] = Md("; ".join(items) if items else
+                              "none of the three outcomes of the paper holds in these trials")
+    xr = [cell(s, "ours", measures["xtrem"]) / cell(s, "replay", measures["xtrem"])
+          for s in FIG8_PLANES]
+    values["xtrem_cmp"] = Md("more than" if min(xr) > 1 + TREMOR_SAME_BAND else
+                             "less than" if max(xr) < 1 - TREMOR_SAME_BAND else
+                             "about as much as")
+    values["peg_latch"] = P.PEG_LATCH_FORCE
+    values["k_default"] = DEFAULT_K[2]
+    values["peg_err"] = 1e3 * P.PEG_LATCH_FORCE / DEFAULT_K[2]
+    peg_rep = ok[("slide_peg", "replay")]
+    values["peg_rep_note"] = Md("succeeded" if peg_rep == n_seeds else
+                                f"succeeded {peg_rep} times of {n_seeds}")
+    return values
+
+
 def fig8_speed(runs: Sequence[TrajectoryRun], seed: int | None = None,
                skills: Sequence[str] | None = None):
     """Speed of the commanded set-point over time, one panel per skill, one line per method,
     for the trials of ``seed`` (default: the first seed of the runs); the executed TCP's speed
     thin. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if not runs:
         raise ValueError("fig8_speed: no runs")
     seed = runs[0].seed if seed is None else int(seed)
@@ -750,8 +943,6 @@ def fig8(runs: Sequence[TrajectoryRun], skills: Sequence[str] | None = None,
     line per seed, the end marked: circle = success, cross = failure, the reason in the
     legend), the demonstrations in their own task frame (grey), and with ``show_target`` the
     set-point (thin). Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if not runs:
         raise ValueError("fig8: no runs")
     skills = list(dict.fromkeys(r.skill for r in runs)) if skills is None else list(skills)

@@ -40,9 +40,19 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
+from scipy.stats import fisher_exact
 
+from lfd.eval import sweeps
+from lfd.eval.baselines import DEFAULT_K, record_trace
+from lfd.eval.sweeps import wilson_interval
+from lfd.eval.trials import run_trials
+from lfd.paper.glue import Md
+from lfd.paper.tables import load_sweep, summarize
 from lfd.provenance import versions
+from lfd.sim.tasks import params as P
 
 __all__ = [
     "TABLE2_SKILLS",
@@ -68,6 +78,13 @@ __all__ = [
     "failure_table",
     "metric_table",
     "compare_with_paper",
+    "comparison_display",
+    "wilson_half_width",
+    "many_trials_values",
+    "median_metric",
+    "table2_values",
+    "peg_mechanism_text",
+    "peg_mechanism",
     "plot_rates",
     "sweep_info",
     "peak_contact",
@@ -148,8 +165,6 @@ def records_frame(records: Sequence[Mapping]):
     The trial index within a (skill, method) cell is the order of appearance, which is the
     trial order of :func:`~lfd.eval.trials.run_trials`.
     """
-    import pandas as pd
-
     count: Counter = Counter()
     rows = []
     for r in records:
@@ -180,9 +195,6 @@ def run_table2(trials: int = PAPER_TRIALS, seed: int = TABLE2_SEED,
     trials with Wilson intervals. A method that does not apply to a skill (``manual`` on
     press_pcb and mount_gear) gives "N/A" cells.
     """
-    from lfd.eval.trials import run_trials
-    from lfd.paper.tables import summarize
-
     if int(trials) < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     t0 = time.perf_counter()
@@ -205,9 +217,7 @@ def sweep_command(name: str = SWEEP_NAME, trials: int = SWEEP_TRIALS, seed: int 
     """The command (run from the repository root) that writes the sweep
     ``<results_dir>/<name>.csv|json`` with :func:`lfd.eval.sweeps.run_sweep` (default: the
     100-trial sweep ``data/results/table2_100``)."""
-    from lfd.eval.sweeps import sweep_command as command
-
-    return command(name, skills, methods, trials, seed, results_dir)
+    return sweeps.sweep_command(name, skills, methods, trials, seed, results_dir)
 
 
 def resolve_sweep(path: str | os.PathLike | None = None) -> tuple[Path, str]:
@@ -239,8 +249,6 @@ def load_table2_100(path: str | os.PathLike | None = None,
     and :class:`ValueError` if the sweep lacks a (skill, method) cell or a trial raised
     (:func:`check_cells`).
     """
-    from lfd.paper.tables import load_sweep, summarize
-
     d, name = resolve_sweep(path)
     for ext in ("csv", "json"):
         f = d / f"{name}.{ext}"
@@ -283,8 +291,6 @@ def _cell(summary, skill: str, method: str):
 
 def _na(row) -> bool:
     """True for a cell where the method does not apply (successes <NA>)."""
-    import pandas as pd
-
     return bool(pd.isna(row["successes"]))
 
 
@@ -292,8 +298,6 @@ def success_table(summary, paper: bool = True) -> object:
     """Table II: methods (the paper's names and order) x skills, ``k/n`` per cell ("N/A" where
     the method does not apply); with ``paper``, each skill has two columns, ``lfd`` and the
     paper's ``paper``."""
-    import pandas as pd
-
     data = {}
     for s in TABLE2_SKILLS:
         ours, theirs = [], []
@@ -317,8 +321,6 @@ def success_table(summary, paper: bool = True) -> object:
 def failure_table(summary) -> object:
     """Failure reasons of the physical check per cell (``reason count, ...``; ``-`` if every
     trial succeeded; ``N/A`` where the method does not apply)."""
-    import pandas as pd
-
     data = {}
     for s in TABLE2_SKILLS:
         col = []
@@ -339,8 +341,6 @@ def metric_table(trials) -> object:
     """Per cell, the median and range of the skill's :data:`KEY_METRICS`
     measurement over the trials, as ``"median [min, max]"``: e.g. the peak press force of
     Press-PCB, the travel of the click plunger of Insert-Shaft."""
-    import pandas as pd
-
     data = {}
     for s in TABLE2_SKILLS:
         key, label = KEY_METRICS[s]
@@ -377,11 +377,6 @@ def compare_with_paper(summary, alpha: float = 0.05) -> object:
     interval, and Fisher's exact test (two-sided) of the two counts: ``p_fisher`` and
     ``verdict`` ("consistent" if ``p_fisher >= alpha``, else "lfd higher" or "lfd lower").
     "N/A" cells (no manual program) are left out."""
-    import pandas as pd
-    from scipy.stats import fisher_exact
-
-    from lfd.eval.sweeps import wilson_interval
-
     rows = []
     for s in TABLE2_SKILLS:
         for m in TABLE2_METHODS:
@@ -405,6 +400,181 @@ def compare_with_paper(summary, alpha: float = 0.05) -> object:
     return pd.DataFrame(rows)
 
 
+def comparison_display(compare) -> object:
+    """:func:`compare_with_paper` as the *Many trials* page shows it: labelled cells, counts as
+    ``k/n``, intervals as ``[lo, hi]``, indexed by (skill, method)."""
+    c = compare
+    show = c.assign(
+        skill=c["skill"].map(SKILL_LABELS), method=c["method"].map(METHOD_LABELS),
+        lfd=[f"{k}/{t}" for k, t in zip(c["successes"], c["trials"], strict=True)],
+        **{"lfd 95 % CI": [f"[{a:.2f}, {b:.2f}]"
+                           for a, b in zip(c["ci_low"], c["ci_high"], strict=True)],
+           "paper": [f"{k}/{PAPER_TRIALS}" for k in c["paper"]],
+           "paper 95 % CI": [f"[{a:.2f}, {b:.2f}]"
+                             for a, b in zip(c["paper_ci_low"], c["paper_ci_high"], strict=True)]})
+    return show[["skill", "method", "lfd", "rate", "lfd 95 % CI", "paper", "paper 95 % CI",
+                 "paper_in_ci", "p_fisher", "verdict"]].round(3).set_index(["skill", "method"])
+
+
+def wilson_half_width(k: int, n: int) -> float:
+    """Half width of the Wilson 95 % interval of ``k`` successes in ``n``, in percentage
+    points."""
+    lo, hi = wilson_interval(k, n)
+    return 50 * (hi - lo)
+
+
+def many_trials_values(res: SuccessResults, compare) -> dict:
+    """Every value the *Many trials* page glues into its text, from the sweep ``res`` and its
+    :func:`compare_with_paper` (``compare``): ours' totals and weakest cell, the force-blind
+    baselines on the forceful skills, the manual programs, the interval widths at the sweep's
+    and the paper's number of trials, the verdicts against the paper, ours against manual
+    (Fisher's exact test) and the cost. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    n = res.meta["trials"]
+    cells = res.summary.set_index(["skill", "method"])
+    ours = cells.xs("ours", level="method").loc[list(TABLE2_SKILLS)]
+    worst = ours["rate"].idxmin()
+    base = cells[cells.index.get_level_values("method").isin(["pose", "replay"])]
+    forceful = base[base.index.get_level_values("skill") != "slide_peg"]
+    man = cells.xs("manual", level="method").loc[["insert_shaft", "slide_peg"]]
+    v = {"n": n, "seed": res.meta["seed"],
+         "ours_min_rate": 100 * ours["rate"].min(), "ours_min_skill": Md(SKILL_LABELS[worst]),
+         "ours_min_lo": 100 * ours.loc[worst, "ci_low"],
+         "ours_min_hi": 100 * ours.loc[worst, "ci_high"],
+         "ours_lo_min": 100 * ours["ci_low"].min(),
+         "ours_total": int(ours["successes"].sum()), "ours_n": int(ours["trials"].sum()),
+         "base_forceful_hi": 100 * forceful["ci_high"].max(),
+         "base_forceful_k": int(forceful["successes"].sum()),
+         "base_forceful_n": int(forceful["trials"].sum()),
+         "replay_peg": 100 * cells.loc[("slide_peg", "replay"), "rate"],
+         "replay_peg_lo": 100 * cells.loc[("slide_peg", "replay"), "ci_low"],
+         "replay_peg_hi": 100 * cells.loc[("slide_peg", "replay"), "ci_high"],
+         "man_ins": 100 * man.loc["insert_shaft", "rate"],
+         "man_peg": 100 * man.loc["slide_peg", "rate"],
+         "half10": wilson_half_width(9, 10), "halfn": wilson_half_width(round(0.9 * n), n)}
+    for k in (9, 6):
+        lo, hi = wilson_interval(k, 10)
+        v[f"ci{k}_lo"], v[f"ci{k}_hi"] = 100 * lo, 100 * hi
+    v["n_cells"] = len(compare)
+    for key, verdict in (("n_consistent", "consistent"), ("n_higher", "lfd higher"),
+                         ("n_lower", "lfd lower")):
+        v[key] = int((compare["verdict"] == verdict).sum())
+    for verdict, key in (("lfd higher", "higher_cells"), ("lfd lower", "lower_cells")):
+        d = compare[compare["verdict"] == verdict]
+        v[key] = Md("; ".join(
+            f"{METHOD_LABELS[r.method]} on {SKILL_LABELS[r.skill]} "
+            f"({r.successes}/{r.trials} against {r.paper}/{PAPER_TRIALS}, p = {r.p_fisher:.2g})"
+            for r in d.itertuples()) if len(d) else "none")
+    ours_vs = []
+    for s in ("insert_shaft", "slide_peg"):
+        a, b = cells.loc[(s, "ours")], cells.loc[(s, "manual")]
+        p = fisher_exact([[int(a["successes"]), int(a["trials"] - a["successes"])],
+                          [int(b["successes"]), int(b["trials"] - b["successes"])]])[1]
+        ours_vs.append(f"{SKILL_LABELS[s]}: ours {int(a['successes'])}/{int(a['trials'])}, "
+                       f"manual {int(b['successes'])}/{int(b['trials'])} (p = {p:.2g})")
+    v["ours_vs_manual"] = Md("; ".join(ours_vs))
+    v["trial_s"] = float(np.nanmedian(res.trials["wall_s"]))
+    v["sweep_h"] = res.meta["wall_s"] / 3600
+    return v
+
+
+def median_metric(trials, skill: str, method: str, key: str) -> float:
+    """Median of one metric of the check over the trials of a cell."""
+    g = trials[(trials["skill"] == skill) & (trials["method"] == method)]
+    return float(np.median([m[key] for m in g["metrics"]]))
+
+
+def table2_values(res: SuccessResults, compare) -> dict:
+    """Every value the *Table II* page glues into its text (except :func:`peg_mechanism`), from
+    the run ``res`` and its :func:`compare_with_paper` (``compare``): the counts per cell
+    (``k_<method>_<skill>``), the totals of ours and of the force-blind baselines beside the
+    paper's, the agreement with the paper, the Wilson intervals of 9/10 and 0/10, the
+    cells that differ, the median force-dependent metrics per method (``f_pcb_``, ``latch_``,
+    ``plunger_``, ``washer_<method>``), the scenes' thresholds (:mod:`lfd.sim.tasks.params`),
+    and what the baselines' failures on Mount-Gear are. Numbers are plain values, phrases
+    :class:`lfd.paper.glue.Md`."""
+    cells = res.summary.set_index(["skill", "method"])
+    n = res.meta["trials"]
+    v = {}
+    for s in TABLE2_SKILLS:
+        for m in TABLE2_METHODS:
+            k = cells.loc[(s, m), "successes"]
+            if not pd.isna(k):
+                v[f"k_{m}_{s}"] = int(k)
+    ours = [int(cells.loc[(s, "ours"), "successes"]) for s in TABLE2_SKILLS]
+    base = [(s, m) for s in TABLE2_SKILLS for m in ("pose", "replay")]
+    forceful = [c for c in base if c[0] != "slide_peg"]
+    v.update({"seed": res.meta["seed"], "n_per_cell": n, "n_ours": 4 * n, "n_base": 8 * n,
+              "n_base_forceful": 6 * n, "ours_min": min(ours), "ours_total": sum(ours),
+              "paper_ours_total": sum(PAPER_TABLE2["ours"].values()),
+              "base_total": sum(int(cells.loc[c, "successes"]) for c in base),
+              "paper_base_total": sum(PAPER_TABLE2[m][s] for s, m in base),
+              "base_forceful_total": sum(int(cells.loc[c, "successes"]) for c in forceful),
+              "paper_base_forceful_total": sum(PAPER_TABLE2[m][s] for s, m in forceful),
+              "n_cells": len(compare),
+              "n_consistent": int((compare["verdict"] == "consistent").sum()),
+              "n_in_ci": int(compare["paper_in_ci"].sum()),
+              "ci9_lo": wilson_interval(9, 10)[0], "ci9_hi": wilson_interval(9, 10)[1],
+              "ci0_hi": wilson_interval(0, 10)[1]})
+    diff = compare[compare["verdict"] != "consistent"]
+    v["diff_cells"] = Md("; ".join(
+        f"{METHOD_LABELS[r.method]} on {SKILL_LABELS[r.skill]}: {r.successes}/{r.trials}"
+        f" here, {r.paper}/{PAPER_TRIALS} in the paper (p = {r.p_fisher:.3f})"
+        for r in diff.itertuples()) if len(diff) else "none")
+    t = res.trials
+    for m in TABLE2_METHODS:
+        if m != "manual":
+            v[f"f_pcb_{m}"] = median_metric(t, "press_pcb", m, "peak_force")
+            v[f"latch_{m}"] = median_metric(t, "mount_gear", m, "latch_travel_mm")
+        v[f"plunger_{m}"] = median_metric(t, "insert_shaft", m, "plunger_travel_mm")
+        v[f"washer_{m}"] = median_metric(t, "slide_peg", m, "washer_travel_mm")
+    v.update({"pcb_need": 2 * P.PCB_PIN_FORCE, "pcb_damage": P.PCB_DAMAGE_FORCE,
+              "pcb_travel": 1e3 * P.PCB_TRAVEL, "click_force": P.SHAFT_CLICK_FORCE,
+              "click_done": 1e3 * P.SHAFT_CLICK_DONE, "mount_latch": P.MOUNT_LATCH_FORCE,
+              "peg_latch": P.PEG_LATCH_FORCE, "peg_click": 1e3 * P.PEG_LATCH_CLICK,
+              "spread": 100 * P.BREAKAWAY_SPREAD, "k_default": float(DEFAULT_K[2])})
+    mg = t[(t["skill"] == "mount_gear") & t["method"].isin(["pose", "replay"])]
+    mg_fail = mg[~mg["success"].astype(bool)]
+    mg_reasons = mg_fail["reason"].value_counts()
+    v["mount_note"] = Md(
+        "every failure of the two is `not_seated`: the gear reaches the end of the tunnel but "
+        "the pose-only reference at the default stiffness does not push the seat latch"
+        if len(mg_fail) and set(mg_reasons.index) == {"not_seated"} else
+        "their failures are " + ", ".join(f"`{r}` {c}" for r, c in mg_reasons.items())
+        if len(mg_fail) else "they do not fail here")
+    v["run_s"] = res.meta["wall_s"]
+    v["n_trials"] = int(t["applicable"].sum())
+    return v
+
+
+def peg_mechanism_text(seed: int | None, contact: Mapping | None) -> Md:
+    """How the replay pushed the washer of Slide-Peg, from :func:`peak_contact` of its first
+    successful trial (scene ``seed``): beyond its set-point (the arm's momentum pushes) or
+    short of it (the spring pushes)."""
+    if seed is None:
+        return Md("no replay of Slide-Peg succeeded in this run")
+    pc = contact
+    return Md(
+        f"in the first successful replay (scene seed {seed}) the contact force peaks at "
+        f"{pc['force']:.0f} N, {pc['t']:.2f} s into the replay, while the TCP moves at "
+        f"{abs(pc['v']) * 1e3:.0f} mm/s and is {pc['beyond_mm']:.1f} mm "
+        + ("*beyond* its set-point: the spring pulls back, the push comes from the arm's "
+           "momentum" if pc["beyond_mm"] > 0 else
+           "short of its set-point: here the spring does push"))
+
+
+def peg_mechanism(trials) -> dict:
+    """``{"peg_mech": ...}``: :func:`peg_mechanism_text` of the first successful replay of
+    Slide-Peg in ``trials``, re-executed with :func:`lfd.eval.baselines.record_trace`."""
+    ok = trials[(trials["skill"] == "slide_peg") & (trials["method"] == "replay")
+                & trials["success"].astype(bool)]
+    if not len(ok):
+        return {"peg_mech": peg_mechanism_text(None, None)}
+    seed0 = int(ok["seed"].iloc[0])
+    return {"peg_mech": peg_mechanism_text(
+        seed0, peak_contact(record_trace("slide_peg", "replay", seed0)))}
+
+
 # --- figure -----------------------------------------------------------------------------------
 #: Colours of the methods in :func:`plot_rates`.
 METHOD_COLORS = {"pose": "tab:orange", "replay": "tab:purple", "ours": "tab:blue",
@@ -415,8 +585,6 @@ def plot_rates(summary, ax=None, paper: bool = True, title: str | None = None):
     """Success rate per skill (groups) and method (colours) with its Wilson 95 % interval as
     bars; the paper's rate (out of 10) as a black cross beside each point; "N/A" cells
     marked. Returns the figure."""
-    import matplotlib.pyplot as plt
-
     if ax is None:
         fig, ax = plt.subplots(figsize=(9.0, 4.0), layout="constrained")
     else:
@@ -454,8 +622,6 @@ def plot_rates(summary, ax=None, paper: bool = True, title: str | None = None):
 
 
 def _trials_label(summary, method: str) -> str:
-    import pandas as pd
-
     g = summary[(summary["method"] == method) & ~pd.isna(summary["successes"])]
     n = {int(t) for t in g["trials"]}
     return "n = " + "/".join(str(v) for v in sorted(n)) if n else "n/a"
@@ -481,8 +647,8 @@ def sweep_info(meta: Mapping) -> dict:
 # --- the mechanism behind a success -------------------------------------------------------------
 def peak_contact(trace, axis: int = 2) -> dict:
     """Where the contact force along ``axis`` (default z) of an executed trajectory
-    (:class:`lfd.eval.baselines.Trace`, from :func:`lfd.eval.baselines.record_trace`) peaks: its time
-    ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
+    (:class:`lfd.eval.baselines.Trace`, from :func:`lfd.eval.baselines.record_trace`) peaks: its
+    time ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
     is *beyond* its impedance set-point along the push at that moment, ``beyond_mm`` (> 0: the
     arm has overshot the set-point, carried by its momentum, so the force is not the
     spring's ``K (x_d - x)``), the TCP velocity ``v`` [m/s] (finite differences) and the
