@@ -46,7 +46,10 @@ __all__ = [
     "quat_from_xyzw",
     "quat_to_xyzw",
     "quat_canonical",
+    "quat_right_matrix",
     "rotvec_to_matrix",
+    "slerp",
+    "min_jerk",
     "check_unit_quaternion",
     "QUAT_TOL",
 ]
@@ -171,16 +174,79 @@ def rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
     return quat_to_matrix(quat_exp(w))
 
 
+def _quat_array(q, name: str) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 0 or q.shape[-1] != 4:
+        raise ValueError(f"{name}: expected quaternions of shape (..., 4), got {q.shape}")
+    return q
+
+
 def quat_from_xyzw(q: np.ndarray) -> np.ndarray:
     """Convert ``(x, y, z, w)`` (Pinocchio ``coeffs()``, SciPy) to lfd's ``(w, x, y, z)``."""
-    q = np.asarray(q, dtype=float)
+    q = _quat_array(q, "quat_from_xyzw")
     return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
 
 
 def quat_to_xyzw(q: np.ndarray) -> np.ndarray:
     """Convert lfd's ``(w, x, y, z)`` to ``(x, y, z, w)`` (Pinocchio, SciPy)."""
-    q = np.asarray(q, dtype=float)
+    q = _quat_array(q, "quat_to_xyzw")
     return np.concatenate([q[..., 1:4], q[..., 0:1]], axis=-1)
+
+
+def quat_right_matrix(q: np.ndarray) -> np.ndarray:
+    """Matrices ``R(q)`` (..., 4, 4) with ``a * q = R(q) a`` (Hamilton product, (w, x, y, z)):
+    right multiplication by ``q`` as a linear map of ``a``."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([w, -x, -y, -z], axis=-1),
+            np.stack([x, w, z, -y], axis=-1),
+            np.stack([y, -z, w, x], axis=-1),
+            np.stack([z, y, -x, w], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Interpolation along geodesics
+# ---------------------------------------------------------------------------------------------
+def slerp(q0: np.ndarray, q1: np.ndarray, a) -> np.ndarray:
+    """Geodesic interpolation ``exp(a Log(q1 q0^-1)) q0`` of unit quaternions (the shorter way).
+
+    ``a`` is a scalar or an array broadcast against the leading dimensions of ``q0``, ``q1``
+    (``a = 0`` gives ``q0``, ``a = 1`` gives ``q1`` up to sign); not renormalised.
+    """
+    a = np.asarray(a, dtype=float)[..., None]
+    return quat_mul(quat_exp(a * quat_log(quat_mul(q1, quat_conj(q0)))), q0)
+
+
+def min_jerk(s, derivatives: int = 0):
+    """Minimum-jerk time scaling ``m(s) = 10 s^3 - 15 s^4 + 6 s^5`` of ``s`` clipped to [0, 1].
+
+    The quintic with zero velocity and acceleration at both ends (Flash and Hogan 1985).
+    ``derivatives = 1`` returns ``(m, m')``, ``derivatives = 2`` returns ``(m, m', m'')``,
+    derivatives with respect to ``s`` (divide by the duration, or its square, for time).
+
+    A Python (or NumPy) scalar is evaluated with Python's float arithmetic and returns floats,
+    cheap enough for a 1 kHz loop; an array is evaluated by NumPy, element-wise. The two can
+    differ in the last bit (NumPy's vectorised power is not the C library's ``pow``), so a
+    caller keeps to one of them for reproducible numbers.
+    """
+    if derivatives not in (0, 1, 2):
+        raise ValueError(f"min_jerk: derivatives must be 0, 1 or 2, got {derivatives!r}")
+    if isinstance(s, (int, float, np.integer, np.floating)):
+        s = min(max(float(s), 0.0), 1.0)
+    else:
+        s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    m = 10 * s**3 - 15 * s**4 + 6 * s**5
+    if derivatives == 0:
+        return m
+    dm = 30 * s**2 - 60 * s**3 + 30 * s**4
+    if derivatives == 1:
+        return m, dm
+    return m, dm, 60 * s - 180 * s**2 + 120 * s**3
 
 
 def check_unit_quaternion(q: np.ndarray, name: str = "quaternion", tol: float = QUAT_TOL) -> None:

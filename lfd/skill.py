@@ -138,7 +138,7 @@ from lfd.demo import Demo
 from lfd.frames import Frame
 from lfd.frames import global_gmm as _global_gmm
 from lfd.io import FormatError, load_archive, save_archive
-from lfd.manifolds import R3S3, Euclidean, quat_canonical, quat_conj, quat_mul
+from lfd.manifolds import R3S3, Euclidean, quat_canonical, quat_conj, quat_right_matrix, slerp
 from lfd.stiffness import (
     OBJECTIVES,
     StiffnessBounds,
@@ -225,20 +225,12 @@ class LearnTimes:
 # ---------------------------------------------------------------------------------------------
 # Resampling to the model's time base
 # ---------------------------------------------------------------------------------------------
-def _slerp_rows(q0: np.ndarray, q1: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Geodesic interpolation between quaternion rows (shorter way)."""
-    from lfd.manifolds import quat_exp, quat_log
-
-    w = quat_log(quat_mul(q1, quat_conj(q0)))
-    return quat_mul(quat_exp(a[:, None] * w), q0)
-
-
 def _interp_pose(t: np.ndarray, pose: np.ndarray, tq: np.ndarray) -> np.ndarray:
     j = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 2)
     a = np.clip((tq - t[j]) / (t[j + 1] - t[j]), 0.0, 1.0)
     out = np.empty((len(tq), 7))
     out[:, :3] = (1 - a)[:, None] * pose[j, :3] + a[:, None] * pose[j + 1, :3]
-    q = _slerp_rows(pose[j, 3:], pose[j + 1, 3:], a)
+    q = slerp(pose[j, 3:], pose[j + 1, 3:], a)
     out[:, 3:] = q / np.linalg.norm(q, axis=1, keepdims=True)
     return out
 
@@ -278,12 +270,6 @@ def _hemisphere(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return q * s[..., None]
 
 
-def _right_matrix(q: np.ndarray) -> np.ndarray:
-    """``R(q)`` with ``a * q = R(q) a`` (Hamilton product, (w, x, y, z))."""
-    w, x, y, z = q
-    return np.array([[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]])
-
-
 def _euclid_to_pose(means7: np.ndarray, covs7: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gaussians on R^7 (position, 4-vector quaternion) -> R^3 x S^3 (mean, 6x6 tangent cov).
 
@@ -299,7 +285,7 @@ def _euclid_to_pose(means7: np.ndarray, covs7: np.ndarray) -> tuple[np.ndarray, 
         qh = quat_canonical(q / nq)
         J = np.zeros((6, 7))
         J[:3, :3] = np.eye(3)
-        J[3:, 3:] = 2.0 / nq * _right_matrix(quat_conj(qh))[1:, :]
+        J[3:, 3:] = 2.0 / nq * quat_right_matrix(quat_conj(qh))[1:, :]
         means[k, :3] = means7[k, :3]
         means[k, 3:] = qh
         c = J @ covs7[k] @ J.T

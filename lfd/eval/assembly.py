@@ -7,9 +7,9 @@ robot and the parts carrying their state from skill to skill: the gear that ``gr
 lifts is the gear ``mount_gear`` slides into the casing's tunnel, the shaft ``insert_shaft``
 pushes goes through *that* gear's bore into the casing's hole, the peg ``slide_peg`` slides over
 *that* shaft, and ``press_pcb`` presses the board of the PCB station. Each skill is the learned
-skill of :func:`lfd.eval.methods.learned_skill` (``"ours"``: attractor TP-HSMM + optimised stiffness)
-executed online by :class:`lfd.execution.SkillExecutor` (Alg. 1) for its duration ``T``, then
-held for ``SETTLE`` and judged by the *skill's own physical check* (the ``check`` of its
+skill of :func:`lfd.eval.methods.learned_skill` (``"ours"``: attractor TP-HSMM + optimised
+stiffness) executed online by :class:`lfd.execution.SkillExecutor` (Alg. 1) for its duration
+``T``, then held for ``SETTLE`` and judged by the *skill's own physical check* (the ``check`` of its
 :mod:`lfd.sim.tasks` class, evaluated on the combined scene's bodies and joints).
 
 What is the same as in the per-skill scenes (:mod:`lfd.sim.tasks`)
@@ -76,7 +76,7 @@ import mujoco
 import numpy as np
 
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
@@ -499,19 +499,13 @@ class AssemblyScene:
 # ------------------------------------------------------------------------------------------
 # Scripted transfers between skills (not learned)
 # ------------------------------------------------------------------------------------------
-def _min_jerk(s: float) -> tuple[float, float]:
-    """Minimum-jerk progress and its derivative (per unit time of the segment) at ``s``."""
-    s = min(max(s, 0.0), 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
-
-
 def _segment(world, a: np.ndarray, b: np.ndarray, duration: float, K, D) -> None:
     """Impedance-controlled minimum-jerk motion from pose ``a`` to ``b`` (geodesic rotation)."""
     n = max(1, int(round(duration / world.dt)))
     w = quat_log(quat_mul(b[3:], quat_conj(a[3:])))  # world-frame rotation vector a -> b
     dp = b[:3] - a[:3]
     for i in range(1, n + 1):
-        s, ds = _min_jerk(i / n)
+        s, ds = min_jerk(i / n, 1)
         pose = np.concatenate([a[:3] + s * dp, quat_mul(quat_exp(s * w), a[3:])])
         twist = np.concatenate([dp, w]) * ds / duration
         world.command(pose, twist, None, K, D)
@@ -980,7 +974,8 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lfd.eval.assembly", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m lfd.eval.assembly",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="MP4 file of the chain (default: no video)")
     ap.add_argument("--json", default=None, help="write the per-skill outcomes here")

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, slerp
 from lfd.paths import data_dir
 from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
 from lfd.sim.robot import GRASP_FORCE_MAX
@@ -103,11 +103,6 @@ class NotApplicable(ValueError):
 # ==========================================================================================
 # Small pose helpers (batched)
 # ==========================================================================================
-def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
-    """Geodesic interpolation ``exp(a log(q1 q0^-1)) q0`` of unit quaternions."""
-    return quat_mul(quat_exp(a * quat_log(quat_mul(q1, quat_conj(q0)))), q0)
-
-
 def _pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Distance [m] and rotation angle [rad] from pose ``a`` to pose ``b``."""
     return (float(np.linalg.norm(b[:3] - a[:3])),
@@ -485,11 +480,6 @@ def lead_in_duration(current: np.ndarray, first: np.ndarray) -> float:
     return float(min(max(T, LEAD_IN_BOUNDS[0]), LEAD_IN_BOUNDS[1]))
 
 
-def _minjerk(s: float) -> tuple[float, float]:
-    s = min(max(s, 0.0), 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
-
-
 def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
     """Replay ``demo`` on ``task`` at stiffness ``K`` (6, diagonal; default :data:`DEFAULT_K`,
     damping ``2 sqrt(K)``), re-targeted to the trial's task frame (:func:`retarget`), after a
@@ -511,7 +501,7 @@ def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
         dq = quat_log(quat_mul(pose[0, 3:], quat_conj(x0[3:])))
         dp = pose[0, :3] - x0[:3]
         for i in range(1, n_lead + 1):
-            s, ds = _minjerk(i / n_lead)
+            s, ds = min_jerk(i / n_lead, 1)
             ref = np.concatenate([x0[:3] + s * dp, quat_mul(quat_exp(s * dq), x0[3:])])
             w.command(ref, np.concatenate([dp, dq]) * ds / T_lead, None, K)
             w.step()
@@ -527,7 +517,7 @@ def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
         j = min(max(int(np.searchsorted(t, tk, side="right")) - 1, 0), len(t) - 2)
         a = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
         ref = np.concatenate([(1 - a) * pose[j, :3] + a * pose[j + 1, :3],
-                              _slerp(pose[j, 3:], pose[j + 1, 3:], a)])
+                              slerp(pose[j, 3:], pose[j + 1, 3:], a)])
         w.command(ref, (1 - a) * twist[j] + a * twist[j + 1], None, K)
         w.step()
     shift = pose_mul(task.frames()[frame], pose_inv(demo.parts[frame][0]))
@@ -607,11 +597,11 @@ def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
     from lfd.eval import trials
     from lfd.sim.tasks import make
 
-    evaluate.load_plugins()
-    fn = evaluate.METHODS.get(method)
+    trials.load_plugins()
+    fn = trials.METHODS.get(method)
     if fn is None:
         raise ValueError(f"unknown method {method!r}; registered: "
-                         f"{', '.join(sorted(evaluate.METHODS))}")
+                         f"{', '.join(sorted(trials.METHODS))}")
     applies = getattr(fn, "applies_to", None)
     if applies is not None and skill not in applies:
         raise NotApplicable(f"{method}: not applicable to {skill!r}")

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul
 from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
@@ -85,13 +85,6 @@ class Recording:
                 "target": np.array(self.target)}
 
 
-def _minjerk(s: float) -> tuple[float, float, float]:
-    """Quintic min-jerk profile and its first two derivatives w.r.t. normalised time."""
-    s = min(max(s, 0.0), 1.0)
-    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
-            60 * s - 180 * s**2 + 120 * s**3)
-
-
 def execute(task: Task, segments: Sequence[Segment], record: Recording | None = None,
             start: np.ndarray | None = None) -> Recording:
     """Run ``segments`` on ``task.world`` with the impedance controller (1 kHz), recording at
@@ -110,7 +103,7 @@ def execute(task: Task, segments: Sequence[Segment], record: Recording | None = 
         dq = quat_log(quat_mul(seg.pose[3:], quat_conj(q0)))
         n = max(1, int(round(seg.T / w.dt)))
         for i in range(1, n + 1):
-            s, ds, dds = _minjerk(i / n)
+            s, ds, dds = min_jerk(i / n, 2)
             ds /= seg.T
             dds /= seg.T**2
             pos = p0 + s * (p1 - p0)

@@ -94,7 +94,7 @@ import numpy as np
 from scipy import signal
 
 from lfd.demo import Demo
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
 
@@ -423,12 +423,6 @@ def hand_script(task: Task) -> list[HandSegment]:
 # ------------------------------------------------------------------------------------------
 # The hand's trajectory at 1 kHz
 # ------------------------------------------------------------------------------------------
-def _minjerk(s: np.ndarray):
-    s = np.clip(s, 0.0, 1.0)
-    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
-            60 * s - 180 * s**2 + 120 * s**3)
-
-
 def _apparent_inertia(task: Task) -> np.ndarray:
     """Diagonal (6) of the task-space inertia ``(J M^-1 J^T)^-1`` at the current configuration,
     world axes [kg, kg m^2] (the controller's Pinocchio model)."""
@@ -486,7 +480,7 @@ def _plan_hand(task: Task, segs: list[HandSegment], durations: np.ndarray, n: in
         T = (i1 - i0) * dt
         k = np.arange(1, i1 - i0 + 1)
         u = k / (i1 - i0)
-        m, dm, ddm = _minjerk(u)
+        m, dm, ddm = min_jerk(u, 2)
         dm, ddm = dm / T, ddm / T**2
         dp = target[:3] - prev[:3]
         dq = quat_log(quat_mul(target[3:], quat_conj(prev[3:])))
