@@ -5,7 +5,9 @@ order, world-frame rotation vectors) for the compiled product of Gaussians
 (:mod:`lfd.gaussians`), the pose LQT (:mod:`lfd.lqt`) and the 1 kHz execution loop
 (:mod:`lfd.execution`). They follow :func:`lfd.manifolds.quat_mul`, :func:`~lfd.manifolds.quat_log`
 (the shorter of ``q`` / ``-q``) and :func:`~lfd.manifolds.quat_exp`, which the tests compare them
-with. Scalars in, tuples out: no allocation inside the loops.
+with. Scalars in, tuples out: no allocation inside the loops. Also the compiled Shepperd
+conversion of a rotation matrix to a quaternion (:func:`mat2quat`, writing into a given array)
+of the 1 kHz impedance controller and the simulated robot's pose readout.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import math
 
 import numba
 
-__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp"]
+__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp", "mat2quat"]
 
 
 @numba.njit(inline="always")
@@ -80,3 +82,39 @@ def pose_exp(x, v, out):  # pragma: no cover - compiled
     out[4] = q[1]
     out[5] = q[2]
     out[6] = q[3]
+
+
+@numba.njit(cache=True)
+def mat2quat(R, out):  # pragma: no cover - compiled
+    """Rotation (top-left 3x3 of ``R``) -> unit quaternion (w, x, y, z) in ``out`` (4),
+    Shepperd's method: the largest of the trace and the diagonal picks the branch, so the
+    square root is of a number >= 1. Not canonicalised (``w`` may be negative, unlike
+    :func:`lfd.manifolds.matrix_to_quat`, whose branch choice also differs at ties)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        out[0] = 0.25 * s
+        out[1] = (R[2, 1] - R[1, 2]) / s
+        out[2] = (R[0, 2] - R[2, 0]) / s
+        out[3] = (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
+        out[0] = (R[2, 1] - R[1, 2]) / s
+        out[1] = 0.25 * s
+        out[2] = (R[0, 1] + R[1, 0]) / s
+        out[3] = (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] > R[2, 2]:
+        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
+        out[0] = (R[0, 2] - R[2, 0]) / s
+        out[1] = (R[0, 1] + R[1, 0]) / s
+        out[2] = 0.25 * s
+        out[3] = (R[1, 2] + R[2, 1]) / s
+    else:
+        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
+        out[0] = (R[1, 0] - R[0, 1]) / s
+        out[1] = (R[0, 2] + R[2, 0]) / s
+        out[2] = (R[1, 2] + R[2, 1]) / s
+        out[3] = 0.25 * s
+    n = math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    for i in range(4):
+        out[i] /= n

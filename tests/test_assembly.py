@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from lfd.eval import assembly as A
+from lfd.manifolds import pose_inv, pose_mul
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
-from lfd.sim.tasks.common import pose_inv, pose_mul
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Baselines of paper Sec. VI-C (lfd.eval.baselines): manual programs, demo-replay, traces (fast)."""
+"""Baselines of paper Sec. VI-C (lfd.eval.baselines): manual programs, demo-replay, traces."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from lfd.demo import Demo
 from lfd.eval import baselines as B
 from lfd.eval import trials
-from lfd.demo import Demo
-from lfd.manifolds import quat_conj, quat_log, quat_mul
+from lfd.manifolds import pose_inv, pose_mul, quat_conj, quat_log, quat_mul
 from lfd.sim.tasks import make
 from lfd.sim.tasks import params as P
-from lfd.sim.tasks.common import pose_from, pose_inv, pose_mul, quat_yaw, tcp_down
+from lfd.sim.tasks.common import pose_from, quat_yaw, tcp_down
 
 pytestmark = pytest.mark.sim
 
@@ -84,7 +84,7 @@ def test_linear_reference_rejects_bad_input():
 @pytest.mark.parametrize("skill,seed", [("insert_shaft", 11), ("insert_shaft", 12),
                                         ("slide_peg", 11), ("slide_peg", 12)])
 def test_manual_succeeds(skill, seed):
-    r = evaluate.run_trial(skill, "manual", seed)
+    r = trials.run_trial(skill, "manual", seed)
     assert r["success"], (r["reason"], r["metrics"])
     assert r["method_out"]["stages"][-1] == "push"
 
@@ -116,13 +116,13 @@ def test_manual_program_uses_nominal_geometry_not_true_grasp():
 def test_manual_refuses_other_skills(skill):
     with pytest.raises(B.NotApplicable, match=f"no hand-programmed skill for '{skill}'"):
         B.manual_program(SimpleNamespace(name=skill))
-    r = evaluate.run_trial(skill, "manual", 0)
+    r = trials.run_trial(skill, "manual", 0)
     assert r["applicable"] is False and r["reason"] == "n/a" and not r["success"]
     assert r["build_s"] == 0.0  # no scene was built
 
 
 def test_evaluate_reports_na():
-    df, recs = evaluate.run_trials(["mount_gear"], ["manual"], 2, seed=0, progress=False)
+    df, recs = trials.run_trials(["mount_gear"], ["manual"], 2, seed=0, progress=False)
     row = df.iloc[0]
     assert row["failures"] == "N/A" and math.isnan(row["rate"]) and row["successes"] is pd.NA
     assert all(not r["applicable"] for r in recs)
@@ -191,7 +191,7 @@ def test_lead_in_duration():
 def test_replay_insert_shaft_fails_for_the_physical_reason():
     """The replayed poses reach the plunger but the default stiffness does not push through
     the click's breakaway: the shaft is inserted, the click is not."""
-    r = evaluate.run_trial("insert_shaft", "replay", 11)
+    r = trials.run_trial("insert_shaft", "replay", 11)
     out = r["method_out"]
     assert out["demo_file"].startswith("demo_") and out["stiffness"][0] == 400.0
     assert not r["success"] and r["reason"] == "no_click", r["metrics"]
@@ -201,7 +201,7 @@ def test_replay_insert_shaft_fails_for_the_physical_reason():
 
 @pytest.mark.skipif(not _has_demos("press_pcb"), reason="no press_pcb demonstrations")
 def test_replay_press_pcb_runs_and_names_the_failure():
-    r = evaluate.run_trial("press_pcb", "replay", 11)
+    r = trials.run_trial("press_pcb", "replay", 11)
     if not r["success"]:
         assert r["reason"] in ("pins_not_seated", "missed_pin", "board_damaged")
     assert r["method_out"]["frame"] == "global"
@@ -219,7 +219,7 @@ def test_replay_without_demos_is_a_clear_error(tmp_path, monkeypatch):
 def test_record_trace_matches_the_evaluated_trial():
     seed = 21
     tr = B.record_trace("insert_shaft", "manual", seed)
-    r = evaluate.run_trial("insert_shaft", "manual", seed)
+    r = trials.run_trial("insert_shaft", "manual", seed)
     assert tr.success == r["success"] and tr.reason == r["reason"]
     assert tr.metrics == r["metrics"]  # recording does not perturb the trial (determinism)
     n = int(round((P.DURATION["insert_shaft"] + P.SETTLE) * 100)) + 1

@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from lfd.manifolds import quat_from_xyzw, quat_to_xyzw
 from lfd.sim.bench import sim_rtf
 from lfd.sim.impedance import (
     DEFAULT_STIFFNESS,
@@ -29,13 +30,11 @@ from lfd.sim.robot import (
     TORQUE_LIMITS,
     PandaModel,
     PinocchioPanda,
-    _pose_from_homogeneous,
     attach_panda,
     panda_mjcf,
     panda_urdf_path,
+    pose_from_homogeneous,
     pose_to_se3,
-    quat_wxyz_to_xyzw,
-    quat_xyzw_to_wxyz,
     se3_to_pose,
 )
 from lfd.sim.world import World, workcell_spec
@@ -78,7 +77,7 @@ def test_quaternion_order_at_pinocchio_boundary():
     coeffs = pin.Quaternion(R).coeffs()
     np.testing.assert_allclose(coeffs, [0, 0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-15)
     np.testing.assert_allclose(
-        quat_xyzw_to_wxyz(coeffs), [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-15
+        quat_from_xyzw(coeffs), [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-15
     )
     pose = se3_to_pose(pin.SE3(R, np.array([1.0, 2.0, 3.0])))
     np.testing.assert_allclose(pose, [1, 2, 3, np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-15)
@@ -100,13 +99,13 @@ def test_pose_roundtrip_and_fast_path():
             back[3:] *= -1
         np.testing.assert_allclose(back, pose, atol=1e-14)
         fast = np.empty(7)
-        _pose_from_homogeneous(M.homogeneous, fast)
+        pose_from_homogeneous(M.homogeneous, fast)
         if fast[3:] @ pose[3:] < 0:
             fast[3:] *= -1
         np.testing.assert_allclose(fast, pose, atol=1e-14)
-        np.testing.assert_allclose(quat_wxyz_to_xyzw(quat_xyzw_to_wxyz(q)), q)
+        np.testing.assert_allclose(quat_to_xyzw(quat_from_xyzw(q)), q)
     with pytest.raises(ValueError):
-        quat_xyzw_to_wxyz([1.0, 0.0, 0.0])
+        quat_from_xyzw([1.0, 0.0, 0.0])
 
 
 # ----------------------------------------------------------------------------------------------

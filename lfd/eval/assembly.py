@@ -76,12 +76,20 @@ import mujoco
 import numpy as np
 
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import (
+    min_jerk,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_to_matrix,
+)
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
-    _SLIDERS,
     BRASS,
     CAPSULE,
     DARK,
@@ -91,17 +99,16 @@ from lfd.sim.tasks.common import (
     Task,
     TaskWorld,
     TrialRandom,
-    _gear_looks,
     add_box,
     add_chamfer_ring,
     add_ring,
     add_slider,
     fixture_body,
+    gear_looks,
     jittered_start,
     pose_from,
-    pose_inv,
-    pose_mul,
     quat_yaw,
+    slider_excludes,
 )
 from lfd.sim.tasks.grasp_gear import GraspGear
 from lfd.sim.tasks.insert_shaft import InsertShaft
@@ -110,7 +117,7 @@ from lfd.sim.tasks.pick_peg import PickPeg
 from lfd.sim.tasks.pick_shaft import PickShaft
 from lfd.sim.tasks.press_pcb import PressPCB
 from lfd.sim.tasks.slide_peg import SlidePeg, wrap_quarter
-from lfd.sim.world import _look_at_quat, workcell_spec
+from lfd.sim.world import look_at_quat, workcell_spec
 
 __all__ = [
     "CHAIN",
@@ -189,7 +196,7 @@ def build_bored_gear(body, mu: float, washer_force: float, mass: float = P.GEAR_
     kx, ky, kz = P.GEAR_KEY_SIZE
     add_box(body, "gear_key", (0.5 * kx, 0.5 * ky, 0.5 * kz), (P.GEAR_KEY_X, 0, -0.5 * kz),
             rgba=STEEL, friction=mu, mass=0.1 * mass)
-    _gear_looks(body, 0.0, bore=False)
+    gear_looks(body, 0.0, bore=False)
     wb, _ = add_slider(body, "washer", (0.0, 0.0, P.PEG_LATCH_TOP - 0.002),
                        travel=P.PEG_LATCH_TRAVEL, frictionloss=washer_force,
                        mass=P.PEG_LATCH_MASS)
@@ -355,12 +362,8 @@ class AssemblyScene:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
             attach_panda(spec)
-        _SLIDERS.clear()
-        self._build(spec)
-        for parent, child in _SLIDERS:
-            ex = spec.add_exclude()
-            ex.bodyname1, ex.bodyname2 = parent, child
-        _SLIDERS.clear()
+        with slider_excludes(spec):
+            self._build(spec)
         self._add_welds(spec)
         self._add_cameras(spec)
         fstd = self.rand.uniform("ft_noise_force", *P.FT_NOISE_FORCE) if ft_noise else 0.0
@@ -440,7 +443,7 @@ class AssemblyScene:
             c = spec.worldbody.add_camera()
             c.name = name
             c.pos = list(eye)
-            c.quat = _look_at_quat(np.asarray(eye, float), np.asarray(target, float))
+            c.quat = look_at_quat(np.asarray(eye, float), np.asarray(target, float))
             c.fovy = fovy
 
         cam("assembly", (1.45, -0.55, 0.85), (0.5, 0.0, 0.12), 42.0)

@@ -54,12 +54,23 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, slerp
+from lfd.manifolds import (
+    min_jerk,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_to_matrix,
+    slerp,
+    yaw_of,
+)
 from lfd.paths import data_dir
 from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
 from lfd.sim.robot import GRASP_FORCE_MAX
 from lfd.sim.tasks import params as P
-from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, pose_inv, pose_mul, quat_yaw, yaw_of
+from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, quat_yaw
 
 __all__ = [
     "DEFAULT_K",

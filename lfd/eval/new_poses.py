@@ -552,8 +552,8 @@ def demo_frame_spread(skill: str, root: str | Path | None = None) -> dict:
     task-parameterised model only learns which frame a component follows from such
     variation."""
     from lfd.eval.baselines import load_skill_demos, task_frame_name
+    from lfd.manifolds import pose_inv, pose_mul, yaw_of
     from lfd.sim.tasks import TASKS
-    from lfd.sim.tasks.common import pose_inv, pose_mul, yaw_of
 
     frame = task_frame_name(TASKS[skill])
     rel = np.array([pose_mul(pose_inv(np.asarray(d.parts[frame][0])), np.asarray(d.pose[0]))

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import time
 
+import mujoco
 import numpy as np
 
-from lfd.sim.world import World
+from lfd.sim.world import World, ft_sample
 
 __all__ = ["sim_rtf", "step_timing"]
 
@@ -61,10 +62,6 @@ def step_timing(n: int = 2000, world: World | None = None) -> dict[str, float]:
     ``sensor`` (F/T sample and filter), ``loop`` (``command`` + ``World.step(1)``), and
     ``loop_mean`` (the mean of ``loop``; larger than the median when the core is shared).
     """
-    import mujoco
-
-    from lfd.sim.world import _ft_sample
-
     w = World.empty() if world is None else world
     w.reset()
     center = w.observe().tcp_pose
@@ -83,7 +80,7 @@ def step_timing(n: int = 2000, world: World | None = None) -> dict[str, float]:
         t2 = pc()
         mujoco.mj_step(m, d)
         t3 = pc()
-        _ft_sample(
+        ft_sample(
             d.sensordata,
             w._fadr,
             w._tadr,

@@ -54,14 +54,14 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from lfd._qkernels import mat2quat
 from lfd.sim.robot import (
     Q_HOME,
     TORQUE_LIMITS,
     TORQUE_RATE_LIMIT,
     PinocchioPanda,
-    _check_pose,
-    _check_vec,
-    _mat2quat,
+    check_pose,
+    check_vec,
 )
 
 __all__ = [
@@ -93,9 +93,6 @@ DEFAULT_NULLSPACE_STIFFNESS = 10.0
 # --------------------------------------------------------------------------------------------
 # Input validation and helpers
 # --------------------------------------------------------------------------------------------
-
-
-_vec = _check_vec
 
 
 def _mat6(x, name: str) -> np.ndarray:
@@ -157,8 +154,8 @@ def orientation_error(q_d: Sequence[float], q: Sequence[float]) -> np.ndarray:
 
     The shorter of ``q_d q^-1`` and its negative is used, so the angle is in [0, pi].
     """
-    qd = _vec(q_d, 4, "q_d")
-    qq = _vec(q, 4, "q")
+    qd = check_vec(q_d, 4, "q_d")
+    qq = check_vec(q, 4, "q")
     for a, nm in ((qd, "q_d"), (qq, "q")):
         if abs(np.linalg.norm(a) - 1.0) > 1e-6:
             raise ValueError(f"{nm} = {a} is not a unit quaternion")
@@ -252,7 +249,7 @@ def _impedance_kernel(
     xdot = out[19:25]
 
     # Pose error (log map) and twist error.
-    _mat2quat(H, quat)
+    mat2quat(H, quat)
     for i in range(3):
         e[i] = target[i] - H[i, 3]
     _quat_err(target[3:7], quat, e[3:6])
@@ -422,7 +419,7 @@ class CartesianImpedanceController:
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
-        limits = _vec(torque_limits, 7, "torque_limits")
+        limits = check_vec(torque_limits, 7, "torque_limits")
         if np.any(limits <= 0):
             raise ValueError("torque_limits must be positive")
         if not (np.isfinite(torque_rate_limit) and torque_rate_limit > 0):
@@ -483,9 +480,9 @@ class CartesianImpedanceController:
         """Desired TCP pose ``x_d`` (7: x, y, z, qw, qx, qy, qz), twist ``xd_dot`` and
         acceleration ``xd_ddot`` (6, world frame, linear then angular; default 0), and optionally
         new ``K`` / ``D`` (see :meth:`set_stiffness`; ``D`` alone keeps ``K``)."""
-        p = _check_pose(pose, "pose")
-        v = np.zeros(6) if twist is None else _vec(twist, 6, "twist")
-        a = np.zeros(6) if accel is None else _vec(accel, 6, "accel")
+        p = check_pose(pose, "pose")
+        v = np.zeros(6) if twist is None else check_vec(twist, 6, "twist")
+        a = np.zeros(6) if accel is None else check_vec(accel, 6, "accel")
         if K is not None:
             self.set_stiffness(K, D)
         elif D is not None:
@@ -502,7 +499,7 @@ class CartesianImpedanceController:
         """Null-space posture ``q_0`` (7), stiffness ``K_0`` [Nm/rad] and damping ``D_0``
         [Nm s/rad] (scalars or 7-vectors; damping defaults to ``2 sqrt(K_0)``)."""
         if q_null is not None:
-            self._null[:7] = _vec(q_null, 7, "q_null")
+            self._null[:7] = check_vec(q_null, 7, "q_null")
         if stiffness is not None:
             k = np.broadcast_to(np.asarray(stiffness, dtype=float), (7,))
             if not np.all(np.isfinite(k)) or np.any(k < 0):

@@ -20,8 +20,8 @@ the two engines to ~1e-14 (``tests/test_sim_robot.py``).
 Conventions (DESIGN.md Sec. 3), used everywhere in ``lfd``:
 
 - quaternions are (w, x, y, z); Pinocchio's ``Quaternion.coeffs()`` is (x, y, z, w) and is
-  converted only here, in :func:`quat_xyzw_to_wxyz` / :func:`quat_wxyz_to_xyzw` /
-  :func:`se3_to_pose` / :func:`pose_to_se3`;
+  converted only at this boundary, in :func:`se3_to_pose` / :func:`pose_to_se3` (with
+  :func:`lfd.manifolds.quat_from_xyzw` / :func:`lfd.manifolds.quat_to_xyzw`);
 - a pose is a 7-vector ``[x, y, z, qw, qx, qy, qz]``;
 - twists and wrenches are 6-vectors (linear, angular) in the WORLD frame; Jacobians are
   Pinocchio's ``LOCAL_WORLD_ALIGNED`` (world-frame velocity of the frame origin, world angular
@@ -67,6 +67,9 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from lfd._qkernels import mat2quat
+from lfd.manifolds import quat_from_xyzw, quat_to_xyzw
+
 __all__ = [
     "ARM_JOINTS",
     "ARMATURE",
@@ -96,12 +99,13 @@ __all__ = [
     "TORQUE_LIMITS",
     "TORQUE_RATE_LIMIT",
     "attach_panda",
+    "check_pose",
+    "check_vec",
     "panda_mjcf",
     "panda_spec",
     "panda_urdf_path",
+    "pose_from_homogeneous",
     "pose_to_se3",
-    "quat_wxyz_to_xyzw",
-    "quat_xyzw_to_wxyz",
     "se3_to_pose",
 ]
 
@@ -183,22 +187,6 @@ PAD_RGBA = (0.15, 0.15, 0.15, 1.0)
 # --------------------------------------------------------------------------------------------
 
 
-def quat_xyzw_to_wxyz(q_xyzw: Sequence[float] | np.ndarray) -> np.ndarray:
-    """Reorder a quaternion from Pinocchio/Eigen/scipy order (x, y, z, w) to lfd's (w, x, y, z)."""
-    q = np.asarray(q_xyzw, dtype=float)
-    if q.shape != (4,):
-        raise ValueError(f"quaternion must have shape (4,), got {q.shape}")
-    return np.array([q[3], q[0], q[1], q[2]])
-
-
-def quat_wxyz_to_xyzw(q_wxyz: Sequence[float] | np.ndarray) -> np.ndarray:
-    """Reorder a quaternion from lfd's (w, x, y, z) to Pinocchio/Eigen/scipy order (x, y, z, w)."""
-    q = np.asarray(q_wxyz, dtype=float)
-    if q.shape != (4,):
-        raise ValueError(f"quaternion must have shape (4,), got {q.shape}")
-    return np.array([q[1], q[2], q[3], q[0]])
-
-
 @numba.njit(cache=True)
 def _finite(a) -> bool:  # pragma: no cover - numba
     for x in a:
@@ -222,47 +210,14 @@ def _normalized_pose(p, out) -> float:  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _mat2quat(R, out):  # pragma: no cover - numba
-    """Rotation (top-left 3x3 of ``R``) -> unit quaternion (w, x, y, z), Shepperd's method."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        out[0] = 0.25 * s
-        out[1] = (R[2, 1] - R[1, 2]) / s
-        out[2] = (R[0, 2] - R[2, 0]) / s
-        out[3] = (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
-        out[0] = (R[2, 1] - R[1, 2]) / s
-        out[1] = 0.25 * s
-        out[2] = (R[0, 1] + R[1, 0]) / s
-        out[3] = (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
-        out[0] = (R[0, 2] - R[2, 0]) / s
-        out[1] = (R[0, 1] + R[1, 0]) / s
-        out[2] = 0.25 * s
-        out[3] = (R[1, 2] + R[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
-        out[0] = (R[1, 0] - R[0, 1]) / s
-        out[1] = (R[0, 2] + R[2, 0]) / s
-        out[2] = (R[1, 2] + R[2, 1]) / s
-        out[3] = 0.25 * s
-    n = math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
-    for i in range(4):
-        out[i] /= n
-
-
-@numba.njit(cache=True)
-def _pose_from_homogeneous(H, out):  # pragma: no cover - numba
+def pose_from_homogeneous(H, out):  # pragma: no cover - numba
     """4x4 homogeneous transform -> pose [x, y, z, qw, qx, qy, qz] in ``out`` (7)."""
     for i in range(3):
         out[i] = H[i, 3]
-    _mat2quat(H, out[3:7])
+    mat2quat(H, out[3:7])
 
 
-def _check_vec(x, n: int, name: str) -> np.ndarray:
+def check_vec(x, n: int, name: str) -> np.ndarray:
     """``x`` as a float array of shape (n,), or a ValueError naming ``name``."""
     a = np.asarray(x, dtype=float)
     if a.shape != (n,):
@@ -272,7 +227,7 @@ def _check_vec(x, n: int, name: str) -> np.ndarray:
     return a
 
 
-def _check_pose(pose: Sequence[float] | np.ndarray, name: str = "pose") -> np.ndarray:
+def check_pose(pose: Sequence[float] | np.ndarray, name: str = "pose") -> np.ndarray:
     """A validated copy of a pose with the quaternion normalised (|norm - 1| <= 1e-6 required)."""
     p = np.asarray(pose, dtype=float)
     if p.shape != (7,):
@@ -292,13 +247,13 @@ def se3_to_pose(M: pin.SE3) -> np.ndarray:
     """Pinocchio ``SE3`` -> lfd pose ``[x, y, z, qw, qx, qy, qz]`` (handles the xyzw boundary)."""
     q = pin.Quaternion(M.rotation)
     q.normalize()
-    return np.concatenate([M.translation, quat_xyzw_to_wxyz(q.coeffs())])
+    return np.concatenate([M.translation, quat_from_xyzw(q.coeffs())])
 
 
 def pose_to_se3(pose: Sequence[float] | np.ndarray) -> pin.SE3:
     """lfd pose ``[x, y, z, qw, qx, qy, qz]`` -> Pinocchio ``SE3``."""
-    p = _check_pose(pose)
-    x, y, z, w = quat_wxyz_to_xyzw(p[3:])
+    p = check_pose(pose)
+    x, y, z, w = quat_to_xyzw(p[3:])
     return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), p[:3].copy())
 
 
@@ -355,7 +310,7 @@ def _resolve_mesh(file: str, urdf: pathlib.Path) -> pathlib.Path:
 def _set_frame(obj, pose: np.ndarray | None) -> None:
     if pose is None:
         return
-    p = _check_pose(pose, "base_pose")
+    p = check_pose(pose, "base_pose")
     obj.pos = p[:3]
     obj.quat = p[3:]
 

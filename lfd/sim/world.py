@@ -65,9 +65,9 @@ from lfd.sim.robot import (
     TCP_BODY,
     TCP_SITE,
     PinocchioPanda,
-    _pose_from_homogeneous,
     attach_panda,
     panda_spec,
+    pose_from_homogeneous,
 )
 
 __all__ = [
@@ -77,6 +77,8 @@ __all__ = [
     "Observation",
     "World",
     "configure_physics",
+    "ft_sample",
+    "look_at_quat",
     "workcell_spec",
 ]
 
@@ -105,7 +107,7 @@ def configure_physics(spec: mujoco.MjSpec) -> mujoco.MjSpec:
     return spec
 
 
-def _look_at_quat(eye, target) -> np.ndarray:
+def look_at_quat(eye, target) -> np.ndarray:
     """Quaternion (w,x,y,z) of a MuJoCo camera at ``eye`` looking at ``target`` (z up)."""
     eye, target = np.asarray(eye, float), np.asarray(target, float)
     back = eye - target
@@ -181,7 +183,7 @@ def workcell_spec(
     cam = wb.add_camera()
     cam.name = "overview"
     cam.pos = [1.6, -1.1, 0.9]
-    cam.quat = _look_at_quat(cam.pos, [0.45, 0.0, 0.2])
+    cam.quat = look_at_quat(cam.pos, [0.45, 0.0, 0.2])
     cam.fovy = 45.0
 
     if robot and prefix:
@@ -210,7 +212,7 @@ class Observation:
 
 
 @numba.njit(cache=True)
-def _ft_sample(
+def ft_sample(
     sensordata,
     fadr,
     tadr,
@@ -462,7 +464,7 @@ class World:
         kin, od, fid = self.kinematics.model, self._obs_data, self._obs_frame
         pin.forwardKinematics(kin, od, q, qd)
         pose = np.empty(7)
-        _pose_from_homogeneous(pin.updateFramePlacement(kin, od, fid).homogeneous, pose)
+        pose_from_homogeneous(pin.updateFramePlacement(kin, od, fid).homogeneous, pose)
         twist = pin.getFrameVelocity(kin, od, fid, pin.LOCAL_WORLD_ALIGNED).vector.copy()
         return Observation(
             time=float(d.time),
@@ -617,7 +619,7 @@ class World:
         mujoco.mj_forward(m, d)
         self._ft_bias[:] = 0.0
         self._ft_state[:] = 0.0
-        _ft_sample(
+        ft_sample(
             d.sensordata,
             self._fadr,
             self._tadr,
@@ -679,7 +681,7 @@ class World:
             if noisy:
                 self.rng.standard_normal(6, out=noise)
                 noise *= self._noise_std
-            _ft_sample(
+            ft_sample(
                 sens,
                 fadr,
                 tadr,

@@ -17,15 +17,16 @@ import time
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from lfd.manifolds import matrix_to_quat, quat_conj, quat_mul, quat_to_matrix
+from lfd.manifolds import matrix_to_quat, pose_mul, quat_conj, quat_mul, quat_to_matrix
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import params as P
-from lfd.sim.world import World, workcell_spec
+from lfd.sim.world import World, look_at_quat, workcell_spec
 
 __all__ = [
     "BOX",
@@ -38,15 +39,14 @@ __all__ = [
     "check_part_offset",
     "jittered_start",
     "subtree_mask",
-    "pose_mul",
-    "pose_inv",
     "pose_from",
     "quat_yaw",
-    "yaw_of",
     "add_box",
     "add_ring",
     "add_chamfer_ring",
     "add_slider",
+    "slider_excludes",
+    "gear_looks",
     "R_DOWN",
 ]
 
@@ -83,24 +83,6 @@ def pose_from(pos: Sequence[float], R: np.ndarray | None = None, quat=None) -> n
         quat = np.array([1.0, 0, 0, 0]) if R is None else matrix_to_quat(np.asarray(R))
     q = np.asarray(quat, dtype=float)
     return np.concatenate([np.asarray(pos, dtype=float), q / np.linalg.norm(q)])
-
-
-def pose_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Composition ``a * b`` of two poses (b expressed in a's frame)."""
-    Ra = quat_to_matrix(a[3:])
-    return np.concatenate([a[:3] + Ra @ b[:3], quat_mul(a[3:], b[3:])])
-
-
-def pose_inv(a: np.ndarray) -> np.ndarray:
-    """Inverse of a pose."""
-    Ra = quat_to_matrix(a[3:])
-    return np.concatenate([-Ra.T @ a[:3], quat_conj(a[3:])])
-
-
-def yaw_of(quat: np.ndarray) -> float:
-    """Rotation angle about world z of the x axis of ``quat`` (for near-vertical frames)."""
-    R = quat_to_matrix(np.asarray(quat, dtype=float))
-    return math.atan2(R[1, 0], R[0, 0])
 
 
 def tcp_down(pos: Sequence[float], yaw: float = 0.0) -> np.ndarray:
@@ -216,6 +198,21 @@ def add_slider(parent, name: str, pos: Sequence[float], *, travel: float, fricti
 
 #: (fixture, slider) body names created by :func:`add_slider` during the current ``build``.
 _SLIDERS: list[tuple[str, str]] = []
+
+
+@contextmanager
+def slider_excludes(spec: mujoco.MjSpec):
+    """Context for building a scene into ``spec``: the sliders that :func:`add_slider` adds
+    inside it get a contact exclude with their fixture when it ends (a slider and the body it
+    slides in always overlap)."""
+    _SLIDERS.clear()
+    try:
+        yield spec
+        for parent, child in _SLIDERS:
+            ex = spec.add_exclude()
+            ex.bodyname1, ex.bodyname2 = parent, child
+    finally:
+        _SLIDERS.clear()
 
 
 # ------------------------------------------------------------------------------------------
@@ -388,17 +385,13 @@ class Task(ABC):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
             attach_panda(spec)
-        _SLIDERS.clear()
-        self.build(spec)
-        #: the fixture pose the trial draws (before ``part_offset``): the robot's start follows it
-        self.nominal_fixture_pose = getattr(self, "fixture_pose", None)
-        self.part_offset = offset
-        if offset is not None:
-            self._offset_fixture(spec, offset)
-        for parent, child in _SLIDERS:
-            ex = spec.add_exclude()
-            ex.bodyname1, ex.bodyname2 = parent, child
-        _SLIDERS.clear()
+        with slider_excludes(spec):
+            self.build(spec)
+            #: the fixture pose the trial draws (before ``part_offset``): the start follows it
+            self.nominal_fixture_pose = getattr(self, "fixture_pose", None)
+            self.part_offset = offset
+            if offset is not None:
+                self._offset_fixture(spec, offset)
         self._add_cameras(spec)
         fstd = self.rand.uniform("ft_noise_force", *P.FT_NOISE_FORCE) if ft_noise else 0.0
         tstd = self.rand.uniform("ft_noise_torque", *P.FT_NOISE_TORQUE) if ft_noise else 0.0
@@ -495,18 +488,16 @@ class Task(ABC):
 
     def _add_cameras(self, spec: mujoco.MjSpec) -> None:
         """Close-up camera ``closeup`` at :meth:`closeup_target` (set by the skills)."""
-        from lfd.sim.world import _look_at_quat
-
         target, eye = self.closeup()
         cam = spec.worldbody.add_camera()
         cam.name = "closeup"
         cam.pos = list(eye)
-        cam.quat = _look_at_quat(eye, target)
+        cam.quat = look_at_quat(eye, target)
         cam.fovy = 40.0
         wc = spec.worldbody.add_camera()
         wc.name = "workcell"
         wc.pos = [1.55, 0.9, 0.85]
-        wc.quat = _look_at_quat(wc.pos, [0.4, 0.05, 0.1])
+        wc.quat = look_at_quat(wc.pos, [0.4, 0.05, 0.1])
         wc.fovy = 45.0
 
     def closeup(self) -> tuple[np.ndarray, np.ndarray]:
@@ -668,10 +659,10 @@ def build_static_gear(fx, mu: float, z0: float) -> None:
     zt = z0 + P.GEAR_HEIGHT
     add_ring(fx, "gear_bore", P.GEAR_BORE_RADIUS, P.GEAR_HUB_RADIUS + 0.004, z0, zt, 12,
              rgba=GEAR_RGBA, friction=mu)
-    _gear_looks(fx, z0, bore=True)
+    gear_looks(fx, z0, bore=True)
 
 
-def _gear_looks(body, z0: float, bore: bool) -> None:
+def gear_looks(body, z0: float, bore: bool) -> None:
     """Visual-only gear disc, hub and 30 teeth (origin: axis at the disc bottom ``z0``)."""
     dh = P.GEAR_DISC_HEIGHT
     r_in = P.GEAR_HUB_RADIUS + 0.003 if bore else 0.0
@@ -700,7 +691,7 @@ def build_gear_geoms(body, mu: float, mass: float = P.GEAR_MASS) -> None:
             rgba=STEEL, friction=mu, mass=0.1 * mass)
     add_box(body, "gear_bore_v", (P.GEAR_BORE_RADIUS, 0.0005), (0, 0, P.GEAR_HEIGHT + 0.0003),
             geomtype=CYLINDER, rgba=DARK, collide=False)
-    _gear_looks(body, 0.0, bore=False)
+    gear_looks(body, 0.0, bore=False)
 
 
 def build_shaft_geoms(body, mu: float, mass: float = P.SHAFT_MASS) -> None:

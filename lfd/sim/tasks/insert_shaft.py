@@ -22,7 +22,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from lfd.manifolds import quat_to_matrix
+from lfd.manifolds import pose_inv, pose_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
     Task,
@@ -32,8 +32,6 @@ from lfd.sim.tasks.common import (
     fixture_body,
     hand_pose_in_tcp,
     pose_from,
-    pose_inv,
-    pose_mul,
     quat_yaw,
     tcp_down,
 )

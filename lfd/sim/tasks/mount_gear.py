@@ -21,7 +21,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from lfd.manifolds import quat_to_matrix
+from lfd.manifolds import pose_inv, pose_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
     DARK,
@@ -33,8 +33,6 @@ from lfd.sim.tasks.common import (
     fixture_body,
     hand_pose_in_tcp,
     pose_from,
-    pose_inv,
-    pose_mul,
     quat_yaw,
 )
 

@@ -7,8 +7,9 @@ from abc import abstractmethod
 import mujoco
 import numpy as np
 
+from lfd.manifolds import pose_mul
 from lfd.sim.tasks import params as P
-from lfd.sim.tasks.common import R_DOWN, Task, pose_from, pose_mul, quat_yaw
+from lfd.sim.tasks.common import R_DOWN, Task, pose_from, quat_yaw
 
 
 class PickTask(Task):

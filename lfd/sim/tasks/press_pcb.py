@@ -29,7 +29,7 @@ import collections
 import mujoco
 import numpy as np
 
-from lfd.manifolds import quat_to_matrix
+from lfd.manifolds import pose_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
     BRASS,
@@ -40,7 +40,6 @@ from lfd.sim.tasks.common import (
     add_box,
     add_slider,
     pose_from,
-    pose_mul,
     quat_yaw,
     tcp_down,
 )
