@@ -37,8 +37,8 @@ Two methods, registered in :data:`lfd.eval.trials.METHODS` (``method(task, seed)
     changes, the "zig-zag pattern with harsh transitions" of the paper's Fig. 8.
 
 Traces for Fig. 8: :func:`record_trace` runs one trial of ANY registered method (also ``ours``)
-and returns the executed TCP trajectory sampled at 100 Hz (:class:`Trace`), with
-:meth:`Trace.plane` for the paper's projections (y-z for insert_shaft, x-z for slide_peg).
+and returns the executed TCP trajectory sampled at 100 Hz (:class:`BaselineTrace`), with
+:meth:`BaselineTrace.plane` for the paper's projections (y-z for insert_shaft, x-z for slide_peg).
 
 Determinism: everything depends only on the trial seed (the scene) and, for ``replay``, on the
 dataset files; no global random state is used.
@@ -91,7 +91,7 @@ __all__ = [
     "run_replay",
     "method_replay",
     "method_manual",
-    "Trace",
+    "BaselineTrace",
     "record_trace",
 ]
 
@@ -568,7 +568,7 @@ _register()
 # Executed trajectories (Fig. 8)
 # ==========================================================================================
 @dataclass
-class Trace:
+class BaselineTrace:
     """Executed TCP trajectory of one trial: ``t`` (n,) [s] from the method's start, ``pose``
     (n, 7) (the robot's report), ``target`` (n, 7) (the impedance set-point), ``wrench``
     (n, 6), and the trial's outcome."""
@@ -601,7 +601,7 @@ class Trace:
 
 
 def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
-                 settle: bool = True) -> Trace:
+                 settle: bool = True) -> BaselineTrace:
     """Run one trial of ``method`` (any method of :data:`lfd.eval.trials.METHODS`) on the scene of
     ``seed`` and return its executed trajectory sampled at ``hz`` (also through the evaluator's
     settling time if ``settle``), with the physical check's outcome."""
@@ -644,6 +644,6 @@ def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
         task.run()
     w.post_hooks.remove(sample)
     ok, reason, metrics = task.check()
-    return Trace(skill, method, int(seed), np.array(buf["t"]), np.array(buf["pose"]),
+    return BaselineTrace(skill, method, int(seed), np.array(buf["t"]), np.array(buf["pose"]),
                  np.array(buf["target"]), np.array(buf["wrench"]), bool(ok), reason, metrics,
                  out)

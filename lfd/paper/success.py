@@ -481,8 +481,8 @@ def sweep_info(meta: Mapping) -> dict:
 # --- the mechanism behind a success -------------------------------------------------------------
 def peak_contact(trace, axis: int = 2) -> dict:
     """Where the contact force along ``axis`` (default z) of an executed trajectory
-    (:class:`lfd.eval.baselines.Trace`, from :func:`lfd.eval.baselines.record_trace`) peaks: its time
-    ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
+    (:class:`lfd.eval.baselines.BaselineTrace`, from :func:`lfd.eval.baselines.record_trace`)
+    peaks: its time ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
     is *beyond* its impedance set-point along the push at that moment, ``beyond_mm`` (> 0: the
     arm has overshot the set-point, carried by its momentum, so the force is not the
     spring's ``K (x_d - x)``), the TCP velocity ``v`` [m/s] (finite differences) and the
