@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lfd.paper import adaptation as A
-from lfd.sim.disturbances import ContactForce, Push
+from lfd.sim.disturbances import ContactForce, Push, UnsensedPush, make_disturbances
 from lfd.skill import DT
 
 
@@ -70,14 +70,14 @@ def test_make_disturbances_names():
     class FakeTask:
         T = 5.0
 
-    hooks = A.make_disturbances(["push-x", "force-z-push", "unsensed-push-x"], FakeTask())
+    hooks = make_disturbances(["push-x", "force-z-push", "unsensed-push-x"], FakeTask())
     assert isinstance(hooks[0], Push) and hooks[0].t0 == pytest.approx(1.5)
     assert isinstance(hooks[1], ContactForce) and hooks[1].contact_threshold == 30.0
-    assert isinstance(hooks[2], A.UnsensedPush) and hooks[2].force == A.FIG6_PUSH["force"]
+    assert isinstance(hooks[2], UnsensedPush) and hooks[2].force == A.FIG6_PUSH["force"]
     with pytest.raises(ValueError, match="unknown disturbance 'shake'"):
-        A.make_disturbances(["shake"], FakeTask())
+        make_disturbances(["shake"], FakeTask())
     with pytest.raises(TypeError):
-        A.make_disturbances("push-x", FakeTask())
+        make_disturbances("push-x", FakeTask())
     with pytest.raises(ValueError, match="unknown method"):
         A.run_adaptation("insert_shaft", "magic")
     with pytest.raises(ValueError, match="unknown condition"):
@@ -102,7 +102,7 @@ def test_unsensed_push_is_not_measured():
 
     w = World.empty()
     w.hold()
-    p = A.UnsensedPush(force=20.0, t0=0.0, duration=0.2, axis="x")
+    p = UnsensedPush(force=20.0, t0=0.0, duration=0.2, axis="x")
     f = []
     for _ in range(150):
         p(w)

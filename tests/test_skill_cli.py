@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from lfd.cli.skill import learn_main, run_main
 from lfd.execution import Trace
+from lfd.sim.disturbances import DISTURBANCES, make_disturbance
 from lfd.skill import ForcefulSkill
-from lfd.cli.skill import DISTURBANCES, learn_main, make_disturbance, run_main
 
 
 def _last_json(capsys) -> tuple[str, dict]:

@@ -14,9 +14,10 @@
     scene's physical check) and, for ``ours``/``pose``, the re-plan timing; ``--trace`` saves
     the execution trace (``lfd.trace`` npz), ``--video`` an MP4/GIF of the close-up camera.
     Methods: any of :data:`lfd.eval.trials.METHODS` (``ours``, ``pose``, ``replay``, ``manual``,
-    ``oracle``, ...). Disturbances (:data:`DISTURBANCES`, paper Fig. 7): ``push-x``/``push-y``
-    (a 20 N push on the tool for 0.5 s starting at 30 % of the skill), ``force-z`` (15 N lift
-    for 0.5 s once in contact), ``force-z-down`` (15 N push down).
+    ``oracle``, ...). Disturbances: the catalogue :data:`lfd.sim.disturbances.DISTURBANCES`
+    (paper Fig. 6 and 7), e.g. ``push-x``/``push-y`` (a 20 N push on the tool for 0.5 s starting
+    at 30 % of the skill), ``force-z`` (15 N lift for 0.5 s once in contact), ``force-z-down``
+    (15 N push down).
 """
 
 from __future__ import annotations
@@ -25,48 +26,13 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["learn_main", "run_main", "DISTURBANCES", "make_disturbance"]
+from lfd.sim.disturbances import DISTURBANCES, make_disturbance
 
-
-def _push(axis: str, sign: float) -> Callable:
-    def make(task):
-        from lfd.sim.disturbances import Push
-
-        return Push(force=sign * 20.0, t0=0.3 * task.T, duration=0.5, axis=axis)
-
-    return make
-
-
-def _contact(force: float) -> Callable:
-    def make(task):
-        from lfd.sim.disturbances import ContactForce
-
-        return ContactForce(force=force, duration=0.5)
-
-    return make
-
-
-#: Named disturbances of ``lfd run --disturb`` (paper Fig. 7), as ``task -> hook``.
-DISTURBANCES: dict[str, Callable] = {
-    "push-x": _push("x", 1.0),
-    "push-y": _push("y", 1.0),
-    "push-minus-x": _push("x", -1.0),
-    "force-z": _contact(15.0),
-    "force-z-down": _contact(-15.0),
-}
-
-
-def make_disturbance(name: str, task):
-    """The pre-step hook of disturbance ``name`` for ``task`` (see :data:`DISTURBANCES`)."""
-    try:
-        return DISTURBANCES[name](task)
-    except KeyError:
-        known = ", ".join(DISTURBANCES)
-        raise ValueError(f"unknown disturbance {name!r}; known: {known}") from None
+__all__ = ["learn_main", "run_main"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,8 +140,8 @@ def run_main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     trace = None
     if a.method in ("ours", "pose") and (a.trace or a.skill_file or a.replan_hz is not None):
-        from lfd.execution import ExecutionConfig, SkillExecutor
         from lfd.eval.methods import learned_skill
+        from lfd.execution import ExecutionConfig, SkillExecutor
         from lfd.skill import ForcefulSkill
 
         skill = (ForcefulSkill.load(a.skill_file) if a.skill_file

@@ -17,23 +17,23 @@ Fig. 6 (:func:`fig6_run`, :func:`draw_fig6_scheme`, :func:`draw_fig6_timeline`)
 
     The transition phase needs a discrepancy the plan does not explain. A push on the tool
     below the wrist sensor is measured, so its virtual attractor stays on the reference (Fig.
-    7: no transition). :class:`UnsensedPush` pushes the flange *above* the sensor (a hand on
-    the arm, :data:`FIG6_PUSH`): the robot moves and nothing measures why, so ``y_t`` leaves
-    the reference. Whether the gate of the transition fires (``y_t`` outside the current
-    Gaussian, inflated by the observation noise ``transition_noise``, at chi-square(6) 99.9 %
-    for 10 consecutive samples) depends on how far the learned stiffness lets the push move the
-    arm; with the default noise (1 cm / 0.1 rad) it may not (the page reports it). The figure
-    run uses :data:`FIG6_CONFIG`, the default executor with a tighter observation noise (3 mm /
-    0.03 rad), so that the transition fires; it is the only change.
+    7: no transition). :class:`~lfd.sim.disturbances.UnsensedPush` pushes the flange *above*
+    the sensor (a hand on the arm, :data:`FIG6_PUSH`): the robot moves and nothing measures
+    why, so ``y_t`` leaves the reference. Whether the gate of the transition fires (``y_t``
+    outside the current Gaussian, inflated by the observation noise ``transition_noise``, at
+    chi-square(6) 99.9 % for 10 consecutive samples) depends on how far the learned stiffness
+    lets the push move the arm; with the default noise (1 cm / 0.1 rad) it may not (the page
+    reports it). The figure run uses :data:`FIG6_CONFIG`, the default executor with a tighter
+    observation noise (3 mm / 0.03 rad), so that the transition fires; it is the only change.
 
 Fig. 7 (:func:`fig7_runs`, :func:`fig7_table`, :func:`draw_fig7`, :func:`draw_fig7_forces`)
     insert_shaft under the named disturbances of ``lfd run --disturb``
-    (:data:`lfd.cli.skill.DISTURBANCES`: ``push-x``, a 20 N push along x for 0.5 s at 30 % of
-    the skill; ``force-z`` / ``force-z-down``, a 15 N lift / push-down for 0.5 s once the
+    (:data:`lfd.sim.disturbances.DISTURBANCES`: ``push-x``, a 20 N push along x for 0.5 s at
+    30 % of the skill; ``force-z`` / ``force-z-down``, a 15 N lift / push-down for 0.5 s once the
     sensed force exceeds 5 N, i.e. when the shaft first touches the gear) and, since the paper
     disturbs the force "during insertion" and reads the pushing force, the same 15 N lift and
     push-down once the sensed force exceeds 30 N, i.e. while the shaft is pushed against the
-    click (``force-z-push``, ``force-z-down-push``, :data:`EXTRA_DISTURBANCES`); ``fig7``
+    click (``force-z-push``, ``force-z-down-push``, of the same catalogue); ``fig7``
     combines ``push-x`` and ``force-z-push`` in one run, as the paper's figure. Each for ``ours``
     and the pose baseline. Measured per run (:func:`deviation_metrics`, :func:`force_metrics`):
     the largest deviation of the tool from the reference in the pushed axis and when it is back
@@ -54,16 +54,23 @@ import numpy as np
 
 from lfd.execution import ExecutionConfig, SkillExecutor, Trace
 from lfd.manifolds import R3S3
-from lfd.sim.disturbances import ContactForce, Push
+from lfd.sim.disturbances import (
+    AXES,
+    UNSENSED_PUSH,
+    ContactForce,
+    Push,
+    UnsensedPush,
+    make_disturbances,
+)
 from lfd.skill import DT, ForcefulSkill
 
 if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = [
-    "FIG6_SEED", "FIG7_SEED", "FIG6_CONFIG", "FIG6_PUSH", "EXTRA_DISTURBANCES",
-    "FIG7_CONDITIONS", "UnsensedPush", "ReplanSnapshot", "RecordingExecutor", "AdaptationRun",
-    "make_disturbances", "run_adaptation", "fig6_run", "fig6_numbers",
+    "FIG6_SEED", "FIG7_SEED", "FIG6_CONFIG", "FIG6_PUSH",
+    "FIG7_CONDITIONS", "ReplanSnapshot", "RecordingExecutor", "AdaptationRun",
+    "run_adaptation", "fig6_run", "fig6_numbers",
     "demo_push_force", "deviation_metrics", "force_metrics", "FIG7_PAGE", "fig7_runs",
     "fig7_table",
     "draw_fig6_scheme", "draw_fig6_timeline", "draw_fig7", "draw_fig7_forces",
@@ -75,51 +82,9 @@ FIG7_SEED = 71
 
 #: Fig. 6's executor options: the default executor with a tighter noise of the transition gate.
 FIG6_CONFIG = {"transition_noise": (0.003, 0.03)}
-#: Fig. 6's disturbance: 30 N along x above the wrist sensor, 0.5 s from 30 % of the skill.
-FIG6_PUSH = {"force": 30.0, "fraction": 0.3, "duration": 0.5, "axis": "x"}
-
-_AXES = {"x": 0, "y": 1, "z": 2}
-
-
-# ---------------------------------------------------------------------------------------------
-# Disturbances
-# ---------------------------------------------------------------------------------------------
-@dataclass
-class UnsensedPush(Push):
-    """A :class:`~lfd.sim.disturbances.Push` applied to the flange, above the wrist sensor
-    (``World.apply_tcp_wrench(..., below_sensor=False)``): the robot is pushed and the sensor
-    does not see it, as a hand on the arm. Same limits and profile as ``Push``."""
-
-    def __call__(self, world) -> None:
-        if self._start is None:
-            self._start = world.time
-        f = self.force_at(world.time - self._start)
-        if f != 0.0 or self._on:
-            world.apply_tcp_wrench(np.concatenate([f * self._dir, np.zeros(3)]),
-                                   below_sensor=False)
-            self._on = f != 0.0
-
-
-def _contact_in_push(force: float) -> Callable:
-    def make(task):
-        return ContactForce(force=force, duration=0.5, contact_threshold=30.0)
-
-    return make
-
-
-def _unsensed_push(task):
-    p = FIG6_PUSH
-    return UnsensedPush(force=p["force"], t0=p["fraction"] * task.T, duration=p["duration"],
-                        axis=p["axis"])
-
-
-#: Disturbances beyond ``lfd run --disturb``: the 15 N lift / push-down of ``force-z`` once the
-#: sensed force exceeds 30 N (while the shaft is pushed), and Fig. 6's push above the sensor.
-EXTRA_DISTURBANCES: dict[str, Callable] = {
-    "force-z-push": _contact_in_push(15.0),
-    "force-z-down-push": _contact_in_push(-15.0),
-    "unsensed-push-x": _unsensed_push,
-}
+#: Fig. 6's disturbance (the catalogue's ``unsensed-push-x``): 30 N along x above the wrist
+#: sensor, 0.5 s from 30 % of the skill.
+FIG6_PUSH = UNSENSED_PUSH
 
 #: Fig. 7's conditions: name -> the disturbances of the run.
 FIG7_CONDITIONS: dict[str, tuple[str, ...]] = {
@@ -131,25 +96,6 @@ FIG7_CONDITIONS: dict[str, tuple[str, ...]] = {
     "force-z-down-push": ("force-z-down-push",),
     "fig7": ("push-x", "force-z-push"),
 }
-
-
-def make_disturbances(names: Sequence[str], task) -> list:
-    """Pre-step hooks of the named disturbances for ``task``: the names of
-    :data:`lfd.cli.skill.DISTURBANCES` and of :data:`EXTRA_DISTURBANCES`."""
-    from lfd.cli.skill import DISTURBANCES, make_disturbance
-
-    if isinstance(names, str):
-        raise TypeError("names must be a sequence of disturbance names, not a string")
-    hooks = []
-    for n in names:
-        if n in EXTRA_DISTURBANCES:
-            hooks.append(EXTRA_DISTURBANCES[n](task))
-        elif n in DISTURBANCES:
-            hooks.append(make_disturbance(n, task))
-        else:
-            known = ", ".join([*DISTURBANCES, *EXTRA_DISTURBANCES])
-            raise ValueError(f"unknown disturbance {n!r}; known: {known}")
-    return hooks
 
 
 class _AppliedForceLog:
@@ -491,8 +437,8 @@ def deviation_metrics(t: np.ndarray, pose: np.ndarray, ref: np.ndarray,
     below the threshold for ``settle`` s; NaN if never) and ``recovery_s`` (from the window's
     end; negative if back before the force ended)."""
     t = np.asarray(t, dtype=float)
-    if axis not in _AXES:
-        raise ValueError(f"axis must be one of {tuple(_AXES)}, got {axis!r}")
+    if axis not in AXES:
+        raise ValueError(f"axis must be one of {tuple(AXES)}, got {axis!r}")
     nan = float("nan")
     if window is None:
         return {"max_mm": nan, "t_max": nan, "threshold_mm": nan, "recovered_at": nan,
@@ -500,7 +446,7 @@ def deviation_metrics(t: np.ndarray, pose: np.ndarray, ref: np.ndarray,
     a, b = window
     if not (np.isfinite(a) and np.isfinite(b) and b >= a):
         raise ValueError(f"window must be (start, end) with end >= start, got {window!r}")
-    i = _AXES[axis]
+    i = AXES[axis]
     e = np.abs(np.asarray(pose)[:, i] - np.asarray(ref)[:, i])
     pre = (t >= a - 0.4) & (t < a)
     thr = max(floor, 2.0 * float(e[pre].max())) if pre.any() else floor
