@@ -5,7 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["data_dir"]
+__all__ = ["DEMO_ROOT_ENV", "data_dir", "demo_root"]
+
+#: Environment variable that overrides the root of the demonstration dataset.
+DEMO_ROOT_ENV = "LFD_DEMO_ROOT"
 
 
 def data_dir(name: str, env: str) -> Path:
@@ -18,3 +21,10 @@ def data_dir(name: str, env: str) -> Path:
     if cwd.is_dir():
         return cwd
     return Path(__file__).resolve().parents[1] / "data" / name
+
+
+def demo_root() -> Path:
+    """Root of the demonstration dataset (``<skill>/demo_*.npz`` and its manifest):
+    ``$LFD_DEMO_ROOT`` if set, else ``data/demos`` of the working directory if it exists, else
+    ``data/demos`` of the repository holding ``lfd`` (:func:`data_dir`)."""
+    return data_dir("demos", DEMO_ROOT_ENV)

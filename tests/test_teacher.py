@@ -18,7 +18,6 @@ import pytest
 from scipy import signal
 
 from lfd.sim.datasets import (
-    DEFAULT_ROOT,
     MANIFEST_NAME,
     TABLE_I_M,
     content_digest,
@@ -33,7 +32,7 @@ from lfd.manifolds import quat_conj, quat_log, quat_mul
 pytestmark = pytest.mark.sim
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = REPO / DEFAULT_ROOT
+DATA = REPO / "data" / "demos"  # the dataset committed with the repository
 LEARNING = ("lfd.tphsmm", "lfd.attractor", "lfd.stiffness", "lfd.viterbi", "lfd.lqt",
             "lfd.gaussians", "lfd.skill", "lfd.execution", "lfd.eval.baselines", "lfd.synthetic",
             "lfd.frames")

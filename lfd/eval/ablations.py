@@ -81,6 +81,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd.paths import data_dir
+
 __all__ = [
     "Ablation",
     "ABLATIONS",
@@ -200,12 +202,10 @@ _GEN_LOCK = threading.Lock()
 
 def extra_demo_root() -> Path:
     """Cache of the extra demonstrations of ``ours-M<m>``: ``$LFD_EXTRA_DEMO_ROOT`` if set,
-    else ``data/extra_demos`` of the repository holding ``lfd`` (outside ``data/demos``, so
-    that no other code loads them as part of the dataset)."""
-    env = os.environ.get("LFD_EXTRA_DEMO_ROOT")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "data" / "extra_demos"
+    else ``data/extra_demos`` of the working directory if it exists, else of the repository
+    holding ``lfd`` (:func:`lfd.paths.data_dir`; outside ``data/demos``, so that no other code
+    loads them as part of the dataset)."""
+    return data_dir("extra_demos", "LFD_EXTRA_DEMO_ROOT")
 
 
 def _dataset_seed(root: Path, skill: str) -> int:

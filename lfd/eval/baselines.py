@@ -66,7 +66,7 @@ from lfd.manifolds import (
     slerp,
     yaw_of,
 )
-from lfd.paths import data_dir
+from lfd.paths import DEMO_ROOT_ENV, demo_root
 from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
 from lfd.sim.robot import GRASP_FORCE_MAX
 from lfd.sim.tasks import params as P
@@ -102,10 +102,6 @@ DEFAULT_K.setflags(write=False)
 
 #: Skills with a manual program (paper Table II: manual N/A for press_pcb and mount_gear).
 MANUAL_SKILLS: tuple[str, ...] = ("insert_shaft", "slide_peg")
-
-#: Environment variable that overrides the root of the demonstration dataset.
-DEMO_ROOT_ENV = "LFD_DEMO_ROOT"
-
 
 class NotApplicable(ValueError):
     """The method has no program for this skill (reported as N/A, as in the paper's Table II)."""
@@ -366,12 +362,6 @@ method_manual.applies_to = frozenset(MANUAL_SKILLS)
 # Demo-replay
 # ==========================================================================================
 _DEMO_CACHE: dict[tuple[str, str], list[tuple[str, Demo]]] = {}
-
-
-def demo_root() -> Path:
-    """Root of the demonstration dataset: ``$LFD_DEMO_ROOT`` if set, else ``data/demos`` of the
-    working directory if it exists, else ``data/demos`` of the repository holding ``lfd``."""
-    return data_dir("demos", DEMO_ROOT_ENV)
 
 
 def load_skill_demos(skill: str, root: str | Path | None = None) -> list[tuple[str, Demo]]:

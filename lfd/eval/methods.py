@@ -12,12 +12,13 @@ Listed in :data:`EVALUATION_METHODS`, which :func:`lfd.eval.trials.load_plugins`
     demonstrated poses, same frames and N, executed by the same online Viterbi + LQT at the
     robot's default stiffness (400 N/m, 40 Nm/rad), with the pose itself as the observation.
 
-A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part poses,
-friction, breakaways, sensor noise and start pose per seed); the method drives it for ``task.T``
-seconds, then the evaluator settles and calls ``task.check()``. The learned skills are cached
-per process (learning takes about a second), keyed by skill, variant and demo directory.
+A trial (:func:`lfd.eval.trials.run_trial`) builds a new scene ``make(skill, seed)`` (new part
+poses, friction, breakaways, sensor noise and start pose per seed); the method drives it for
+``task.T`` seconds, then the evaluator settles and calls ``task.check()``. The learned skills
+are cached per process (learning takes about a second), keyed by skill, variant and demo
+directory.
 
-The demonstrations come from :func:`demo_root` ``/<skill>`` (``$LFD_DEMO_ROOT``, or
+The demonstrations come from :func:`lfd.paths.demo_root` ``/<skill>`` (``$LFD_DEMO_ROOT``, or
 ``data/demos``).
 """
 
@@ -28,7 +29,7 @@ import threading
 from pathlib import Path
 
 from lfd.execution import ExecutionConfig, SkillExecutor, Trace
-from lfd.paths import data_dir
+from lfd.paths import demo_root
 from lfd.skill import ForcefulSkill
 
 __all__ = ["VARIANTS", "EVALUATION_METHODS", "demo_root", "learned_skill", "run_skill_method",
@@ -42,13 +43,6 @@ VARIANTS: dict[str, dict] = {
 
 _CACHE: dict[tuple, ForcefulSkill] = {}
 _LOCK = threading.Lock()
-
-
-def demo_root() -> Path:
-    """Directory holding ``<skill>/demo_*.npz``: ``$LFD_DEMO_ROOT`` if set, else ``data/demos``
-    of the working directory if it exists, else ``data/demos`` of the repository holding
-    ``lfd`` (the same rule as :func:`lfd.eval.baselines.demo_root`)."""
-    return data_dir("demos", "LFD_DEMO_ROOT")
 
 
 def learned_skill(skill: str, variant: str = "ours", root: str | os.PathLike | None = None,

@@ -64,6 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd import paths
 from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
 from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul
@@ -138,17 +139,10 @@ BLOCKS = (("translational", slice(0, 3), "N/m"), ("rotational", slice(3, 6), "Nm
 # Data and fitting
 # ---------------------------------------------------------------------------------------------
 def demo_root(root: str | os.PathLike | None = None) -> Path:
-    """The dataset root: ``root`` if given, else ``data/demos`` of the repository that holds this
-    package, else ``data/demos`` or ``../data/demos`` relative to the working directory (the
-    book executes its pages in ``book/``)."""
-    if root is not None:
-        return Path(root)
-    candidates = [Path(__file__).resolve().parents[2] / "data" / "demos",
-                  Path("data/demos"), Path("../data/demos")]
-    for c in candidates:
-        if (c / "manifest.json").exists() or c.is_dir():
-            return c
-    raise FileNotFoundError("no dataset found: looked in " + ", ".join(map(str, candidates)))
+    """The dataset root: ``root`` if given, else :func:`lfd.paths.demo_root` (``$LFD_DEMO_ROOT``,
+    or ``data/demos`` of the working directory, or of the repository that holds ``lfd``, where
+    the book's pages, executed in ``book/``, find it)."""
+    return paths.demo_root() if root is None else Path(root)
 
 
 @dataclass

@@ -38,10 +38,10 @@ import numpy as np
 
 from lfd.demo import Demo
 from lfd.io import load_archive
+from lfd.paths import demo_root
 
 __all__ = [
     "TABLE_I_M",
-    "DEFAULT_ROOT",
     "MANIFEST_NAME",
     "derive_seed",
     "content_digest",
@@ -60,8 +60,6 @@ TABLE_I_M: dict[str, int] = {
     "slide_peg": 2,
     "press_pcb": 4,
 }
-#: Default dataset root (relative to the working directory).
-DEFAULT_ROOT = Path("data/demos")
 #: File name of the manifest in the dataset root.
 MANIFEST_NAME = "manifest.json"
 MANIFEST_FORMAT = "lfd.demos.manifest"
@@ -170,9 +168,9 @@ def generate_demos(
     seed:
         Dataset seed; the attempts' task and teacher seeds derive from it (:func:`derive_seed`).
     out_dir:
-        Directory of the files (default ``data/demos/<skill>``); created if needed. Existing
-        ``demo_*.npz`` files not rewritten by this run are removed (they would otherwise be
-        loaded with the new ones).
+        Directory of the files (default :func:`lfd.paths.demo_root` ``/<skill>``); created if
+        needed. Existing ``demo_*.npz`` files not rewritten by this run are removed (they would
+        otherwise be loaded with the new ones).
     progress:
         Show a progress bar (tqdm) on stderr.
     params:
@@ -200,7 +198,7 @@ def generate_demos(
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     params = TeacherParams() if params is None else params
-    out_dir = DEFAULT_ROOT / skill if out_dir is None else Path(out_dir)
+    out_dir = demo_root() / skill if out_dir is None else Path(out_dir)
     max_attempts = 3 * n + 5 if max_attempts is None else int(max_attempts)
 
     kept: list[tuple[int, int, int, Demo]] = []
@@ -285,10 +283,11 @@ def generate_demos(
     return demos, entry
 
 
-def verify_manifest(root: str | Path = DEFAULT_ROOT) -> list[str]:
-    """Problems of the dataset under ``root`` w.r.t. its manifest (empty list: all good):
-    missing or extra files, content digests or step counts that differ."""
-    root = Path(root)
+def verify_manifest(root: str | Path | None = None) -> list[str]:
+    """Problems of the dataset under ``root`` (default :func:`lfd.paths.demo_root`) w.r.t. its
+    manifest (empty list: all good): missing or extra files, content digests or step counts
+    that differ."""
+    root = demo_root() if root is None else Path(root)
     if not (root / MANIFEST_NAME).exists():
         return [f"{root / MANIFEST_NAME}: no manifest"]
     m = _read_manifest(root / MANIFEST_NAME)
@@ -337,11 +336,11 @@ def demos_main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.skill == "all":
         skills = list(TABLE_I_M)
-        root = DEFAULT_ROOT if args.out is None else args.out
+        root = demo_root() if args.out is None else args.out
         outs = {s: root / s for s in skills}
     elif args.skill in TABLE_I_M:
         skills = [args.skill]
-        outs = {args.skill: DEFAULT_ROOT / args.skill if args.out is None else args.out}
+        outs = {args.skill: demo_root() / args.skill if args.out is None else args.out}
     else:
         raise ValueError(f"unknown skill {args.skill!r}; known: {', '.join(TABLE_I_M)}, all")
     for s in skills:
