@@ -54,6 +54,7 @@ __all__ = [
     "rotvec_to_matrix",
     "slerp",
     "min_jerk",
+    "tangent_diagonal",
     "check_unit_quaternion",
     "QUAT_TOL",
 ]
@@ -232,6 +233,15 @@ def yaw_of(quat: np.ndarray) -> float:
     """Rotation angle about world z of the x axis of ``quat`` (for near-vertical frames)."""
     R = quat_to_matrix(np.asarray(quat, dtype=float))
     return math.atan2(R[1, 0], R[0, 0])
+
+
+def tangent_diagonal(linear, angular) -> np.ndarray:
+    """The 6-vector ``(l, l, l, a, a, a)`` of a diagonal gain on R^3 x S^3 tangent vectors
+    (linear, angular): e.g. a stiffness in N/m and Nm/rad. ``linear`` and ``angular`` are
+    scalars or 3-vectors (per axis); ``np.diag`` of the result is the 6x6 gain."""
+    lin = np.broadcast_to(np.asarray(linear, dtype=float), (3,))
+    ang = np.broadcast_to(np.asarray(angular, dtype=float), (3,))
+    return np.concatenate([lin, ang])
 
 
 # ---------------------------------------------------------------------------------------------

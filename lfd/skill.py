@@ -138,7 +138,15 @@ from lfd.demo import Demo
 from lfd.frames import Frame
 from lfd.frames import global_gmm as _global_gmm
 from lfd.io import FormatError, load_archive, save_archive
-from lfd.manifolds import R3S3, Euclidean, quat_canonical, quat_conj, quat_right_matrix, slerp
+from lfd.manifolds import (
+    R3S3,
+    Euclidean,
+    quat_canonical,
+    quat_conj,
+    quat_right_matrix,
+    slerp,
+    tangent_diagonal,
+)
 from lfd.stiffness import (
     OBJECTIVES,
     StiffnessBounds,
@@ -179,7 +187,7 @@ GRASP_THRESHOLD = 0.002
 #: 8/10 vs 10/10, the tunnel slide's end component is a sliding contact).
 FREE_MOTION_RATIO = 2.0
 #: Execution stiffness of the pose-based baseline: the robot's default (400 N/m, 40 Nm/rad).
-POSE_BASELINE_STIFFNESS = np.diag([400.0, 400.0, 400.0, 40.0, 40.0, 40.0])
+POSE_BASELINE_STIFFNESS = np.diag(tangent_diagonal(400.0, 40.0))
 POSE_BASELINE_STIFFNESS.setflags(write=False)
 #: Default stiffness bounds of a skill: from the robot's default Cartesian stiffness (400 N/m,
 #: 40 Nm/rad, the pose baseline's) up to the Franka's maximum (3000 N/m, 300 Nm/rad).

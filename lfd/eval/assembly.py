@@ -86,6 +86,7 @@ from lfd.manifolds import (
     quat_mul,
     quat_to_matrix,
 )
+from lfd.sim.impedance import stiffness_matrix
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
@@ -524,7 +525,7 @@ def transfer(world, target: np.ndarray, *, z_safe: float = Z_SAFE, gripper: floa
     posture at the target (started from ``Q_HOME``, as the per-skill scenes' start). Returns
     the duration [s]."""
     t0 = world.time
-    K = np.diag([K_TRANSFER[0]] * 3 + [K_TRANSFER[1]] * 3)
+    K = stiffness_matrix(*K_TRANSFER)
     kin = world.kinematics
     J = kin.jacobian(world.q)
     Lam = np.linalg.inv(J @ np.linalg.solve(kin.mass_matrix(world.q), J.T) + 1e-6 * np.eye(6))

@@ -67,7 +67,7 @@ from lfd.manifolds import (
     yaw_of,
 )
 from lfd.paths import DEMO_ROOT_ENV, demo_root
-from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
+from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.robot import GRASP_FORCE_MAX
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, quat_yaw
@@ -97,8 +97,7 @@ __all__ = [
 
 #: Default stiffness of the demo-replay (paper Sec. VI-B: K = 400, D = 40 "with appropriate
 #: dimensions"; rotation 40 Nm/rad, see :data:`lfd.sim.impedance.DEFAULT_ROTATIONAL_STIFFNESS`).
-DEFAULT_K = np.array([DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3)
-DEFAULT_K.setflags(write=False)
+DEFAULT_K = DEFAULT_STIFFNESS_DIAGONAL
 
 #: Skills with a manual program (paper Table II: manual N/A for press_pcb and mount_gear).
 MANUAL_SKILLS: tuple[str, ...] = ("insert_shaft", "slide_peg")

@@ -67,7 +67,7 @@ import numpy as np
 from lfd import paths
 from lfd.attractor import KP_DEFAULT, control_input
 from lfd.demo import Demo, load_demos
-from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul
+from lfd.manifolds import R3S3, quat_conj, quat_log, quat_mul, tangent_diagonal
 from lfd.skill import DEFAULT_PRIOR, DT, TABLE_I, ForcefulSkill, resample_demo, stiffness_report
 from lfd.stiffness import StiffnessBounds, StiffnessPrior
 
@@ -554,7 +554,7 @@ def oscillation_stiffness(f_hz: float | np.ndarray, K_d: float = 40.0) -> np.nda
 # Ablations
 # ---------------------------------------------------------------------------------------------
 def _kp(trans: float = KP_DEFAULT, rot: float = KP_DEFAULT) -> np.ndarray:
-    return np.diag([trans] * 3 + [rot] * 3)
+    return np.diag(tangent_diagonal(trans, rot))
 
 
 #: Stiffness bounds of the analysis variants: the :class:`lfd.stiffness.StiffnessBounds`

@@ -55,6 +55,7 @@ import numpy as np
 import pinocchio as pin
 
 from lfd._qkernels import mat2quat
+from lfd.manifolds import tangent_diagonal
 from lfd.sim.robot import (
     Q_HOME,
     TORQUE_LIMITS,
@@ -68,6 +69,7 @@ __all__ = [
     "DEFAULT_NULLSPACE_STIFFNESS",
     "DEFAULT_ROTATIONAL_STIFFNESS",
     "DEFAULT_STIFFNESS",
+    "DEFAULT_STIFFNESS_DIAGONAL",
     "DEFAULT_TRANSLATIONAL_STIFFNESS",
     "CartesianImpedanceController",
     "critical_damping",
@@ -81,9 +83,11 @@ DEFAULT_ROTATIONAL_STIFFNESS = 40.0
 """Rotational stiffness [Nm/rad]. The paper gives 400 "with appropriate dimensions"; 400 Nm/rad
 would be far stiffer than the translational part at the fingertips (lever ~0.1 m), so we use a
 tenth: 1 deg of error gives 0.7 Nm, D = 2 sqrt(40) = 12.6 Nm s/rad."""
-DEFAULT_STIFFNESS = np.diag(
-    [DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3
-)
+DEFAULT_STIFFNESS_DIAGONAL = tangent_diagonal(DEFAULT_TRANSLATIONAL_STIFFNESS,
+                                              DEFAULT_ROTATIONAL_STIFFNESS)
+"""Default stiffness as a 6-vector: (400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
+DEFAULT_STIFFNESS_DIAGONAL.setflags(write=False)
+DEFAULT_STIFFNESS = np.diag(DEFAULT_STIFFNESS_DIAGONAL)
 """Default 6x6 stiffness: diag(400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
 DEFAULT_STIFFNESS.setflags(write=False)
 DEFAULT_NULLSPACE_STIFFNESS = 10.0
@@ -132,9 +136,7 @@ def stiffness_matrix(
 
     ``translational`` and ``rotational`` are scalars or 3-vectors.
     """
-    t = np.broadcast_to(np.asarray(translational, dtype=float), (3,))
-    r = np.broadcast_to(np.asarray(rotational, dtype=float), (3,))
-    return np.diag(np.concatenate([t, r]))
+    return np.diag(tangent_diagonal(translational, rotational))
 
 
 def critical_damping(K: np.ndarray) -> np.ndarray:

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul
-from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, tangent_diagonal
+from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
 
@@ -39,16 +39,13 @@ __all__ = [
     "DEFAULT_K",
 ]
 
-#: Default stiffness of the pose-only replay (paper Sec. VI-B: K = 400; rotation: 40 Nm/rad).
-DEFAULT_K = np.array([DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3)
+#: Default stiffness of the pose-only replay (paper Sec. VI-B: K = 400; rotation: 40 Nm/rad):
+#: the controller's default, as a 6-vector.
+DEFAULT_K = DEFAULT_STIFFNESS_DIAGONAL
 #: Recording rate of the oracle's poses [Hz] (paper: demonstrations logged at 100 Hz).
 RECORD_HZ = 100.0
 
-FREE = np.array([800.0, 800.0, 800.0, 60.0, 60.0, 60.0])  #: free-space motion stiffness.
-
-
-def _K(t: float | Sequence[float], r: float | Sequence[float]) -> np.ndarray:
-    return np.concatenate([np.broadcast_to(t, 3), np.broadcast_to(r, 3)]).astype(float)
+FREE = tangent_diagonal(800.0, 60.0)  #: free-space motion stiffness.
 
 
 @dataclass
@@ -147,7 +144,7 @@ def plan_press_pcb(task, force: float = 28.0) -> list[Segment]:
     """approach, press (site 1), release, transition, press (site 2), retreat; ``force`` [N]
     is the press force commanded through ``x_d = seat - F/K``."""
     yaw = task.fixture_yaw
-    Kpress = _K([1500, 1500, 2000], 150)
+    Kpress = tangent_diagonal([1500, 1500, 2000], 150)
     Dpress = 2.0 * np.sqrt(Kpress * np.array([3, 3, 3, 0.05, 0.05, 0.05]))  # ~critical, 3 kg
     F = force  # default 28 N: > 2 x 9.9 N (site 1, pins 1+2), well under 65 N
     tip = P.FINGER_TIP_BELOW_TCP
@@ -175,14 +172,14 @@ def plan_insert_shaft(task, force: float = 50.0) -> list[Segment]:
     yaw = task.fixture_yaw
     gear_top = top + [0, 0, 0.001 + P.GEAR_HEIGHT]  # the mounted gear sits 1 mm above the casing
     plunger = task.plunger_top_rest()
-    Kpush = _K([1500, 1500, 3000], 100)
+    Kpush = tangent_diagonal([1500, 1500, 3000], 100)
     F = force  # default 50 N: > 35 N +- 10 % breakaway of the click
     segs = [
         Segment(1.2, task.tcp_for_tip(gear_top + [0, 0, 0.008], yaw), FREE, "approach"),
-        Segment(0.9, task.tcp_for_tip(top + [0, 0, 0.004], yaw), _K([600, 600, 800], 60),
-                "approach"),
-        Segment(1.6, task.tcp_for_tip(plunger + [0, 0, 0.004], yaw), _K([300, 300, 800], 30),
-                "wiggle", wiggle=(0.0004, 3.0)),
+        Segment(0.9, task.tcp_for_tip(top + [0, 0, 0.004], yaw),
+                tangent_diagonal([600, 600, 800], 60), "approach"),
+        Segment(1.6, task.tcp_for_tip(plunger + [0, 0, 0.004], yaw),
+                tangent_diagonal([300, 300, 800], 30), "wiggle", wiggle=(0.0004, 3.0)),
         Segment(1.2, task.tcp_for_tip(plunger - [0, 0, P.SHAFT_CLICK_TRAVEL + F / Kpush[2]],
                                       yaw), Kpush, "push"),
         Segment(0.5, task.tcp_for_tip(plunger - [0, 0, P.SHAFT_CLICK_TRAVEL + F / Kpush[2]],
@@ -194,15 +191,15 @@ def plan_insert_shaft(task, force: float = 50.0) -> list[Segment]:
 def plan_mount_gear(task, force: float = 12.0) -> list[Segment]:
     """approach over the tunnel entry, lower the key in, slide compliantly, light push."""
     floor = P.CASING_TOP - P.TUNNEL_DEPTH
-    Kslide = _K([300, 800, 600], 20)  # compliant across the tunnel and in yaw: walls steer
-    Kpush = _K([300, 800, 1000], 20)
+    Kslide = tangent_diagonal([300, 800, 600], 20)  # soft across the tunnel, in yaw: walls steer
+    Kpush = tangent_diagonal([300, 800, 1000], 20)
     F = force  # default 12 N: > 6 N +- 10 % latch breakaway, a light push
     g = task.gear_target
     segs = [
         Segment(1.1, task.tcp_for_gear(g(-P.MOUNT_SLIDE, P.CASING_TOP + 0.012)), FREE,
                 "approach"),
-        Segment(0.8, task.tcp_for_gear(g(-P.MOUNT_SLIDE, floor + 0.0015)), _K(600, 40),
-                "approach"),
+        Segment(0.8, task.tcp_for_gear(g(-P.MOUNT_SLIDE, floor + 0.0015)),
+                tangent_diagonal(600, 40), "approach"),
         Segment(1.5, task.tcp_for_gear(g(0.0, floor + 0.001)), Kslide, "slide"),
         Segment(0.8, task.tcp_for_gear(g(0.0, floor - P.MOUNT_LATCH_TRAVEL - F / Kpush[2])),
                 Kpush, "push"),
@@ -220,9 +217,9 @@ def plan_slide_peg(task, force: float = 10.0, twist: bool = True) -> list[Segmen
     _, ang = task.peg_local()
     yaw0 = task.peg_local_yaw()
     yaw1 = yaw0 - ang if twist else yaw0  # the nearest aligned angle
-    Kalign = _K([300, 300, 600], 40)
-    Ktwist = _K([300, 300, 600], 15)  # compliant in rotation while twisting
-    Kpush = _K([300, 300, 800], 40)
+    Kalign = tangent_diagonal([300, 300, 600], 40)
+    Ktwist = tangent_diagonal([300, 300, 600], 15)  # compliant in rotation while twisting
+    Kpush = tangent_diagonal([300, 300, 800], 40)
     F = force  # default 10 N: > 5 N +- 10 % washer breakaway, a small force
     pt = task.peg_target
     segs = [
@@ -242,7 +239,7 @@ def plan_pick(task, squeeze: float | None = None) -> list[Segment]:
     """approach (fingers open), descend, close on the part, lift (grasp_gear/pick_*)."""
     g = task.grasp_pose()
     above = np.concatenate([g[:3] + [0, 0, 0.05], g[3:]])
-    Kg = _K(1000, 60)
+    Kg = tangent_diagonal(1000, 60)
     if squeeze is None:  # ~60 N squeeze (servo 5000 N/m, limit 70 N)
         squeeze = max(task.part_width - 0.012, 0.0)
     segs = [
