@@ -87,6 +87,7 @@ from lfd.manifolds import (
     quat_to_matrix,
 )
 from lfd.sim.impedance import stiffness_matrix
+from lfd.sim.render import VideoRecorder
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
@@ -575,54 +576,55 @@ _STATION_CAMERA = {"grasp_gear": "cam_loading", "pick_shaft": "cam_loading",
 
 
 class ChainRecorder:
-    """Post-step hook writing an MP4 of the chain: the ``assembly`` camera and the station's
-    close-up side by side, under them a caption (stage, time, the last checks) and a timeline
-    of :func:`chain_schedule` with the current time. Frames are encoded as they come (libx264
-    through imageio-ffmpeg), nothing is kept in memory but the last frame."""
+    """The chain's video: the ``assembly`` camera and the station's close-up side by side,
+    under them a caption (stage, time, the last checks) and a timeline of
+    :func:`chain_schedule` with the current time. A post-step hook; the frames are composed
+    here and recorded by a :class:`lfd.sim.render.VideoRecorder` that encodes them to MP4 as
+    they come (nothing is kept in memory but the last frame)."""
 
     BAR = 56
 
     def __init__(self, world, path: str | Path, *, fps: float = 15.0, width: int = 400,
                  height: int = 300):
-        import imageio.v2 as iio
-
         if fps <= 0 or width < 64 or height < 48:
             raise ValueError(f"bad video settings fps={fps}, size={width}x{height}")
         self.path = str(path)
         self.fps = float(fps)
         self.w, self.h = int(width) // 8 * 8, int(height) // 8 * 8
-        self._r = mujoco.Renderer(world.model, height=self.h, width=self.w)
-        self._writer = iio.get_writer(self.path, fps=self.fps, codec="libx264", quality=6,
-                                      macro_block_size=8, ffmpeg_log_level="error")
-        self._next = world.time
+        self.video = VideoRecorder(world, "assembly", self.fps, self.w, self.h, path=self.path,
+                                   compose=self._compose, quality=6)
         self.schedule = chain_schedule()
         self.total = sum(d for _, _, d in self.schedule)
         self.stage = ("", "")
         self.camera = "cam_loading"
         self.results: list[tuple[str, bool, str]] = []
-        self.frames = 0
-        self.last = None
         self._font = None
+
+    @property
+    def frames(self) -> int:
+        """Frames written so far."""
+        return self.video.n_frames
+
+    @property
+    def last(self) -> np.ndarray | None:
+        """The last frame written."""
+        return self.video.last
 
     def set_stage(self, kind: str, name: str, camera: str) -> None:
         self.stage = (kind, name)
         self.camera = camera
 
     def __call__(self, world) -> None:
-        if world.time + 1e-9 < self._next:
-            return
-        self._next += 1.0 / self.fps
-        self.write_frame(world)
-
-    def _view(self, world, camera: str) -> np.ndarray:
-        self._r.update_scene(world.data, camera=camera)
-        return self._r.render()
+        self.video(world)
 
     def write_frame(self, world, card: list[str] | None = None) -> None:
         """Render and append one frame (``card``: text lines shown instead of the caption)."""
+        self.video.add(self._compose(world, card))
+
+    def _compose(self, world, card: list[str] | None = None) -> np.ndarray:
         from PIL import Image, ImageDraw, ImageFont
 
-        top = np.concatenate([self._view(world, "assembly"), self._view(world, self.camera)],
+        top = np.concatenate([self.video.view(world), self.video.view(world, self.camera)],
                              axis=1)
         img = Image.new("RGB", (2 * self.w, self.h + self.BAR), (250, 250, 250))
         img.paste(Image.fromarray(top), (0, 0))
@@ -655,14 +657,10 @@ class ChainRecorder:
         if card is not None:
             for i, line in enumerate(card):
                 dr.text((8, y0 + 4 + 17 * i), line, fill=(0, 0, 0), font=self._font)
-        frame = np.asarray(img)
-        self._writer.append_data(frame)
-        self.last = frame
-        self.frames += 1
+        return np.asarray(img)
 
     def close(self) -> None:
-        self._writer.close()
-        self._r.close()
+        self.video.close()
 
 
 # ------------------------------------------------------------------------------------------
