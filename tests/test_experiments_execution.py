@@ -18,7 +18,8 @@ import pytest  # noqa: E402
 
 from lfd.paper import execution as E  # noqa: E402
 from lfd.eval.baselines import BaselineTrace  # noqa: E402
-from lfd.manifolds import pose_mul, quat_to_matrix  # noqa: E402
+from lfd.frames import pose_mul  # noqa: E402
+from lfd.manifolds import quat_to_matrix  # noqa: E402
 from lfd.sim.tasks import params as P  # noqa: E402
 from lfd.sim.tasks.common import pose_from, quat_yaw  # noqa: E402
 

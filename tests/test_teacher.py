@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from lfd.demo import load_demos
+from lfd.manifolds import quat_conj, quat_log, quat_mul
 from lfd.sim.datasets import (
     MANIFEST_NAME,
     TABLE_I_M,
@@ -26,8 +28,6 @@ from lfd.sim.datasets import (
     generate_demos,
     verify_manifest,
 )
-from lfd.demo import load_demos
-from lfd.manifolds import quat_conj, quat_log, quat_mul
 
 pytestmark = pytest.mark.sim
 

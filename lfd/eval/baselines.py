@@ -54,18 +54,8 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo
-from lfd.manifolds import (
-    min_jerk,
-    pose_inv,
-    pose_mul,
-    quat_conj,
-    quat_exp,
-    quat_log,
-    quat_mul,
-    quat_to_matrix,
-    slerp,
-    yaw_of,
-)
+from lfd.frames import pose_inv, pose_mul, yaw_of
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, slerp
 from lfd.paths import DEMO_ROOT_ENV, demo_root
 from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.robot import GRASP_FORCE_MAX
