@@ -44,6 +44,7 @@ __all__ = [
     "ArchiveNotFoundError",
     "save_archive",
     "load_archive",
+    "json_ready",
     "META_KEY",
     "RESERVED_META_KEYS",
 ]
@@ -77,6 +78,20 @@ def _json_default(o: Any) -> Any:
         f"metadata value of type {type(o).__name__} is not JSON-serialisable "
         "(store arrays in `arrays`, not in `meta`)"
     )
+
+
+def json_ready(o: Any) -> Any:
+    """A copy of ``o`` that ``json.dumps`` takes: dict keys as strings, tuples and arrays as
+    lists, numpy scalars as Python numbers; other values unchanged."""
+    if isinstance(o, dict):
+        return {str(k): json_ready(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [json_ready(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return json_ready(o.tolist())
+    if isinstance(o, np.generic):
+        return o.item()
+    return o
 
 
 def _check_array(name: str, value: Any) -> np.ndarray:

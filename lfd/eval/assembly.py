@@ -77,6 +77,7 @@ import numpy as np
 
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
 from lfd.frames import pose_inv, pose_mul
+from lfd.io import json_ready
 from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
 from lfd.sim.impedance import stiffness_matrix
 from lfd.sim.render import VideoRecorder
@@ -383,8 +384,8 @@ class AssemblyScene:
         v = self.views
         r = self.rand
         # parts in the loading area, built by the pick skills' own build (moved to stations)
-        v["grasp_gear"].washer_force = P.PEG_LATCH_FORCE * v["slide_peg"].rand.uniform(
-            "latch_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        v["grasp_gear"].washer_force = v["slide_peg"].rand.breakaway("latch_force_scale",
+                                                                     P.PEG_LATCH_FORCE)
         self.teeth_angle = v["pick_shaft"].teeth_angle = v["slide_peg"].rand.sym(
             "teeth_angle", P.PEG_TEETH_ANGLE_RANGE)
         for skill, station, holder in (("grasp_gear", "gear", "pedestal"),
@@ -399,14 +400,10 @@ class AssemblyScene:
             pv.fixture_pose = pv.holder_pose
             pv.part_rest = _shift_pose(pv.part_rest, d)
         # the casing (one jitter draw), shared by mount_gear, insert_shaft and slide_peg
-        dx, dy, dyaw = r.pose_jitter("casing", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        cx, cy = STATIONS["casing"]
-        self.casing_pose = pose_from([cx + dx, cy + dy, 0.0], quat=quat_yaw(dyaw))
+        self.casing_pose = r.fixture_pose("casing", STATIONS["casing"])
         mv, iv, sv = v["mount_gear"], v["insert_shaft"], v["slide_peg"]
-        mv.latch_force = P.MOUNT_LATCH_FORCE * mv.rand.uniform(
-            "latch_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
-        iv.click_force = P.SHAFT_CLICK_FORCE * iv.rand.uniform(
-            "click_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        mv.latch_force = mv.rand.breakaway("latch_force_scale", P.MOUNT_LATCH_FORCE)
+        iv.click_force = iv.rand.breakaway("click_force_scale", P.SHAFT_CLICK_FORCE)
         sv.latch_force = v["grasp_gear"].washer_force
         sv.teeth_angle = self.teeth_angle
         for fv in (mv, iv, sv):
@@ -725,7 +722,7 @@ class AssemblyResult:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
         d["outcomes"] = [asdict(o) for o in self.outcomes]
         d["n_success"] = self.n_success
-        return _jsonable(d)
+        return json_ready(d)
 
     def save_json(self, path: str | Path) -> str:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -738,22 +735,6 @@ class AssemblyResult:
         d.pop("n_success", None)
         d["outcomes"] = [SkillOutcome(**o) for o in d["outcomes"]]
         return cls(**d)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    return x
 
 
 def _versions() -> dict:
@@ -925,12 +906,12 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
             world.post_hooks.remove(v.monitor)
             stats = trace.replan_stats()
             out = SkillOutcome(
-                skill=skill, success=bool(ok), reason=reason, metrics=_jsonable(metrics),
+                skill=skill, success=bool(ok), reason=reason, metrics=json_ready(metrics),
                 t_start=ts, t_end=world.time, duration=world.time - ts, transfer_before=t_tr,
                 wall_s=time.perf_counter() - tw, replans=stats.get("n"),
                 replan_median_ms=stats.get("median_ms"),
                 transitions=int((trace.replans["d_y"] > 0).sum()), held_before=held_before,
-                info=_jsonable(dict(v.info)))
+                info=json_ready(dict(v.info)))
             outcomes.append(out)
             if rec is not None:
                 rec.results.append((skill, out.success, out.reason))
@@ -958,7 +939,7 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
             still_r.close()
     return AssemblyResult(
         seed=int(seed), grasp=grasp, method=method, outcomes=outcomes,
-        info=_jsonable(dict(scene.info)), sim_time=world.time,
+        info=json_ready(dict(scene.info)), sim_time=world.time,
         wall_s=time.perf_counter() - t_wall, learn_s=learn_s, build_s=scene.build_time,
         video=None if video is None else str(video),
         video_frames=0 if rec is None else rec.frames, stills=images, traces=traces,

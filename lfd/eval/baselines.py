@@ -55,9 +55,10 @@ import numpy as np
 
 from lfd.demo import Demo
 from lfd.frames import pose_inv, pose_mul, yaw_of
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, slerp
+from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
 from lfd.paths import DEMO_ROOT_ENV, demo_root
 from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
+from lfd.sim.oracle import play_samples
 from lfd.sim.robot import GRASP_FORCE_MAX
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, quat_yaw
@@ -497,19 +498,7 @@ def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
             w.step()
     # playback
     events = gripper_events(t, demo.gripper)
-    gi = 0
-    n = int(round(t[-1] / w.dt))
-    for k in range(n + 1):
-        tk = k * w.dt
-        while gi < len(events) and events[gi][0] <= tk + 1e-9:
-            w.set_gripper(events[gi][1], events[gi][2])
-            gi += 1
-        j = min(max(int(np.searchsorted(t, tk, side="right")) - 1, 0), len(t) - 2)
-        a = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
-        ref = np.concatenate([(1 - a) * pose[j, :3] + a * pose[j + 1, :3],
-                              slerp(pose[j, 3:], pose[j + 1, 3:], a)])
-        w.command(ref, (1 - a) * twist[j] + a * twist[j + 1], None, K)
-        w.step()
+    play_samples(w, t, pose, lambda j, a: (1 - a) * twist[j] + a * twist[j + 1], events, K)
     shift = pose_mul(task.frames()[frame], pose_inv(demo.parts[frame][0]))
     d, ang = _pose_error(pose_from([0, 0, 0]), shift)
     return {"frame": frame, "lead_in_s": T_lead, "replay_s": float(t[-1]),

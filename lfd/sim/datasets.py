@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo
-from lfd.io import load_archive
+from lfd.io import json_ready, load_archive
 from lfd.paths import demo_root
 
 __all__ = [
@@ -105,19 +105,6 @@ def _package_versions() -> dict[str, str]:
 
     return {"lfd": lfd.__version__, "mujoco": mujoco.__version__,
             "pin": pinocchio.__version__, "numpy": np.__version__, "scipy": scipy.__version__}
-
-
-def _plain(o):
-    """JSON-ready copy of ``o`` (numpy scalars and arrays to Python)."""
-    if isinstance(o, dict):
-        return {str(k): _plain(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_plain(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _plain(o.tolist())
-    if isinstance(o, np.generic):
-        return o.item()
-    return o
 
 
 def _write_json(path: Path, obj) -> None:
@@ -230,7 +217,7 @@ def generate_demos(
             else:
                 chk = demo.meta["check"]
                 discards.append({"attempt": attempt, "task_seed": ts, "teacher_seed": hs,
-                                 "reason": chk["reason"], "metrics": _plain(chk["metrics"])})
+                                 "reason": chk["reason"], "metrics": json_ready(chk["metrics"])})
             if bar is not None:
                 bar.set_postfix(discarded=len(discards))
             attempt += 1
@@ -252,7 +239,7 @@ def generate_demos(
             "sha256": content_digest(path),
             "steps": demo.T,
             "duration_s": demo.meta["duration"],
-            "check": _plain(demo.meta["check"]),
+            "check": json_ready(demo.meta["check"]),
         })
     for stale in sorted(out_dir.glob("demo_*.npz")):
         if stale.name not in written:
@@ -270,7 +257,7 @@ def generate_demos(
         "T_nominal_s": float(demos[0].meta["T_nominal"]),
         "stage_names": demos[0].meta["stage_names"],
         "frames": demos[0].meta["frames"],
-        "teacher": _plain(params.to_dict()),
+        "teacher": json_ready(params.to_dict()),
         "packages": _package_versions(),
     }
     if manifest is not False:

@@ -23,7 +23,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, tangent_diagonal
+from lfd.manifolds import (
+    min_jerk,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    slerp,
+    tangent_diagonal,
+)
 from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
@@ -35,6 +43,7 @@ __all__ = [
     "plan",
     "run_oracle",
     "replay_poses",
+    "play_samples",
     "PLANNERS",
     "DEFAULT_K",
 ]
@@ -296,20 +305,29 @@ def replay_poses(task: Task, rec: Recording, K: np.ndarray = DEFAULT_K) -> None:
             t_rel[i + 1] - t_rel[i])
     rot[-1] = rot[-2]
     grip = [(tg - rec.t_start, width, force) for tg, width, force in rec.gripper]
+    play_samples(w, t_rel, poses,
+                 lambda j, a: np.concatenate([(1 - a) * vel[j] + a * vel[j + 1], rot[j]]),
+                 grip, K)
+
+
+def play_samples(world, t: np.ndarray, poses: np.ndarray,
+                 twist: Callable[[int, float], np.ndarray],
+                 gripper: Sequence[tuple[float, float, float]], K: np.ndarray) -> None:
+    """Command ``world`` at every control step of ``[0, t[-1]]`` to the poses ``poses`` (n, 7)
+    sampled at the times ``t`` (n >= 2, from 0): between two samples the position
+    linearly, the orientation along the geodesic (:func:`lfd.manifolds.slerp`); the twist
+    ``twist(j, a)`` at fraction ``a`` of the way from sample ``j`` to ``j + 1``; the gripper
+    commands ``(time, width, force)`` (in time order) at their times; stiffness ``K``."""
     gi = 0
-    n = int(round(t_rel[-1] / w.dt))
+    n = int(round(t[-1] / world.dt))
     for k in range(n + 1):
-        tk = k * w.dt
-        while gi < len(grip) and grip[gi][0] <= tk + 1e-9:
-            w.set_gripper(grip[gi][1], grip[gi][2])
+        tk = k * world.dt
+        while gi < len(gripper) and gripper[gi][0] <= tk + 1e-9:
+            world.set_gripper(gripper[gi][1], gripper[gi][2])
             gi += 1
-        j = min(int(np.searchsorted(t_rel, tk, side="right")) - 1, len(t) - 2)
-        j = max(j, 0)
-        a = (tk - t_rel[j]) / (t_rel[j + 1] - t_rel[j])
-        a = min(max(a, 0.0), 1.0)
-        pos = (1 - a) * poses[j, :3] + a * poses[j + 1, :3]
-        dq = quat_log(quat_mul(poses[j + 1, 3:], quat_conj(poses[j, 3:])))
-        quat = quat_mul(quat_exp(a * dq), poses[j, 3:])
-        twist = np.concatenate([(1 - a) * vel[j] + a * vel[j + 1], rot[j]])
-        w.command(np.concatenate([pos, quat]), twist, None, K)
-        w.step()
+        j = min(max(int(np.searchsorted(t, tk, side="right")) - 1, 0), len(t) - 2)
+        a = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
+        ref = np.concatenate([(1 - a) * poses[j, :3] + a * poses[j + 1, :3],
+                              slerp(poses[j, 3:], poses[j + 1, 3:], a)])
+        world.command(ref, twist(j, a), None, K)
+        world.step()

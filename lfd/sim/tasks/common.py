@@ -304,6 +304,17 @@ class TrialRandom:
         return (self.sym(f"{prefix}_dx", xy), self.sym(f"{prefix}_dy", xy),
                 self.sym(f"{prefix}_dyaw", yaw))
 
+    def fixture_pose(self, prefix: str, center: Sequence[float]) -> np.ndarray:
+        """A fixture's pose on the table: ``center`` (x, y) moved by the fixture jitter (x, y,
+        yaw; ``JITTER_FIXTURE_XY``, ``JITTER_FIXTURE_YAW``) drawn as ``prefix``."""
+        dx, dy, dyaw = self.pose_jitter(prefix, P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
+        return pose_from([center[0] + dx, center[1] + dy, 0.0], quat=quat_yaw(dyaw))
+
+    def breakaway(self, name: str, nominal: float) -> float:
+        """A breakaway force of the trial: ``nominal`` times ``U(1 +- BREAKAWAY_SPREAD)`` (the
+        part-to-part spread), the factor drawn as ``name``."""
+        return nominal * self.uniform(name, 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+
 
 # ------------------------------------------------------------------------------------------
 # World with per-step hooks

@@ -33,7 +33,6 @@ from lfd.sim.tasks.common import (
     fixture_body,
     hand_pose_in_tcp,
     pose_from,
-    quat_yaw,
     tcp_down,
 )
 
@@ -49,11 +48,8 @@ class InsertShaft(Task):
 
     def build(self, spec: mujoco.MjSpec) -> None:
         r = self.rand
-        dx, dy, dyaw = r.pose_jitter("fixture", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        self.fixture_pose = pose_from([P.ASSEMBLY_XY[0] + dx, P.ASSEMBLY_XY[1] + dy, 0.0],
-                                      quat=quat_yaw(dyaw))
-        self.click_force = P.SHAFT_CLICK_FORCE * r.uniform(
-            "click_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        self.fixture_pose = r.fixture_pose("fixture", P.ASSEMBLY_XY)
+        self.click_force = r.breakaway("click_force_scale", P.SHAFT_CLICK_FORCE)
         fx = fixture_body(spec, "motor_casing", self.fixture_pose)
         build_hole(fx, self.mu, self.click_force)
         build_static_gear(fx, self.mu, GEAR_Z0)

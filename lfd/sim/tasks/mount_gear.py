@@ -34,7 +34,6 @@ from lfd.sim.tasks.common import (
     fixture_body,
     hand_pose_in_tcp,
     pose_from,
-    quat_yaw,
 )
 
 GRASP_HEIGHT = 0.0325  #: TCP above the gear's disc bottom (pads on the hub, clear of the disc)
@@ -48,11 +47,8 @@ class MountGear(Task):
 
     def build(self, spec: mujoco.MjSpec) -> None:
         r = self.rand
-        dx, dy, dyaw = r.pose_jitter("fixture", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        self.fixture_pose = pose_from([P.ASSEMBLY_XY[0] + dx, P.ASSEMBLY_XY[1] + dy, 0.0],
-                                      quat=quat_yaw(dyaw))
-        self.latch_force = P.MOUNT_LATCH_FORCE * r.uniform(
-            "latch_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        self.fixture_pose = r.fixture_pose("fixture", P.ASSEMBLY_XY)
+        self.latch_force = r.breakaway("latch_force_scale", P.MOUNT_LATCH_FORCE)
         fx = fixture_body(spec, "motor_casing", self.fixture_pose)
         mu = self.mu
         hx, hy = 0.5 * P.MOTOR_BASE_SIZE[0], 0.5 * P.MOTOR_BASE_SIZE[1]

@@ -41,7 +41,6 @@ from lfd.sim.tasks.common import (
     add_box,
     add_slider,
     pose_from,
-    quat_yaw,
     tcp_down,
 )
 
@@ -53,12 +52,8 @@ class PressPCB(Task):
 
     def build(self, spec: mujoco.MjSpec) -> None:
         r = self.rand
-        dx, dy, dyaw = r.pose_jitter("fixture", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        self.fixture_pose = pose_from([P.ASSEMBLY_XY[0] + dx, P.ASSEMBLY_XY[1] + dy, 0.0],
-                                      quat=quat_yaw(dyaw))
-        self.pin_force = [P.PCB_PIN_FORCE * r.uniform(f"pin{i + 1}_force_scale",
-                                                      1 - P.BREAKAWAY_SPREAD,
-                                                      1 + P.BREAKAWAY_SPREAD)
+        self.fixture_pose = r.fixture_pose("fixture", P.ASSEMBLY_XY)
+        self.pin_force = [r.breakaway(f"pin{i + 1}_force_scale", P.PCB_PIN_FORCE)
                           for i in range(3)]
         fx = spec.worldbody.add_body()
         fx.name = "motor_base"

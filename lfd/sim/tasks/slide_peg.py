@@ -65,12 +65,9 @@ class SlidePeg(Task):
 
     def build(self, spec: mujoco.MjSpec) -> None:
         r = self.rand
-        dx, dy, dyaw = r.pose_jitter("fixture", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        self.fixture_pose = pose_from([P.ASSEMBLY_XY[0] + dx, P.ASSEMBLY_XY[1] + dy, 0.0],
-                                      quat=quat_yaw(dyaw))
+        self.fixture_pose = r.fixture_pose("fixture", P.ASSEMBLY_XY)
         self.teeth_angle = r.sym("teeth_angle", P.PEG_TEETH_ANGLE_RANGE)
-        self.latch_force = P.PEG_LATCH_FORCE * r.uniform(
-            "latch_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        self.latch_force = r.breakaway("latch_force_scale", P.PEG_LATCH_FORCE)
         mu = self.mu
         fx = fixture_body(spec, "motor_casing", self.fixture_pose)
         build_casing_block(fx, mu, column_top=P.CASING_TOP)
