@@ -39,6 +39,8 @@ import numpy as np
 from lfd.demo import Demo
 from lfd.io import json_ready, load_archive
 from lfd.paths import demo_root
+from lfd.sim.tasks import make
+from lfd.sim.teacher import TeacherParams, demonstrate
 
 __all__ = [
     "TABLE_I_M",
@@ -174,9 +176,6 @@ def generate_demos(
     (demos, entry):
         The kept demonstrations (as saved) and this skill's manifest entry.
     """
-    from lfd.sim.tasks import make
-    from lfd.sim.teacher import TeacherParams, demonstrate
-
     if skill not in TABLE_I_M:
         raise ValueError(f"unknown skill {skill!r}; known: {', '.join(TABLE_I_M)}")
     n = TABLE_I_M[skill] if n is None else int(n)
@@ -192,7 +191,7 @@ def generate_demos(
     discards: list[dict] = []
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # deferred: only the progress bar needs tqdm
 
         bar = tqdm(total=n, desc=f"demos {skill}", unit="demo", file=sys.stderr)
     attempt = 0

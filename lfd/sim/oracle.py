@@ -35,6 +35,7 @@ from lfd.manifolds import (
 from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
+from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
 
 __all__ = [
     "Segment",
@@ -221,8 +222,6 @@ def plan_mount_gear(task, force: float = 12.0) -> list[Segment]:
 def plan_slide_peg(task, force: float = 10.0, twist: bool = True) -> list[Segment]:
     """attach the peg to the shaft top, slide, twist compliantly to the teeth, push lightly
     (``twist=False`` skips the twist: a physical test of the teeth)."""
-    from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
-
     _, ang = task.peg_local()
     yaw0 = task.peg_local_yaw()
     yaw1 = yaw0 - ang if twist else yaw0  # the nearest aligned angle

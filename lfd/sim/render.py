@@ -21,14 +21,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def _renderer(model, width: int, height: int):
-    import mujoco
+    import mujoco  # deferred: loaded on first render, after MUJOCO_GL is set (above)
 
     return mujoco.Renderer(model, height=height, width=width)
 
 
 def still(world, camera: str = "closeup", width: int = 640, height: int = 480) -> np.ndarray:
     """RGB image (height, width, 3) of ``world`` from ``camera``."""
-    import mujoco
+    import mujoco  # deferred: loaded on first render, after MUJOCO_GL is set (above)
 
     if mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         raise ValueError(f"no camera {camera!r} in the model; tasks have {CAMERAS}")
@@ -43,7 +43,7 @@ def still(world, camera: str = "closeup", width: int = 640, height: int = 480) -
 
 def save_png(image: np.ndarray, path: str) -> str:
     """Write an RGB image as PNG; returns the path."""
-    import imageio.v3 as iio
+    import imageio.v3 as iio  # deferred: only writing images needs imageio
 
     iio.imwrite(path, image)
     return path
@@ -67,7 +67,7 @@ class VideoRecorder:
     def __init__(self, world, camera: str = "closeup", fps: float = 25.0, width: int = 480,
                  height: int = 360, *, path: str | None = None, compose=None,
                  quality: float = 7):
-        import mujoco
+        import mujoco  # deferred: loaded on first render, after MUJOCO_GL is set (above)
 
         if mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
             raise ValueError(f"no camera {camera!r} in the model")
@@ -82,7 +82,7 @@ class VideoRecorder:
         self._compose = compose
         self._writer = None
         if path is not None:
-            import imageio.v2 as iio
+            import imageio.v2 as iio  # deferred: only writing videos needs imageio
 
             if not str(path).endswith(".mp4"):
                 raise ValueError(f"a streamed video is written as .mp4, got {path!r}")
@@ -115,7 +115,7 @@ class VideoRecorder:
 
     def save(self, path: str) -> str:
         """Write the kept frames (``.mp4`` via ffmpeg, ``.gif`` otherwise); returns the path."""
-        import imageio.v2 as iio
+        import imageio.v2 as iio  # deferred: only writing videos needs imageio
 
         if self._writer is not None:
             raise RuntimeError("this recorder streams its frames to a file; close() it")

@@ -97,6 +97,8 @@ from lfd.demo import Demo
 from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
+from lfd.sim.tasks.insert_shaft import GEAR_Z0
+from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
 
 __all__ = [
     "HAND_STIFFNESS",
@@ -325,8 +327,6 @@ def _script_mount_gear(task) -> list[HandSegment]:
 
 
 def _script_insert_shaft(task) -> list[HandSegment]:
-    from lfd.sim.tasks.insert_shaft import GEAR_Z0
-
     yaw = task.fixture_yaw
     top = task.hole_top()
     gear_top = top + [0, 0, GEAR_Z0 - P.CASING_TOP + P.GEAR_HEIGHT]
@@ -345,8 +345,6 @@ def _script_insert_shaft(task) -> list[HandSegment]:
 
 
 def _script_slide_peg(task) -> list[HandSegment]:
-    from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
-
     _, ang = task.peg_local()  # the teacher sees how far the keys are from the tooth gaps
     yaw0 = task.peg_local_yaw()
     yaw1 = yaw0 - ang

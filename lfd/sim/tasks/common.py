@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from lfd.frames import pose_mul
-from lfd.manifolds import matrix_to_quat, quat_conj, quat_mul, quat_to_matrix
+from lfd.manifolds import matrix_to_quat, quat_conj, quat_log, quat_mul, quat_to_matrix
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import params as P
 from lfd.sim.world import World, look_at_quat, workcell_spec
@@ -522,8 +522,6 @@ class Task(ABC):
         controller's Pinocchio model, starting from ``q_init``)."""
         kin = self.world.kinematics
         q = np.array(q_init, dtype=float)
-        from lfd.manifolds import quat_log
-
         for _ in range(500):
             cur = kin.frame_pose(q)
             e = np.concatenate([pose[:3] - cur[:3], quat_log(quat_mul(pose[3:],
