@@ -9,17 +9,15 @@ frame maps to the world as ``(A mu + b, M Sigma M^T)`` with ``M`` = :meth:`Manif
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from lfd.gaussians import product_of_gaussians
-from lfd.manifolds import R3S3, Manifold, quat_conj, quat_mul, quat_to_matrix
+from lfd.manifolds import R3S3, Manifold
 
-__all__ = ["Frame", "to_local", "to_world", "gaussian_to_world", "global_gmm", "pose_mul",
-           "pose_inv", "yaw_of"]
+__all__ = ["Frame", "to_local", "to_world", "gaussian_to_world", "global_gmm"]
 
 
 @dataclass(frozen=True)
@@ -104,24 +102,3 @@ def global_gmm(
     means = np.stack(wm, axis=1)  # (K, P, dim)
     covs = np.stack(wc, axis=1)  # (K, P, d, d)
     return product_of_gaussians(manifold, means, covs, **kwargs)
-
-
-# ---------------------------------------------------------------------------------------------
-# Poses: 7-vectors [x, y, z, qw, qx, qy, qz] as rigid transforms
-# ---------------------------------------------------------------------------------------------
-def pose_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Composition ``a * b`` of two poses (``b`` expressed in ``a``'s frame)."""
-    Ra = quat_to_matrix(a[3:])
-    return np.concatenate([a[:3] + Ra @ b[:3], quat_mul(a[3:], b[3:])])
-
-
-def pose_inv(a: np.ndarray) -> np.ndarray:
-    """Inverse of a pose: ``pose_mul(pose_inv(a), a)`` is the identity."""
-    Ra = quat_to_matrix(a[3:])
-    return np.concatenate([-Ra.T @ a[:3], quat_conj(a[3:])])
-
-
-def yaw_of(quat: np.ndarray) -> float:
-    """Rotation angle about world z of the x axis of ``quat`` (for near-vertical frames)."""
-    R = quat_to_matrix(np.asarray(quat, dtype=float))
-    return math.atan2(R[1, 0], R[0, 0])

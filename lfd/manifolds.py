@@ -26,6 +26,7 @@ shape ``(..., tdim)``, with NumPy broadcasting between ``x`` and ``y``.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
@@ -47,6 +48,9 @@ __all__ = [
     "quat_to_xyzw",
     "quat_canonical",
     "quat_right_matrix",
+    "pose_mul",
+    "pose_inv",
+    "yaw_of",
     "rotvec_to_matrix",
     "slerp",
     "min_jerk",
@@ -208,6 +212,27 @@ def quat_right_matrix(q: np.ndarray) -> np.ndarray:
         ],
         axis=-2,
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Poses: 7-vectors [x, y, z, qw, qx, qy, qz] as rigid transforms
+# ---------------------------------------------------------------------------------------------
+def pose_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Composition ``a * b`` of two poses (``b`` expressed in ``a``'s frame)."""
+    Ra = quat_to_matrix(a[3:])
+    return np.concatenate([a[:3] + Ra @ b[:3], quat_mul(a[3:], b[3:])])
+
+
+def pose_inv(a: np.ndarray) -> np.ndarray:
+    """Inverse of a pose: ``pose_mul(pose_inv(a), a)`` is the identity."""
+    Ra = quat_to_matrix(a[3:])
+    return np.concatenate([-Ra.T @ a[:3], quat_conj(a[3:])])
+
+
+def yaw_of(quat: np.ndarray) -> float:
+    """Rotation angle about world z of the x axis of ``quat`` (for near-vertical frames)."""
+    R = quat_to_matrix(np.asarray(quat, dtype=float))
+    return math.atan2(R[1, 0], R[0, 0])
 
 
 def tangent_diagonal(linear, angular) -> np.ndarray:

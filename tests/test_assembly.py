@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from lfd.eval import assembly as A
-from lfd.frames import pose_inv, pose_mul
+from lfd.manifolds import pose_inv, pose_mul
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
 

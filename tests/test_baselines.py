@@ -12,8 +12,7 @@ import pytest
 from lfd.demo import Demo
 from lfd.eval import baselines as B
 from lfd.eval import trials
-from lfd.frames import pose_inv, pose_mul
-from lfd.manifolds import quat_conj, quat_log, quat_mul
+from lfd.manifolds import pose_inv, pose_mul, quat_conj, quat_log, quat_mul
 from lfd.sim.tasks import make
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import pose_from, quat_yaw, tcp_down

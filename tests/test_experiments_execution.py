@@ -16,10 +16,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from lfd.paper import execution as E  # noqa: E402
 from lfd.eval.baselines import BaselineTrace  # noqa: E402
-from lfd.frames import pose_mul  # noqa: E402
-from lfd.manifolds import quat_to_matrix  # noqa: E402
+from lfd.manifolds import pose_mul, quat_to_matrix  # noqa: E402
+from lfd.paper import execution as E  # noqa: E402
 from lfd.sim.tasks import params as P  # noqa: E402
 from lfd.sim.tasks.common import pose_from, quat_yaw  # noqa: E402
 
@@ -42,8 +41,8 @@ def test_to_frame_agrees_with_baselines_trace_plane():
     frame = pose_from([0.3, 0.2, 0.0], quat=quat_yaw(-0.4))
     pos = rng.normal(size=(15, 3))
     pose = np.concatenate([pos, np.tile([1.0, 0, 0, 0], (15, 1))], axis=1)
-    tr = BaselineTrace("slide_peg", "manual", 0, np.arange(15) * 0.01, pose, pose, np.zeros((15, 6)),
-                True, "success", {}, {})
+    tr = BaselineTrace("slide_peg", "manual", 0, np.arange(15) * 0.01, pose, pose,
+                       np.zeros((15, 6)), True, "success", {}, {})
     np.testing.assert_allclose(tr.plane("xz", frame=frame), E.to_frame(pose, frame)[:, [0, 2]],
                                atol=1e-12)
 
@@ -189,7 +188,7 @@ def _synthetic_run(method, seed, skill="insert_shaft", ok=True, tremor=0.0, corn
     q = np.tile(pose_mul(frame, pose_from([0, 0, 0]))[3:], (len(t), 1))
     pose = np.concatenate([world, q], axis=1)
     tr = BaselineTrace(skill, method, seed, t, pose, pose.copy(), np.zeros((len(t), 6)), ok,
-                "success" if ok else "no_click", {"tip_radial_mm": 0.4}, {})
+                       "success" if ok else "no_click", {"tip_radial_mm": 0.4}, {})
     return E.TrajectoryRun(skill, method, seed, "global", frame, tr)
 
 

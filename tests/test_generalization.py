@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 from lfd.eval import new_poses as G
-from lfd.frames import pose_inv, pose_mul, yaw_of
-from lfd.manifolds import quat_to_matrix
+from lfd.manifolds import pose_inv, pose_mul, quat_to_matrix, yaw_of
 from lfd.sim.tasks import make
 from lfd.sim.tasks.common import MOVABLE_FIXTURES
 

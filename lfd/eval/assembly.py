@@ -76,9 +76,17 @@ import mujoco
 import numpy as np
 
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
-from lfd.frames import pose_inv, pose_mul
 from lfd.io import json_ready
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import (
+    min_jerk,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_to_matrix,
+)
 from lfd.sim.impedance import stiffness_matrix
 from lfd.sim.render import VideoRecorder
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda

@@ -54,8 +54,17 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo
-from lfd.frames import pose_inv, pose_mul, yaw_of
-from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import (
+    min_jerk,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_to_matrix,
+    yaw_of,
+)
 from lfd.paths import DEMO_ROOT_ENV, demo_root
 from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.oracle import play_samples

@@ -552,7 +552,7 @@ def demo_frame_spread(skill: str, root: str | Path | None = None) -> dict:
     task-parameterised model only learns which frame a component follows from such
     variation."""
     from lfd.eval.baselines import load_skill_demos, task_frame_name
-    from lfd.frames import pose_inv, pose_mul, yaw_of
+    from lfd.manifolds import pose_inv, pose_mul, yaw_of
     from lfd.sim.tasks import TASKS
 
     frame = task_frame_name(TASKS[skill])

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from lfd.frames import pose_mul  # noqa: E402
+from lfd.manifolds import pose_mul  # noqa: E402
 from lfd.sim.oracle import Recording, execute, plan  # noqa: E402
 from lfd.sim.tasks import FORCEFUL_SKILLS, SKILLS, Task, make  # noqa: E402
 from lfd.sim.tasks import params as P  # noqa: E402

@@ -39,8 +39,8 @@ import numpy as np
 from lfd.demo import Demo
 from lfd.io import json_ready, load_archive
 from lfd.paths import demo_root
+from lfd.sim import teacher
 from lfd.sim.tasks import make
-from lfd.sim.teacher import TeacherParams, demonstrate
 
 __all__ = [
     "TABLE_I_M",
@@ -183,7 +183,7 @@ def generate_demos(
         raise ValueError(f"n must be >= 1, got {n}")
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
-    params = TeacherParams() if params is None else params
+    params = teacher.TeacherParams() if params is None else params
     out_dir = demo_root() / skill if out_dir is None else Path(out_dir)
     max_attempts = 3 * n + 5 if max_attempts is None else int(max_attempts)
 
@@ -206,7 +206,7 @@ def generate_demos(
             ts = derive_seed(skill, seed, attempt, 0)
             hs = derive_seed(skill, seed, attempt, 1)
             task = make(skill, ts)
-            demo = demonstrate(task, hs, params)
+            demo = teacher.demonstrate(task, hs, params)
             demo.meta["attempt"] = attempt
             demo.meta["dataset_seed"] = int(seed)
             if demo.meta["success"]:

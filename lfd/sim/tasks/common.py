@@ -23,8 +23,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from lfd.frames import pose_mul
-from lfd.manifolds import matrix_to_quat, quat_conj, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import matrix_to_quat, pose_mul, quat_conj, quat_log, quat_mul, quat_to_matrix
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import params as P
 from lfd.sim.world import World, look_at_quat, workcell_spec

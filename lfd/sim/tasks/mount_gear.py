@@ -21,8 +21,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from lfd.frames import pose_inv, pose_mul
-from lfd.manifolds import quat_to_matrix
+from lfd.manifolds import pose_inv, pose_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
     DARK,

@@ -7,7 +7,7 @@ from abc import abstractmethod
 import mujoco
 import numpy as np
 
-from lfd.frames import pose_mul
+from lfd.manifolds import pose_mul
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import R_DOWN, Task, pose_from, quat_yaw
 
