@@ -82,10 +82,10 @@ from lfd.manifolds import (
     pose_inv,
     pose_mul,
     quat_conj,
-    quat_exp,
     quat_log,
     quat_mul,
     quat_to_matrix,
+    slerp,
 )
 from lfd.sim.impedance import stiffness_matrix
 from lfd.sim.render import VideoRecorder
@@ -508,7 +508,7 @@ def _segment(world, a: np.ndarray, b: np.ndarray, duration: float, K, D) -> None
     dp = b[:3] - a[:3]
     for i in range(1, n + 1):
         s, ds = min_jerk(i / n, 1)
-        pose = np.concatenate([a[:3] + s * dp, quat_mul(quat_exp(s * w), a[3:])])
+        pose = np.concatenate([a[:3] + s * dp, slerp(a[3:], b[3:], s)])
         twist = np.concatenate([dp, w]) * ds / duration
         world.command(pose, twist, None, K, D)
         world.step(1)
