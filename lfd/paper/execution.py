@@ -510,8 +510,8 @@ def fig3(data: Fig3Data, seed: int | None = None, ax=None):
 @dataclass
 class TrajectoryRun:
     """One trial of Fig. 8: the :class:`lfd.eval.baselines.BaselineTrace` of ``method`` on
-    ``skill``'s scene of ``seed`` (executed TCP ``pose``, set-point ``target``, 100 Hz, outcome) and the pose of
-    the skill's task frame in that scene (``frame_name``, ``frame``)."""
+    ``skill``'s scene of ``seed`` (executed TCP ``pose``, set-point ``target``, 100 Hz, outcome)
+    and the pose of the skill's task frame in that scene (``frame_name``, ``frame``)."""
 
     skill: str
     method: str

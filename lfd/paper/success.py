@@ -482,9 +482,9 @@ def sweep_info(meta: Mapping) -> dict:
 def peak_contact(trace, axis: int = 2) -> dict:
     """Where the contact force along ``axis`` (default z) of an executed trajectory
     (:class:`lfd.eval.baselines.BaselineTrace`, from :func:`lfd.eval.baselines.record_trace`)
-    peaks: its time ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how far the TCP
-    is *beyond* its impedance set-point along the push at that moment, ``beyond_mm`` (> 0: the
-    arm has overshot the set-point, carried by its momentum, so the force is not the
+    peaks: its time ``t`` [s], the force ``force`` [N] (magnitude of the wrench component), how
+    far the TCP is *beyond* its impedance set-point along the push at that moment, ``beyond_mm``
+    (> 0: the arm has overshot the set-point, carried by its momentum, so the force is not the
     spring's ``K (x_d - x)``), the TCP velocity ``v`` [m/s] (finite differences) and the
     direction of the push ``sign`` (-1 = towards -axis). Raises ``ValueError`` on an empty
     trace."""
