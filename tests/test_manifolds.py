@@ -18,14 +18,21 @@ from lfd.manifolds import (
     Sphere3,
     check_unit_quaternion,
     matrix_to_quat,
+    min_jerk,
+    pose_inv,
+    pose_mul,
     quat_conj,
     quat_exp,
     quat_from_xyzw,
     quat_log,
     quat_mul,
+    quat_right_matrix,
     quat_to_matrix,
     quat_to_xyzw,
     rotvec_to_matrix,
+    slerp,
+    tangent_diagonal,
+    yaw_of,
 )
 
 S3 = Sphere3()
@@ -236,3 +243,82 @@ def test_checks_name_the_problem():
         R3S3.check(np.zeros((3, 6)), "demo")
     with pytest.raises(ValueError, match=">= 1"):
         Euclidean(0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Shared helpers: right-multiplication matrix, slerp, minimum jerk, poses, diagonal gains
+# ---------------------------------------------------------------------------------------------
+@SETTINGS
+@given(quats, quats)
+def test_quat_right_matrix_is_right_multiplication(a, q):
+    np.testing.assert_allclose(quat_right_matrix(q) @ a, quat_mul(a, q), atol=1e-15)
+    batch = np.stack([q, quat_conj(q)])
+    assert quat_right_matrix(batch).shape == (2, 4, 4)
+    np.testing.assert_array_equal(quat_right_matrix(batch)[1], quat_right_matrix(quat_conj(q)))
+
+
+@SETTINGS
+@given(quats, rotvecs(np.pi - 0.05), st.floats(0.0, 1.0))
+def test_slerp_follows_the_geodesic(q0, w, a):
+    q1 = quat_mul(quat_exp(w), q0)
+    np.testing.assert_allclose(slerp(q0, q1, 0.0), q0, atol=1e-12)
+    assert abs(abs(slerp(q0, q1, 1.0) @ q1) - 1.0) < 1e-12  # q1 up to sign
+    # the rotation from q0 is a times the whole one (closed form of the geodesic)
+    np.testing.assert_allclose(quat_log(quat_mul(slerp(q0, q1, a), quat_conj(q0))), a * w,
+                               atol=1e-9)
+    rows = slerp(np.stack([q0, q0]), np.stack([q1, q1]), np.array([0.0, a]))
+    np.testing.assert_array_equal(rows[1], slerp(q0, q1, a))
+
+
+def test_min_jerk_closed_form_and_derivatives():
+    s = np.linspace(-0.2, 1.2, 141)
+    m, dm, ddm = min_jerk(s, 2)
+    u = np.clip(s, 0.0, 1.0)
+    np.testing.assert_allclose(m, u**3 * (10 - 15 * u + 6 * u**2), atol=1e-14)
+    assert m[0] == 0.0 and m[-1] == 1.0 and dm[0] == dm[-1] == 0.0 and ddm[0] == ddm[-1] == 0.0
+    inner = (s > 0.01) & (s < 0.99)
+    h = 1e-6
+    fd = (min_jerk(s + h) - min_jerk(s - h)) / (2 * h)
+    np.testing.assert_allclose(dm[inner], fd[inner], atol=1e-7)
+    fd2 = (min_jerk(s + h, 1)[1] - min_jerk(s - h, 1)[1]) / (2 * h)
+    np.testing.assert_allclose(ddm[inner], fd2[inner], atol=1e-6)
+    # a scalar gives floats, evaluated as Python does it, and agrees with the array path
+    for x in (0.0, 0.3, 0.5, 1.0, 1.7):
+        ms, dms = min_jerk(x, 1)
+        assert type(ms) is float and type(dms) is float
+        assert ms == pytest.approx(float(min_jerk(np.array([x]))[0]), abs=1e-15)
+    assert min_jerk(0.25) == 10 * 0.25**3 - 15 * 0.25**4 + 6 * 0.25**5
+    with pytest.raises(ValueError, match="derivatives"):
+        min_jerk(0.5, 3)
+
+
+@SETTINGS
+@given(poses, poses)
+def test_pose_inv_undoes_pose_mul(a, b):
+    np.testing.assert_allclose(pose_mul(pose_inv(a), pose_mul(a, b)), b, atol=1e-12)
+    ident = pose_mul(a, pose_inv(a))
+    np.testing.assert_allclose(ident[:3], 0.0, atol=1e-12)
+    assert abs(abs(ident[3]) - 1.0) < 1e-12
+
+
+@SETTINGS
+@given(st.floats(-np.pi + 1e-6, np.pi - 1e-6))
+def test_yaw_of_a_rotation_about_z(yaw):
+    q = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    assert yaw_of(q) == pytest.approx(yaw, abs=1e-12)
+
+
+def test_tangent_diagonal():
+    np.testing.assert_array_equal(tangent_diagonal(400, 40), [400, 400, 400, 40, 40, 40])
+    d = tangent_diagonal([1, 2, 3], 4.5)
+    assert d.dtype == float and d.flags.writeable
+    np.testing.assert_array_equal(d, [1, 2, 3, 4.5, 4.5, 4.5])
+    with pytest.raises(ValueError):
+        tangent_diagonal([1, 2], 3)
+
+
+def test_xyzw_reorder_refuses_other_shapes():
+    with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
+        quat_from_xyzw([1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
+        quat_to_xyzw(np.zeros((2, 3)))
