@@ -14,6 +14,7 @@ from lfd.io import (
     META_KEY,
     ArchiveNotFoundError,
     FormatError,
+    json_ready,
     load_archive,
     save_archive,
 )
@@ -179,3 +180,14 @@ def test_overwrite_replaces_and_respects_umask(tmp_path):
     os.umask(umask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz"]
+
+
+def test_json_ready_makes_numpy_values_plain():
+    import json
+
+    x = {"a": np.bool_(True), 1: (np.int64(3), np.float32(0.5)), "c": np.arange(3.0),
+         "d": [np.float64(0.1), "s", None]}
+    y = json_ready(x)
+    assert y == {"a": True, "1": [3, 0.5], "c": [0.0, 1.0, 2.0], "d": [0.1, "s", None]}
+    assert type(y["a"]) is bool and type(y["1"][0]) is int and type(y["d"][0]) is float
+    assert json.loads(json.dumps(y)) == y
