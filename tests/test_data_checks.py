@@ -131,12 +131,16 @@ def test_lfd_demos_refuses_an_existing_dataset_before_any_work(tmp_path, monkeyp
 
 
 def test_lfd_demos_writes_under_LFD_DEMO_ROOT(tmp_path, monkeypatch):
-    from lfd.cli import data
+    import lfd.sim.datasets as datasets
+    from lfd.cli import main
 
+    written = []
+    monkeypatch.setattr(datasets, "generate_demos", lambda skill, n, seed, out, **kw:
+                        (written.append(out), ([], {"kept": 0, "discarded": 0}))[1])
+    monkeypatch.setattr("lfd.cli.data.generate_demos", datasets.generate_demos)
     monkeypatch.setenv("LFD_DEMO_ROOT", str(tmp_path / "mine"))
-    assert data.demo_output_root() == tmp_path / "mine"
-    monkeypatch.delenv("LFD_DEMO_ROOT")
-    assert data.demo_output_root() == Path("data/demos")
+    assert main(["demos", "grasp_gear", "--quiet"]) == 0
+    assert written == [tmp_path / "mine" / "grasp_gear"]
 
 
 def test_lfd_verify(tmp_path, capsys):

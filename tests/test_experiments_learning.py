@@ -15,10 +15,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from lfd.paper import learning as X  # noqa: E402
 from lfd.attractor import control_input  # noqa: E402
 from lfd.demo import Demo  # noqa: E402
 from lfd.manifolds import R3S3  # noqa: E402
+from lfd.paper import learning as X  # noqa: E402
 from lfd.skill import TABLE_I  # noqa: E402
 
 TABLE1_COLUMNS = ["skill", "M", "T [s]", "N", "frames", "t_attractor_s", "t_stiffness_s",

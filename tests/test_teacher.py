@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from lfd.cli.data import demos_main
+from lfd.demo import load_demos
+from lfd.manifolds import quat_conj, quat_log, quat_mul
 from lfd.sim.datasets import (
-    DEFAULT_ROOT,
     MANIFEST_NAME,
     TABLE_I_M,
     content_digest,
@@ -26,14 +28,11 @@ from lfd.sim.datasets import (
     generate_demos,
     verify_manifest,
 )
-from lfd.cli.data import demos_main
-from lfd.demo import load_demos
-from lfd.manifolds import quat_conj, quat_log, quat_mul
 
 pytestmark = pytest.mark.sim
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = REPO / DEFAULT_ROOT
+DATA = REPO / "data" / "demos"  # the dataset committed with the repository
 LEARNING = ("lfd.tphsmm", "lfd.attractor", "lfd.stiffness", "lfd.viterbi", "lfd.lqt",
             "lfd.gaussians", "lfd.skill", "lfd.execution", "lfd.eval.baselines", "lfd.synthetic",
             "lfd.frames")

@@ -1,30 +1,25 @@
 """``lfd demos`` (record demonstrations with the simulated teacher) and ``lfd verify`` (check a
 dataset), on :mod:`lfd.sim.datasets`.
 
-``lfd demos`` writes where it is told: ``--out``, else ``$LFD_DEMO_ROOT``, else ``data/demos`` of
-the working directory. A directory that already holds demonstrations (the shipped dataset among
+``lfd demos`` writes where it is told: ``--out``, else the dataset root of
+:func:`lfd.paths.demo_root` (``$LFD_DEMO_ROOT``, else ``data/demos``). A directory that already holds demonstrations (the shipped dataset among
 them) is refused before any simulation unless ``--force``; even then it replaces only files that
 an earlier ``lfd demos`` wrote (listed in the manifest) and never deletes any other file.
 """
 
 from __future__ import annotations
 
-import argparse
-import os
 from pathlib import Path
 
+from lfd.cli import ArgumentParser
+from lfd.paths import demo_root
 from lfd.sim.datasets import TABLE_I_M, generate_demos, verify_dataset
 
-__all__ = ["demos_main", "verify_main", "demo_output_root"]
+__all__ = ["demos_main", "verify_main"]
 
 
-def demo_output_root() -> Path:
-    """Where ``lfd demos`` writes without ``--out``: ``$LFD_DEMO_ROOT`` or ``data/demos``."""
-    return Path(os.environ.get("LFD_DEMO_ROOT") or "data/demos")
-
-
-def _demos_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def _demos_parser() -> ArgumentParser:
+    p = ArgumentParser(
         prog="lfd demos",
         description="Record demonstrations from the simulated kinesthetic teacher (only those "
         "that pass the task's physical check are kept) and update the manifest.",
@@ -53,11 +48,11 @@ def demos_main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.skill == "all":
         skills = list(TABLE_I_M)
-        root = demo_output_root() if args.out is None else args.out
+        root = demo_root() if args.out is None else args.out
         outs = {s: root / s for s in skills}
     elif args.skill in TABLE_I_M:
         skills = [args.skill]
-        outs = {args.skill: demo_output_root() / args.skill if args.out is None else args.out}
+        outs = {args.skill: demo_root() / args.skill if args.out is None else args.out}
     else:
         raise ValueError(f"unknown skill {args.skill!r}; known: {', '.join(TABLE_I_M)}, all")
     for s in skills:
@@ -71,7 +66,7 @@ def demos_main(argv: list[str] | None = None) -> int:
 
 def verify_main(argv: list[str] | None = None) -> int:
     """``lfd verify DIR``: every problem of the dataset on its own line; status 1 if any."""
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="lfd verify",
         description="Check a dataset: every file loads, is of its directory's skill and is "
         "plausible (SI units), and matches the manifest when there is one.")

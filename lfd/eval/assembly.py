@@ -7,9 +7,9 @@ robot and the parts carrying their state from skill to skill: the gear that ``gr
 lifts is the gear ``mount_gear`` slides into the casing's tunnel, the shaft ``insert_shaft``
 pushes goes through *that* gear's bore into the casing's hole, the peg ``slide_peg`` slides over
 *that* shaft, and ``press_pcb`` presses the board of the PCB station. Each skill is the learned
-skill of :func:`lfd.eval.methods.learned_skill` (``"ours"``: attractor TP-HSMM + optimised stiffness)
-executed online by :class:`lfd.execution.SkillExecutor` (Alg. 1) for its duration ``T``, then
-held for ``SETTLE`` and judged by the *skill's own physical check* (the ``check`` of its
+skill of :func:`lfd.eval.methods.learned_skill` (``"ours"``: attractor TP-HSMM + optimised
+stiffness) executed online by :class:`lfd.execution.SkillExecutor` (Alg. 1) for its duration
+``T``, then held for ``SETTLE`` and judged by the *skill's own physical check* (the ``check`` of its
 :mod:`lfd.sim.tasks` class, evaluated on the combined scene's bodies and joints).
 
 What is the same as in the per-skill scenes (:mod:`lfd.sim.tasks`)
@@ -77,13 +77,24 @@ import numpy as np
 
 from lfd.eval.sweeps import format_table
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
+from lfd.io import json_ready
+from lfd.manifolds import (
+    min_jerk,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_log,
+    quat_mul,
+    quat_to_matrix,
+    slerp,
+)
 from lfd.provenance import git_commit, versions
+from lfd.sim.impedance import stiffness_matrix
+from lfd.sim.render import VideoRecorder
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
 from lfd.sim.tasks import SKILLS
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
-    _SLIDERS,
     BRASS,
     CAPSULE,
     DARK,
@@ -93,17 +104,16 @@ from lfd.sim.tasks.common import (
     Task,
     TaskWorld,
     TrialRandom,
-    _gear_looks,
     add_box,
     add_chamfer_ring,
     add_ring,
     add_slider,
     fixture_body,
+    gear_looks,
     jittered_start,
     pose_from,
-    pose_inv,
-    pose_mul,
     quat_yaw,
+    slider_excludes,
 )
 from lfd.sim.tasks.grasp_gear import GraspGear
 from lfd.sim.tasks.insert_shaft import InsertShaft
@@ -112,7 +122,7 @@ from lfd.sim.tasks.pick_peg import PickPeg
 from lfd.sim.tasks.pick_shaft import PickShaft
 from lfd.sim.tasks.press_pcb import PressPCB
 from lfd.sim.tasks.slide_peg import SlidePeg, wrap_quarter
-from lfd.sim.world import _look_at_quat, workcell_spec
+from lfd.sim.world import look_at_quat, workcell_spec
 
 __all__ = [
     "CHAIN",
@@ -191,7 +201,7 @@ def build_bored_gear(body, mu: float, washer_force: float, mass: float = P.GEAR_
     kx, ky, kz = P.GEAR_KEY_SIZE
     add_box(body, "gear_key", (0.5 * kx, 0.5 * ky, 0.5 * kz), (P.GEAR_KEY_X, 0, -0.5 * kz),
             rgba=STEEL, friction=mu, mass=0.1 * mass)
-    _gear_looks(body, 0.0, bore=False)
+    gear_looks(body, 0.0, bore=False)
     wb, _ = add_slider(body, "washer", (0.0, 0.0, P.PEG_LATCH_TOP - 0.002),
                        travel=P.PEG_LATCH_TRAVEL, frictionloss=washer_force,
                        mass=P.PEG_LATCH_MASS)
@@ -357,12 +367,8 @@ class AssemblyScene:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
             attach_panda(spec)
-        _SLIDERS.clear()
-        self._build(spec)
-        for parent, child in _SLIDERS:
-            ex = spec.add_exclude()
-            ex.bodyname1, ex.bodyname2 = parent, child
-        _SLIDERS.clear()
+        with slider_excludes(spec):
+            self._build(spec)
         self._add_welds(spec)
         self._add_cameras(spec)
         fstd = self.rand.uniform("ft_noise_force", *P.FT_NOISE_FORCE) if ft_noise else 0.0
@@ -388,8 +394,8 @@ class AssemblyScene:
         v = self.views
         r = self.rand
         # parts in the loading area, built by the pick skills' own build (moved to stations)
-        v["grasp_gear"].washer_force = P.PEG_LATCH_FORCE * v["slide_peg"].rand.uniform(
-            "latch_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        v["grasp_gear"].washer_force = v["slide_peg"].rand.breakaway("latch_force_scale",
+                                                                     P.PEG_LATCH_FORCE)
         self.teeth_angle = v["pick_shaft"].teeth_angle = v["slide_peg"].rand.sym(
             "teeth_angle", P.PEG_TEETH_ANGLE_RANGE)
         for skill, station, holder in (("grasp_gear", "gear", "pedestal"),
@@ -404,14 +410,10 @@ class AssemblyScene:
             pv.fixture_pose = pv.holder_pose
             pv.part_rest = _shift_pose(pv.part_rest, d)
         # the casing (one jitter draw), shared by mount_gear, insert_shaft and slide_peg
-        dx, dy, dyaw = r.pose_jitter("casing", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        cx, cy = STATIONS["casing"]
-        self.casing_pose = pose_from([cx + dx, cy + dy, 0.0], quat=quat_yaw(dyaw))
+        self.casing_pose = r.fixture_pose("casing", STATIONS["casing"])
         mv, iv, sv = v["mount_gear"], v["insert_shaft"], v["slide_peg"]
-        mv.latch_force = P.MOUNT_LATCH_FORCE * mv.rand.uniform(
-            "latch_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
-        iv.click_force = P.SHAFT_CLICK_FORCE * iv.rand.uniform(
-            "click_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        mv.latch_force = mv.rand.breakaway("latch_force_scale", P.MOUNT_LATCH_FORCE)
+        iv.click_force = iv.rand.breakaway("click_force_scale", P.SHAFT_CLICK_FORCE)
         sv.latch_force = v["grasp_gear"].washer_force
         sv.teeth_angle = self.teeth_angle
         for fv in (mv, iv, sv):
@@ -442,7 +444,7 @@ class AssemblyScene:
             c = spec.worldbody.add_camera()
             c.name = name
             c.pos = list(eye)
-            c.quat = _look_at_quat(np.asarray(eye, float), np.asarray(target, float))
+            c.quat = look_at_quat(np.asarray(eye, float), np.asarray(target, float))
             c.fovy = fovy
 
         cam("assembly", (1.45, -0.55, 0.85), (0.5, 0.0, 0.12), 42.0)
@@ -501,20 +503,14 @@ class AssemblyScene:
 # ------------------------------------------------------------------------------------------
 # Scripted transfers between skills (not learned)
 # ------------------------------------------------------------------------------------------
-def _min_jerk(s: float) -> tuple[float, float]:
-    """Minimum-jerk progress and its derivative (per unit time of the segment) at ``s``."""
-    s = min(max(s, 0.0), 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
-
-
 def _segment(world, a: np.ndarray, b: np.ndarray, duration: float, K, D) -> None:
     """Impedance-controlled minimum-jerk motion from pose ``a`` to ``b`` (geodesic rotation)."""
     n = max(1, int(round(duration / world.dt)))
     w = quat_log(quat_mul(b[3:], quat_conj(a[3:])))  # world-frame rotation vector a -> b
     dp = b[:3] - a[:3]
     for i in range(1, n + 1):
-        s, ds = _min_jerk(i / n)
-        pose = np.concatenate([a[:3] + s * dp, quat_mul(quat_exp(s * w), a[3:])])
+        s, ds = min_jerk(i / n, 1)
+        pose = np.concatenate([a[:3] + s * dp, slerp(a[3:], b[3:], s)])
         twist = np.concatenate([dp, w]) * ds / duration
         world.command(pose, twist, None, K, D)
         world.step(1)
@@ -529,7 +525,7 @@ def transfer(world, target: np.ndarray, *, z_safe: float = Z_SAFE, gripper: floa
     posture at the target (started from ``Q_HOME``, as the per-skill scenes' start). Returns
     the duration [s]."""
     t0 = world.time
-    K = np.diag([K_TRANSFER[0]] * 3 + [K_TRANSFER[1]] * 3)
+    K = stiffness_matrix(*K_TRANSFER)
     kin = world.kinematics
     J = kin.jacobian(world.q)
     Lam = np.linalg.inv(J @ np.linalg.solve(kin.mass_matrix(world.q), J.T) + 1e-6 * np.eye(6))
@@ -579,54 +575,55 @@ _STATION_CAMERA = {"grasp_gear": "cam_loading", "pick_shaft": "cam_loading",
 
 
 class ChainRecorder:
-    """Post-step hook writing an MP4 of the chain: the ``assembly`` camera and the station's
-    close-up side by side, under them a caption (stage, time, the last checks) and a timeline
-    of :func:`chain_schedule` with the current time. Frames are encoded as they come (libx264
-    through imageio-ffmpeg), nothing is kept in memory but the last frame."""
+    """The chain's video: the ``assembly`` camera and the station's close-up side by side,
+    under them a caption (stage, time, the last checks) and a timeline of
+    :func:`chain_schedule` with the current time. A post-step hook; the frames are composed
+    here and recorded by a :class:`lfd.sim.render.VideoRecorder` that encodes them to MP4 as
+    they come (nothing is kept in memory but the last frame)."""
 
     BAR = 56
 
     def __init__(self, world, path: str | Path, *, fps: float = 15.0, width: int = 400,
                  height: int = 300):
-        import imageio.v2 as iio
-
         if fps <= 0 or width < 64 or height < 48:
             raise ValueError(f"bad video settings fps={fps}, size={width}x{height}")
         self.path = str(path)
         self.fps = float(fps)
         self.w, self.h = int(width) // 8 * 8, int(height) // 8 * 8
-        self._r = mujoco.Renderer(world.model, height=self.h, width=self.w)
-        self._writer = iio.get_writer(self.path, fps=self.fps, codec="libx264", quality=6,
-                                      macro_block_size=8, ffmpeg_log_level="error")
-        self._next = world.time
+        self.video = VideoRecorder(world, "assembly", self.fps, self.w, self.h, path=self.path,
+                                   compose=self._compose, quality=6)
         self.schedule = chain_schedule()
         self.total = sum(d for _, _, d in self.schedule)
         self.stage = ("", "")
         self.camera = "cam_loading"
         self.results: list[tuple[str, bool, str]] = []
-        self.frames = 0
-        self.last = None
         self._font = None
+
+    @property
+    def frames(self) -> int:
+        """Frames written so far."""
+        return self.video.n_frames
+
+    @property
+    def last(self) -> np.ndarray | None:
+        """The last frame written."""
+        return self.video.last
 
     def set_stage(self, kind: str, name: str, camera: str) -> None:
         self.stage = (kind, name)
         self.camera = camera
 
     def __call__(self, world) -> None:
-        if world.time + 1e-9 < self._next:
-            return
-        self._next += 1.0 / self.fps
-        self.write_frame(world)
-
-    def _view(self, world, camera: str) -> np.ndarray:
-        self._r.update_scene(world.data, camera=camera)
-        return self._r.render()
+        self.video(world)
 
     def write_frame(self, world, card: list[str] | None = None) -> None:
         """Render and append one frame (``card``: text lines shown instead of the caption)."""
+        self.video.add(self._compose(world, card))
+
+    def _compose(self, world, card: list[str] | None = None) -> np.ndarray:
         from PIL import Image, ImageDraw, ImageFont
 
-        top = np.concatenate([self._view(world, "assembly"), self._view(world, self.camera)],
+        top = np.concatenate([self.video.view(world), self.video.view(world, self.camera)],
                              axis=1)
         img = Image.new("RGB", (2 * self.w, self.h + self.BAR), (250, 250, 250))
         img.paste(Image.fromarray(top), (0, 0))
@@ -659,14 +656,10 @@ class ChainRecorder:
         if card is not None:
             for i, line in enumerate(card):
                 dr.text((8, y0 + 4 + 17 * i), line, fill=(0, 0, 0), font=self._font)
-        frame = np.asarray(img)
-        self._writer.append_data(frame)
-        self.last = frame
-        self.frames += 1
+        return np.asarray(img)
 
     def close(self) -> None:
-        self._writer.close()
-        self._r.close()
+        self.video.close()
 
 
 # ------------------------------------------------------------------------------------------
@@ -737,7 +730,7 @@ class AssemblyResult:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
         d["outcomes"] = [asdict(o) for o in self.outcomes]
         d["n_success"] = self.n_success
-        return _jsonable(d)
+        return json_ready(d)
 
     def save_json(self, path: str | Path) -> str:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -750,22 +743,6 @@ class AssemblyResult:
         d.pop("n_success", None)
         d["outcomes"] = [SkillOutcome(**o) for o in d["outcomes"]]
         return cls(**d)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    return x
 
 
 def _versions() -> dict:
@@ -922,12 +899,12 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
             world.post_hooks.remove(v.monitor)
             stats = trace.replan_stats()
             out = SkillOutcome(
-                skill=skill, success=bool(ok), reason=reason, metrics=_jsonable(metrics),
+                skill=skill, success=bool(ok), reason=reason, metrics=json_ready(metrics),
                 t_start=ts, t_end=world.time, duration=world.time - ts, transfer_before=t_tr,
                 wall_s=time.perf_counter() - tw, replans=stats.get("n"),
                 replan_median_ms=stats.get("median_ms"),
                 transitions=int((trace.replans["d_y"] > 0).sum()), held_before=held_before,
-                info=_jsonable(dict(v.info)))
+                info=json_ready(dict(v.info)))
             outcomes.append(out)
             if rec is not None:
                 rec.results.append((skill, out.success, out.reason))
@@ -955,7 +932,7 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
             still_r.close()
     return AssemblyResult(
         seed=int(seed), grasp=grasp, method=method, outcomes=outcomes,
-        info=_jsonable(dict(scene.info)), sim_time=world.time,
+        info=json_ready(dict(scene.info)), sim_time=world.time,
         wall_s=time.perf_counter() - t_wall, learn_s=learn_s, build_s=scene.build_time,
         video=None if video is None else str(video),
         video_frames=0 if rec is None else rec.frames, stills=images, traces=traces,
@@ -965,7 +942,8 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lfd.eval.assembly", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m lfd.eval.assembly",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="MP4 file of the chain (default: no video)")
     ap.add_argument("--json", default=None, help="write the per-skill outcomes here")

@@ -37,8 +37,8 @@ Two methods, registered in :data:`lfd.eval.trials.METHODS` (``method(task, seed)
     changes, the "zig-zag pattern with harsh transitions" of the paper's Fig. 8.
 
 Traces for Fig. 8: :func:`record_trace` runs one trial of ANY registered method (also ``ours``)
-and returns the executed TCP trajectory sampled at 100 Hz (:class:`Trace`), with
-:meth:`Trace.plane` for the paper's projections (y-z for insert_shaft, x-z for slide_peg).
+and returns the executed TCP trajectory sampled at 100 Hz (:class:`BaselineTrace`), with
+:meth:`BaselineTrace.plane` for the paper's projections (y-z for insert_shaft, x-z for slide_peg).
 
 Determinism: everything depends only on the trial seed (the scene) and, for ``replay``, on the
 dataset files; no global random state is used.
@@ -55,12 +55,23 @@ import numpy as np
 
 from lfd.demo import Demo
 from lfd.eval.methods import get_method, register
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix
-from lfd.paths import data_dir
-from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
+from lfd.manifolds import (
+    min_jerk,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_to_matrix,
+    yaw_of,
+)
+from lfd.paths import DEMO_ROOT_ENV, demo_root
+from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
+from lfd.sim.oracle import play_samples
 from lfd.sim.robot import GRASP_FORCE_MAX
 from lfd.sim.tasks import params as P
-from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, pose_inv, pose_mul, quat_yaw, yaw_of
+from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, quat_yaw
 
 __all__ = [
     "DEFAULT_K",
@@ -81,21 +92,16 @@ __all__ = [
     "run_replay",
     "method_replay",
     "method_manual",
-    "Trace",
+    "BaselineTrace",
     "record_trace",
 ]
 
 #: Default stiffness of the demo-replay (paper Sec. VI-B: K = 400, D = 40 "with appropriate
 #: dimensions"; rotation 40 Nm/rad, see :data:`lfd.sim.impedance.DEFAULT_ROTATIONAL_STIFFNESS`).
-DEFAULT_K = np.array([DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3)
-DEFAULT_K.setflags(write=False)
+DEFAULT_K = DEFAULT_STIFFNESS_DIAGONAL
 
 #: Skills with a manual program (paper Table II: manual N/A for press_pcb and mount_gear).
 MANUAL_SKILLS: tuple[str, ...] = ("insert_shaft", "slide_peg")
-
-#: Environment variable that overrides the root of the demonstration dataset.
-DEMO_ROOT_ENV = "LFD_DEMO_ROOT"
-
 
 class NotApplicable(ValueError):
     """The method has no program for this skill (reported as N/A, as in the paper's Table II)."""
@@ -104,11 +110,6 @@ class NotApplicable(ValueError):
 # ==========================================================================================
 # Small pose helpers (batched)
 # ==========================================================================================
-def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
-    """Geodesic interpolation ``exp(a log(q1 q0^-1)) q0`` of unit quaternions."""
-    return quat_mul(quat_exp(a * quat_log(quat_mul(q1, quat_conj(q0)))), q0)
-
-
 def _pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Distance [m] and rotation angle [rad] from pose ``a`` to pose ``b``."""
     return (float(np.linalg.norm(b[:3] - a[:3])),
@@ -363,12 +364,6 @@ method_manual.applies_to = frozenset(MANUAL_SKILLS)
 _DEMO_CACHE: dict[tuple[str, str], list[tuple[str, Demo]]] = {}
 
 
-def demo_root() -> Path:
-    """Root of the demonstration dataset: ``$LFD_DEMO_ROOT`` if set, else ``data/demos`` of the
-    working directory if it exists, else ``data/demos`` of the repository holding ``lfd``."""
-    return data_dir("demos", DEMO_ROOT_ENV)
-
-
 def load_skill_demos(skill: str, root: str | Path | None = None) -> list[tuple[str, Demo]]:
     """``(file name, Demo)`` of every ``demo_*.npz`` of ``skill`` under ``root`` (sorted by
     name; cached per process)."""
@@ -486,11 +481,6 @@ def lead_in_duration(current: np.ndarray, first: np.ndarray) -> float:
     return float(min(max(T, LEAD_IN_BOUNDS[0]), LEAD_IN_BOUNDS[1]))
 
 
-def _minjerk(s: float) -> tuple[float, float]:
-    s = min(max(s, 0.0), 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
-
-
 def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
     """Replay ``demo`` on ``task`` at stiffness ``K`` (6, diagonal; default :data:`DEFAULT_K`,
     damping ``2 sqrt(K)``), re-targeted to the trial's task frame (:func:`retarget`), after a
@@ -512,25 +502,13 @@ def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
         dq = quat_log(quat_mul(pose[0, 3:], quat_conj(x0[3:])))
         dp = pose[0, :3] - x0[:3]
         for i in range(1, n_lead + 1):
-            s, ds = _minjerk(i / n_lead)
+            s, ds = min_jerk(i / n_lead, 1)
             ref = np.concatenate([x0[:3] + s * dp, quat_mul(quat_exp(s * dq), x0[3:])])
             w.command(ref, np.concatenate([dp, dq]) * ds / T_lead, None, K)
             w.step()
     # playback
     events = gripper_events(t, demo.gripper)
-    gi = 0
-    n = int(round(t[-1] / w.dt))
-    for k in range(n + 1):
-        tk = k * w.dt
-        while gi < len(events) and events[gi][0] <= tk + 1e-9:
-            w.set_gripper(events[gi][1], events[gi][2])
-            gi += 1
-        j = min(max(int(np.searchsorted(t, tk, side="right")) - 1, 0), len(t) - 2)
-        a = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
-        ref = np.concatenate([(1 - a) * pose[j, :3] + a * pose[j + 1, :3],
-                              _slerp(pose[j, 3:], pose[j + 1, 3:], a)])
-        w.command(ref, (1 - a) * twist[j] + a * twist[j + 1], None, K)
-        w.step()
+    play_samples(w, t, pose, lambda j, a: (1 - a) * twist[j] + a * twist[j + 1], events, K)
     shift = pose_mul(task.frames()[frame], pose_inv(demo.parts[frame][0]))
     d, ang = _pose_error(pose_from([0, 0, 0]), shift)
     return {"frame": frame, "lead_in_s": T_lead, "replay_s": float(t[-1]),
@@ -560,7 +538,7 @@ for _name, _fn in EVALUATION_METHODS.items():
 # Executed trajectories (Fig. 8)
 # ==========================================================================================
 @dataclass
-class Trace:
+class BaselineTrace:
     """Executed TCP trajectory of one trial: ``t`` (n,) [s] from the method's start, ``pose``
     (n, 7) (the robot's report), ``target`` (n, 7) (the impedance set-point), ``wrench``
     (n, 6), and the trial's outcome."""
@@ -593,7 +571,7 @@ class Trace:
 
 
 def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
-                 settle: bool = True) -> Trace:
+                 settle: bool = True) -> BaselineTrace:
     """Run one trial of ``method`` (any method of :data:`lfd.eval.trials.METHODS`) on the scene of
     ``seed`` and return its executed trajectory sampled at ``hz`` (also through the evaluator's
     settling time if ``settle``), with the physical check's outcome."""
@@ -632,6 +610,6 @@ def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
         task.run()
     w.post_hooks.remove(sample)
     ok, reason, metrics = task.check()
-    return Trace(skill, method, int(seed), np.array(buf["t"]), np.array(buf["pose"]),
+    return BaselineTrace(skill, method, int(seed), np.array(buf["t"]), np.array(buf["pose"]),
                  np.array(buf["target"]), np.array(buf["wrench"]), bool(ok), reason, metrics,
                  out)

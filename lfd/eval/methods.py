@@ -31,7 +31,7 @@ poses, friction, breakaways, sensor noise and start pose per seed); the method d
 cached per process (learning is timed on the Table I page), keyed by skill, variant and demo
 directory.
 
-The demonstrations come from :func:`demo_root` ``/<skill>`` (``$LFD_DEMO_ROOT``, or
+The demonstrations come from :func:`lfd.paths.demo_root` ``/<skill>`` (``$LFD_DEMO_ROOT``, or
 ``data/demos``).
 """
 
@@ -44,7 +44,7 @@ from pathlib import Path
 
 from lfd.demo import load_demos
 from lfd.execution import ExecutionConfig, ExecutionTrace, SkillExecutor
-from lfd.paths import data_dir
+from lfd.paths import demo_root
 from lfd.skill import ForcefulSkill
 
 __all__ = ["MethodFn", "METHODS", "register", "get_method", "applies", "VARIANTS",
@@ -85,13 +85,6 @@ VARIANTS: dict[str, dict] = {
 
 _CACHE: dict[tuple, ForcefulSkill] = {}
 _LOCK = threading.Lock()
-
-
-def demo_root() -> Path:
-    """Directory holding ``<skill>/demo_*.npz``: ``$LFD_DEMO_ROOT`` if set, else ``data/demos``
-    of the working directory if it exists, else ``data/demos`` of the repository holding
-    ``lfd`` (the same rule as :func:`lfd.eval.baselines.demo_root`)."""
-    return data_dir("demos", "LFD_DEMO_ROOT")
 
 
 def learned_skill(skill: str, variant: str = "ours", root: str | os.PathLike | None = None,

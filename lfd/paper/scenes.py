@@ -43,11 +43,12 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from lfd.manifolds import pose_mul  # noqa: E402
 from lfd.sim import world as sim_world  # noqa: E402
 from lfd.sim.oracle import Recording, execute, plan  # noqa: E402
 from lfd.sim.tasks import FORCEFUL_SKILLS, SKILLS, Task, make  # noqa: E402
 from lfd.sim.tasks import params as P  # noqa: E402
-from lfd.sim.tasks.common import pose_from, pose_mul  # noqa: E402
+from lfd.sim.tasks.common import pose_from  # noqa: E402
 from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP  # noqa: E402
 
 __all__ = [

@@ -36,12 +36,14 @@ from pathlib import Path
 import numpy as np
 
 from lfd.demo import Demo, DemoFormatError, check_plausible, load_demos
-from lfd.io import load_archive
+from lfd.io import json_ready, load_archive
+from lfd.paths import demo_root
 from lfd.provenance import versions
+from lfd.sim import teacher
+from lfd.sim.tasks import make
 
 __all__ = [
     "TABLE_I_M",
-    "DEFAULT_ROOT",
     "MANIFEST_NAME",
     "derive_seed",
     "content_digest",
@@ -60,8 +62,6 @@ TABLE_I_M: dict[str, int] = {
     "slide_peg": 2,
     "press_pcb": 4,
 }
-#: Default dataset root (relative to the working directory).
-DEFAULT_ROOT = Path("data/demos")
 #: File name of the manifest in the dataset root.
 MANIFEST_NAME = "manifest.json"
 MANIFEST_FORMAT = "lfd.demos.manifest"
@@ -100,19 +100,6 @@ def content_digest(path: str | Path) -> str:
 
 def _package_versions() -> dict[str, str]:
     return versions(("lfd", "mujoco", "pin", "numpy", "scipy"))
-
-
-def _plain(o):
-    """JSON-ready copy of ``o`` (numpy scalars and arrays to Python)."""
-    if isinstance(o, dict):
-        return {str(k): _plain(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_plain(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _plain(o.tolist())
-    if isinstance(o, np.generic):
-        return o.item()
-    return o
 
 
 def _write_json(path: Path, obj) -> None:
@@ -165,7 +152,8 @@ def generate_demos(
     seed:
         Dataset seed; the attempts' task and teacher seeds derive from it (:func:`derive_seed`).
     out_dir:
-        Directory of the files (default ``data/demos/<skill>``); created if needed.
+        Directory of the files (default :func:`lfd.paths.demo_root` ``/<skill>``); created if
+        needed.
     progress:
         Show a progress bar (tqdm) on stderr.
     params:
@@ -188,9 +176,6 @@ def generate_demos(
     (demos, entry):
         The kept demonstrations (as saved) and this skill's manifest entry.
     """
-    from lfd.sim.tasks import make
-    from lfd.sim.teacher import TeacherParams, demonstrate
-
     if skill not in TABLE_I_M:
         raise ValueError(f"unknown skill {skill!r}; known: {', '.join(TABLE_I_M)}")
     n = TABLE_I_M[skill] if n is None else int(n)
@@ -198,8 +183,8 @@ def generate_demos(
         raise ValueError(f"n must be >= 1, got {n}")
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
-    params = TeacherParams() if params is None else params
-    out_dir = DEFAULT_ROOT / skill if out_dir is None else Path(out_dir)
+    params = teacher.TeacherParams() if params is None else params
+    out_dir = demo_root() / skill if out_dir is None else Path(out_dir)
     max_attempts = 3 * n + 5 if max_attempts is None else int(max_attempts)
     mpath = None
     if manifest is not False:
@@ -210,7 +195,7 @@ def generate_demos(
     discards: list[dict] = []
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # deferred: only the progress bar needs tqdm
 
         bar = tqdm(total=n, desc=f"demos {skill}", unit="demo", file=sys.stderr)
     attempt = 0
@@ -225,7 +210,7 @@ def generate_demos(
             ts = derive_seed(skill, seed, attempt, 0)
             hs = derive_seed(skill, seed, attempt, 1)
             task = make(skill, ts)
-            demo = demonstrate(task, hs, params)
+            demo = teacher.demonstrate(task, hs, params)
             demo.meta["attempt"] = attempt
             demo.meta["dataset_seed"] = int(seed)
             if demo.meta["success"]:
@@ -235,7 +220,7 @@ def generate_demos(
             else:
                 chk = demo.meta["check"]
                 discards.append({"attempt": attempt, "task_seed": ts, "teacher_seed": hs,
-                                 "reason": chk["reason"], "metrics": _plain(chk["metrics"])})
+                                 "reason": chk["reason"], "metrics": json_ready(chk["metrics"])})
             if bar is not None:
                 bar.set_postfix(discarded=len(discards))
             attempt += 1
@@ -257,7 +242,7 @@ def generate_demos(
             "sha256": content_digest(path),
             "steps": demo.T,
             "duration_s": demo.meta["duration"],
-            "check": _plain(demo.meta["check"]),
+            "check": json_ready(demo.meta["check"]),
         })
     for stale in sorted(out_dir.glob("demo_*.npz")):
         if stale.name not in written and stale.name in replaceable:
@@ -275,7 +260,7 @@ def generate_demos(
         "T_nominal_s": float(demos[0].meta["T_nominal"]),
         "stage_names": demos[0].meta["stage_names"],
         "frames": demos[0].meta["frames"],
-        "teacher": _plain(params.to_dict()),
+        "teacher": json_ready(params.to_dict()),
         "packages": _package_versions(),
     }
     if mpath is not None:
@@ -311,11 +296,12 @@ def _check_out_dir(skill: str, out_dir: Path, mpath: Path | None, overwrite: boo
     return listed
 
 
-def verify_manifest(root: str | Path = DEFAULT_ROOT) -> list[str]:
-    """Problems of the dataset under ``root`` w.r.t. its manifest (empty list: all good):
-    missing or extra files (every ``*.npz`` and ``*.csv`` that :func:`lfd.demo.load_demos`
-    would load), content digests or step counts that differ, a malformed manifest."""
-    root = Path(root)
+def verify_manifest(root: str | Path | None = None) -> list[str]:
+    """Problems of the dataset under ``root`` (default :func:`lfd.paths.demo_root`) w.r.t. its
+    manifest (empty list: all good): missing or extra files (every ``*.npz`` and ``*.csv`` that
+    :func:`lfd.demo.load_demos` would load), content digests or step counts that differ, a
+    malformed manifest."""
+    root = demo_root() if root is None else Path(root)
     mpath = root / MANIFEST_NAME
     if not mpath.exists():
         return [f"{mpath}: no manifest"]

@@ -56,20 +56,22 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from lfd._qkernels import mat2quat
+from lfd.manifolds import tangent_diagonal
 from lfd.sim.robot import (
     Q_HOME,
     TORQUE_LIMITS,
     TORQUE_RATE_LIMIT,
     PinocchioPanda,
-    _check_pose,
-    _check_vec,
-    _mat2quat,
+    check_pose,
+    check_vec,
 )
 
 __all__ = [
     "DEFAULT_NULLSPACE_STIFFNESS",
     "DEFAULT_ROTATIONAL_STIFFNESS",
     "DEFAULT_STIFFNESS",
+    "DEFAULT_STIFFNESS_DIAGONAL",
     "DEFAULT_TRANSLATIONAL_STIFFNESS",
     "CartesianImpedanceController",
     "critical_damping",
@@ -83,9 +85,11 @@ DEFAULT_ROTATIONAL_STIFFNESS = 40.0
 """Rotational stiffness [Nm/rad]. The paper gives 400 "with appropriate dimensions"; 400 Nm/rad
 would be far stiffer than the translational part at the fingertips (lever ~0.1 m), so we use a
 tenth: 1 deg of error gives 0.7 Nm, D = 2 sqrt(40) = 12.6 Nm s/rad."""
-DEFAULT_STIFFNESS = np.diag(
-    [DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3
-)
+DEFAULT_STIFFNESS_DIAGONAL = tangent_diagonal(DEFAULT_TRANSLATIONAL_STIFFNESS,
+                                              DEFAULT_ROTATIONAL_STIFFNESS)
+"""Default stiffness as a 6-vector: (400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
+DEFAULT_STIFFNESS_DIAGONAL.setflags(write=False)
+DEFAULT_STIFFNESS = np.diag(DEFAULT_STIFFNESS_DIAGONAL)
 """Default 6x6 stiffness: diag(400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
 DEFAULT_STIFFNESS.setflags(write=False)
 DEFAULT_NULLSPACE_STIFFNESS = 10.0
@@ -95,9 +99,6 @@ DEFAULT_NULLSPACE_STIFFNESS = 10.0
 # --------------------------------------------------------------------------------------------
 # Input validation and helpers
 # --------------------------------------------------------------------------------------------
-
-
-_vec = _check_vec
 
 
 def _mat6(x, name: str) -> np.ndarray:
@@ -137,9 +138,7 @@ def stiffness_matrix(
 
     ``translational`` and ``rotational`` are scalars or 3-vectors.
     """
-    t = np.broadcast_to(np.asarray(translational, dtype=float), (3,))
-    r = np.broadcast_to(np.asarray(rotational, dtype=float), (3,))
-    return np.diag(np.concatenate([t, r]))
+    return np.diag(tangent_diagonal(translational, rotational))
 
 
 def critical_damping(K: np.ndarray) -> np.ndarray:
@@ -159,8 +158,8 @@ def orientation_error(q_d: Sequence[float], q: Sequence[float]) -> np.ndarray:
 
     The shorter of ``q_d q^-1`` and its negative is used, so the angle is in [0, pi].
     """
-    qd = _vec(q_d, 4, "q_d")
-    qq = _vec(q, 4, "q")
+    qd = check_vec(q_d, 4, "q_d")
+    qq = check_vec(q, 4, "q")
     for a, nm in ((qd, "q_d"), (qq, "q")):
         if abs(np.linalg.norm(a) - 1.0) > 1e-6:
             raise ValueError(f"{nm} = {a} is not a unit quaternion")
@@ -254,7 +253,7 @@ def _impedance_kernel(
     xdot = out[19:25]
 
     # Pose error (log map) and twist error.
-    _mat2quat(H, quat)
+    mat2quat(H, quat)
     for i in range(3):
         e[i] = target[i] - H[i, 3]
     _quat_err(target[3:7], quat, e[3:6])
@@ -424,7 +423,7 @@ class CartesianImpedanceController:
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
-        limits = _vec(torque_limits, 7, "torque_limits")
+        limits = check_vec(torque_limits, 7, "torque_limits")
         if np.any(limits <= 0):
             raise ValueError("torque_limits must be positive")
         if not (np.isfinite(torque_rate_limit) and torque_rate_limit > 0):
@@ -485,9 +484,9 @@ class CartesianImpedanceController:
         """Desired TCP pose ``x_d`` (7: x, y, z, qw, qx, qy, qz), twist ``xd_dot`` and
         acceleration ``xd_ddot`` (6, world frame, linear then angular; default 0), and optionally
         new ``K`` / ``D`` (see :meth:`set_stiffness`; ``D`` alone keeps ``K``)."""
-        p = _check_pose(pose, "pose")
-        v = np.zeros(6) if twist is None else _vec(twist, 6, "twist")
-        a = np.zeros(6) if accel is None else _vec(accel, 6, "accel")
+        p = check_pose(pose, "pose")
+        v = np.zeros(6) if twist is None else check_vec(twist, 6, "twist")
+        a = np.zeros(6) if accel is None else check_vec(accel, 6, "accel")
         if K is not None:
             self.set_stiffness(K, D)
         elif D is not None:
@@ -504,7 +503,7 @@ class CartesianImpedanceController:
         """Null-space posture ``q_0`` (7), stiffness ``K_0`` [Nm/rad] and damping ``D_0``
         [Nm s/rad] (scalars or 7-vectors; damping defaults to ``2 sqrt(K_0)``)."""
         if q_null is not None:
-            self._null[:7] = _vec(q_null, 7, "q_null")
+            self._null[:7] = check_vec(q_null, 7, "q_null")
         if stiffness is not None:
             k = np.broadcast_to(np.asarray(stiffness, dtype=float), (7,))
             if not np.all(np.isfinite(k)) or np.any(k < 0):

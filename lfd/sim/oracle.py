@@ -23,10 +23,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd.manifolds import quat_conj, quat_exp, quat_log, quat_mul
-from lfd.sim.impedance import DEFAULT_ROTATIONAL_STIFFNESS, DEFAULT_TRANSLATIONAL_STIFFNESS
+from lfd.manifolds import (
+    min_jerk,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    slerp,
+    tangent_diagonal,
+)
+from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
+from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
 
 __all__ = [
     "Segment",
@@ -35,20 +44,18 @@ __all__ = [
     "plan",
     "run_oracle",
     "replay_poses",
+    "play_samples",
     "PLANNERS",
     "DEFAULT_K",
 ]
 
-#: Default stiffness of the pose-only replay (paper Sec. VI-B: K = 400; rotation: 40 Nm/rad).
-DEFAULT_K = np.array([DEFAULT_TRANSLATIONAL_STIFFNESS] * 3 + [DEFAULT_ROTATIONAL_STIFFNESS] * 3)
+#: Default stiffness of the pose-only replay (paper Sec. VI-B: K = 400; rotation: 40 Nm/rad):
+#: the controller's default, as a 6-vector.
+DEFAULT_K = DEFAULT_STIFFNESS_DIAGONAL
 #: Recording rate of the oracle's poses [Hz] (paper: demonstrations logged at 100 Hz).
 RECORD_HZ = 100.0
 
-FREE = np.array([800.0, 800.0, 800.0, 60.0, 60.0, 60.0])  #: free-space motion stiffness.
-
-
-def _K(t: float | Sequence[float], r: float | Sequence[float]) -> np.ndarray:
-    return np.concatenate([np.broadcast_to(t, 3), np.broadcast_to(r, 3)]).astype(float)
+FREE = tangent_diagonal(800.0, 60.0)  #: free-space motion stiffness.
 
 
 @dataclass
@@ -85,13 +92,6 @@ class Recording:
                 "target": np.array(self.target)}
 
 
-def _minjerk(s: float) -> tuple[float, float, float]:
-    """Quintic min-jerk profile and its first two derivatives w.r.t. normalised time."""
-    s = min(max(s, 0.0), 1.0)
-    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
-            60 * s - 180 * s**2 + 120 * s**3)
-
-
 def execute(task: Task, segments: Sequence[Segment], record: Recording | None = None,
             start: np.ndarray | None = None) -> Recording:
     """Run ``segments`` on ``task.world`` with the impedance controller (1 kHz), recording at
@@ -110,7 +110,7 @@ def execute(task: Task, segments: Sequence[Segment], record: Recording | None = 
         dq = quat_log(quat_mul(seg.pose[3:], quat_conj(q0)))
         n = max(1, int(round(seg.T / w.dt)))
         for i in range(1, n + 1):
-            s, ds, dds = _minjerk(i / n)
+            s, ds, dds = min_jerk(i / n, 2)
             ds /= seg.T
             dds /= seg.T**2
             pos = p0 + s * (p1 - p0)
@@ -154,7 +154,7 @@ def plan_press_pcb(task, force: float = 28.0) -> list[Segment]:
     """approach, press (site 1), release, transition, press (site 2), retreat; ``force`` [N]
     is the press force commanded through ``x_d = seat - F/K``."""
     yaw = task.fixture_yaw
-    Kpress = _K([1500, 1500, 2000], 150)
+    Kpress = tangent_diagonal([1500, 1500, 2000], 150)
     Dpress = 2.0 * np.sqrt(Kpress * np.array([3, 3, 3, 0.05, 0.05, 0.05]))  # ~critical, 3 kg
     F = force  # default 28 N: > 2 x 9.9 N (site 1, pins 1+2), well under 65 N
     tip = P.FINGER_TIP_BELOW_TCP
@@ -182,14 +182,14 @@ def plan_insert_shaft(task, force: float = 50.0) -> list[Segment]:
     yaw = task.fixture_yaw
     gear_top = top + [0, 0, 0.001 + P.GEAR_HEIGHT]  # the mounted gear sits 1 mm above the casing
     plunger = task.plunger_top_rest()
-    Kpush = _K([1500, 1500, 3000], 100)
+    Kpush = tangent_diagonal([1500, 1500, 3000], 100)
     F = force  # default 50 N: > 35 N +- 10 % breakaway of the click
     segs = [
         Segment(1.2, task.tcp_for_tip(gear_top + [0, 0, 0.008], yaw), FREE, "approach"),
-        Segment(0.9, task.tcp_for_tip(top + [0, 0, 0.004], yaw), _K([600, 600, 800], 60),
-                "approach"),
-        Segment(1.6, task.tcp_for_tip(plunger + [0, 0, 0.004], yaw), _K([300, 300, 800], 30),
-                "wiggle", wiggle=(0.0004, 3.0)),
+        Segment(0.9, task.tcp_for_tip(top + [0, 0, 0.004], yaw),
+                tangent_diagonal([600, 600, 800], 60), "approach"),
+        Segment(1.6, task.tcp_for_tip(plunger + [0, 0, 0.004], yaw),
+                tangent_diagonal([300, 300, 800], 30), "wiggle", wiggle=(0.0004, 3.0)),
         Segment(1.2, task.tcp_for_tip(plunger - [0, 0, P.SHAFT_CLICK_TRAVEL + F / Kpush[2]],
                                       yaw), Kpush, "push"),
         Segment(0.5, task.tcp_for_tip(plunger - [0, 0, P.SHAFT_CLICK_TRAVEL + F / Kpush[2]],
@@ -201,15 +201,15 @@ def plan_insert_shaft(task, force: float = 50.0) -> list[Segment]:
 def plan_mount_gear(task, force: float = 12.0) -> list[Segment]:
     """approach over the tunnel entry, lower the key in, slide compliantly, light push."""
     floor = P.CASING_TOP - P.TUNNEL_DEPTH
-    Kslide = _K([300, 800, 600], 20)  # compliant across the tunnel and in yaw: walls steer
-    Kpush = _K([300, 800, 1000], 20)
+    Kslide = tangent_diagonal([300, 800, 600], 20)  # soft across the tunnel, in yaw: walls steer
+    Kpush = tangent_diagonal([300, 800, 1000], 20)
     F = force  # default 12 N: > 6 N +- 10 % latch breakaway, a light push
     g = task.gear_target
     segs = [
         Segment(1.1, task.tcp_for_gear(g(-P.MOUNT_SLIDE, P.CASING_TOP + 0.012)), FREE,
                 "approach"),
-        Segment(0.8, task.tcp_for_gear(g(-P.MOUNT_SLIDE, floor + 0.0015)), _K(600, 40),
-                "approach"),
+        Segment(0.8, task.tcp_for_gear(g(-P.MOUNT_SLIDE, floor + 0.0015)),
+                tangent_diagonal(600, 40), "approach"),
         Segment(1.5, task.tcp_for_gear(g(0.0, floor + 0.001)), Kslide, "slide"),
         Segment(0.8, task.tcp_for_gear(g(0.0, floor - P.MOUNT_LATCH_TRAVEL - F / Kpush[2])),
                 Kpush, "push"),
@@ -222,14 +222,12 @@ def plan_mount_gear(task, force: float = 12.0) -> list[Segment]:
 def plan_slide_peg(task, force: float = 10.0, twist: bool = True) -> list[Segment]:
     """attach the peg to the shaft top, slide, twist compliantly to the teeth, push lightly
     (``twist=False`` skips the twist: a physical test of the teeth)."""
-    from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
-
     _, ang = task.peg_local()
     yaw0 = task.peg_local_yaw()
     yaw1 = yaw0 - ang if twist else yaw0  # the nearest aligned angle
-    Kalign = _K([300, 300, 600], 40)
-    Ktwist = _K([300, 300, 600], 15)  # compliant in rotation while twisting
-    Kpush = _K([300, 300, 800], 40)
+    Kalign = tangent_diagonal([300, 300, 600], 40)
+    Ktwist = tangent_diagonal([300, 300, 600], 15)  # compliant in rotation while twisting
+    Kpush = tangent_diagonal([300, 300, 800], 40)
     F = force  # default 10 N: > 5 N +- 10 % washer breakaway, a small force
     pt = task.peg_target
     segs = [
@@ -249,7 +247,7 @@ def plan_pick(task, squeeze: float | None = None) -> list[Segment]:
     """approach (fingers open), descend, close on the part, lift (grasp_gear/pick_*)."""
     g = task.grasp_pose()
     above = np.concatenate([g[:3] + [0, 0, 0.05], g[3:]])
-    Kg = _K(1000, 60)
+    Kg = tangent_diagonal(1000, 60)
     if squeeze is None:  # ~60 N squeeze (servo 5000 N/m, limit 70 N)
         squeeze = max(task.part_width - 0.012, 0.0)
     segs = [
@@ -306,20 +304,29 @@ def replay_poses(task: Task, rec: Recording, K: np.ndarray = DEFAULT_K) -> None:
             t_rel[i + 1] - t_rel[i])
     rot[-1] = rot[-2]
     grip = [(tg - rec.t_start, width, force) for tg, width, force in rec.gripper]
+    play_samples(w, t_rel, poses,
+                 lambda j, a: np.concatenate([(1 - a) * vel[j] + a * vel[j + 1], rot[j]]),
+                 grip, K)
+
+
+def play_samples(world, t: np.ndarray, poses: np.ndarray,
+                 twist: Callable[[int, float], np.ndarray],
+                 gripper: Sequence[tuple[float, float, float]], K: np.ndarray) -> None:
+    """Command ``world`` at every control step of ``[0, t[-1]]`` to the poses ``poses`` (n, 7)
+    sampled at the times ``t`` (n >= 2, from 0): between two samples the position
+    linearly, the orientation along the geodesic (:func:`lfd.manifolds.slerp`); the twist
+    ``twist(j, a)`` at fraction ``a`` of the way from sample ``j`` to ``j + 1``; the gripper
+    commands ``(time, width, force)`` (in time order) at their times; stiffness ``K``."""
     gi = 0
-    n = int(round(t_rel[-1] / w.dt))
+    n = int(round(t[-1] / world.dt))
     for k in range(n + 1):
-        tk = k * w.dt
-        while gi < len(grip) and grip[gi][0] <= tk + 1e-9:
-            w.set_gripper(grip[gi][1], grip[gi][2])
+        tk = k * world.dt
+        while gi < len(gripper) and gripper[gi][0] <= tk + 1e-9:
+            world.set_gripper(gripper[gi][1], gripper[gi][2])
             gi += 1
-        j = min(int(np.searchsorted(t_rel, tk, side="right")) - 1, len(t) - 2)
-        j = max(j, 0)
-        a = (tk - t_rel[j]) / (t_rel[j + 1] - t_rel[j])
-        a = min(max(a, 0.0), 1.0)
-        pos = (1 - a) * poses[j, :3] + a * poses[j + 1, :3]
-        dq = quat_log(quat_mul(poses[j + 1, 3:], quat_conj(poses[j, 3:])))
-        quat = quat_mul(quat_exp(a * dq), poses[j, 3:])
-        twist = np.concatenate([(1 - a) * vel[j] + a * vel[j + 1], rot[j]])
-        w.command(np.concatenate([pos, quat]), twist, None, K)
-        w.step()
+        j = min(max(int(np.searchsorted(t, tk, side="right")) - 1, 0), len(t) - 2)
+        a = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
+        ref = np.concatenate([(1 - a) * poses[j, :3] + a * poses[j + 1, :3],
+                              slerp(poses[j, 3:], poses[j + 1, 3:], a)])
+        world.command(ref, twist(j, a), None, K)
+        world.step()

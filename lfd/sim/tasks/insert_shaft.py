@@ -22,7 +22,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from lfd.manifolds import quat_to_matrix
+from lfd.manifolds import pose_inv, pose_mul, quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
     Task,
@@ -32,9 +32,6 @@ from lfd.sim.tasks.common import (
     fixture_body,
     hand_pose_in_tcp,
     pose_from,
-    pose_inv,
-    pose_mul,
-    quat_yaw,
     tcp_down,
 )
 
@@ -50,11 +47,8 @@ class InsertShaft(Task):
 
     def build(self, spec: mujoco.MjSpec) -> None:
         r = self.rand
-        dx, dy, dyaw = r.pose_jitter("fixture", P.JITTER_FIXTURE_XY, P.JITTER_FIXTURE_YAW)
-        self.fixture_pose = pose_from([P.ASSEMBLY_XY[0] + dx, P.ASSEMBLY_XY[1] + dy, 0.0],
-                                      quat=quat_yaw(dyaw))
-        self.click_force = P.SHAFT_CLICK_FORCE * r.uniform(
-            "click_force_scale", 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
+        self.fixture_pose = r.fixture_pose("fixture", P.ASSEMBLY_XY)
+        self.click_force = r.breakaway("click_force_scale", P.SHAFT_CLICK_FORCE)
         fx = fixture_body(spec, "motor_casing", self.fixture_pose)
         build_hole(fx, self.mu, self.click_force)
         build_static_gear(fx, self.mu, GEAR_Z0)
