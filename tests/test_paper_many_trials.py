@@ -6,8 +6,9 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from lfd.eval.sweeps import summarize, wilson_interval
+from lfd.eval.sweeps import wilson_interval
 from lfd.paper import success as table2
+from lfd.paper.tables import summarize
 
 
 def sweep(successes: dict, n: int = 20) -> table2.SuccessResults:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from lfd.eval.sweeps import summarize
 from lfd.paper import success as table2
+from lfd.paper.tables import summarize
 
 METRICS = {"peak_force": 30.0, "latch_travel_mm": 1.0, "plunger_travel_mm": 2.0,
            "washer_travel_mm": 3.0}

@@ -2,9 +2,10 @@
 dataset), on :mod:`lfd.sim.datasets`.
 
 ``lfd demos`` writes where it is told: ``--out``, else the dataset root of
-:func:`lfd.paths.demo_root` (``$LFD_DEMO_ROOT``, else ``data/demos``). A directory that already holds demonstrations (the shipped dataset among
-them) is refused before any simulation unless ``--force``; even then it replaces only files that
-an earlier ``lfd demos`` wrote (listed in the manifest) and never deletes any other file.
+:func:`lfd.paths.demo_root` (``$LFD_DEMO_ROOT``, else ``data/demos``). A directory that already
+holds demonstrations (the shipped dataset among them) is refused before any simulation unless
+``--force``; even then it replaces only files that an earlier ``lfd demos`` wrote (listed in the
+manifest) and never deletes any other file.
 """
 
 from __future__ import annotations

@@ -82,13 +82,13 @@ from lfd.eval.sweeps import (
 )
 from lfd.eval.sweeps import summarize as summarize_cells
 from lfd.eval.trials import trial_seed
-from lfd.manifolds import quat_conj, quat_log, quat_mul, quat_to_matrix
+from lfd.manifolds import pose_inv, pose_mul, quat_conj, quat_log, quat_mul, quat_to_matrix, yaw_of
 from lfd.paths import data_dir
 from lfd.sim import oracle
 from lfd.sim.render import still
 from lfd.sim.tasks import TASKS, make
 from lfd.sim.tasks import params as P
-from lfd.sim.tasks.common import MOVABLE_FIXTURES, pose_inv, pose_mul, subtree_mask, yaw_of
+from lfd.sim.tasks.common import MOVABLE_FIXTURES, subtree_mask
 
 __all__ = [
     "NAME",
