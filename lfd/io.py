@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from lfd import __version__
+
 __all__ = [
     "FormatError",
     "ArchiveNotFoundError",
@@ -64,8 +66,6 @@ class ArchiveNotFoundError(FormatError, FileNotFoundError):
 
 
 def _lfd_version() -> str:
-    from lfd import __version__
-
     return __version__
 
 

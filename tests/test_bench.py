@@ -75,12 +75,10 @@ def _fake_run(times):
 
 
 def test_replan_exec_pools_the_runs_and_excludes_the_initial_synthesis(monkeypatch):
-    import lfd.eval.methods
-    import lfd.sim.tasks
 
     times = {"insert_shaft": [100.0, 0.4, 0.5, 0.6], "slide_peg": [50.0, 0.7, 2.0]}
-    monkeypatch.setattr(lfd.sim.tasks, "make", _FakeTask)
-    monkeypatch.setattr(lfd.eval.methods, "run_skill_method", _fake_run(times))
+    monkeypatch.setattr(bench, "make", _FakeTask)
+    monkeypatch.setattr(bench, "run_skill_method", _fake_run(times))
     res = bench.benchmark_replan_exec(["insert_shaft", "slide_peg"], seed=9)
     assert res["replan_exec_n"] == 5
     assert res["replan_exec_ms"] == pytest.approx(0.6)  # median of 0.4 0.5 0.6 0.7 2.0
@@ -93,8 +91,6 @@ def test_replan_exec_pools_the_runs_and_excludes_the_initial_synthesis(monkeypat
 
 
 def test_replan_exec_errors(monkeypatch):
-    import lfd.eval.methods
-    import lfd.sim.tasks
 
     with pytest.raises(ValueError, match="unknown skill"):
         bench.benchmark_replan_exec(["juggle"])
@@ -102,8 +98,8 @@ def test_replan_exec_errors(monkeypatch):
         bench.benchmark_replan_exec(["slide_peg"], method="oracle")
     with pytest.raises(ValueError, match="no skills"):
         bench.benchmark_replan_exec([])
-    monkeypatch.setattr(lfd.sim.tasks, "make", _FakeTask)
-    monkeypatch.setattr(lfd.eval.methods, "run_skill_method", _fake_run({"slide_peg": [3.0]}))
+    monkeypatch.setattr(bench, "make", _FakeTask)
+    monkeypatch.setattr(bench, "run_skill_method", _fake_run({"slide_peg": [3.0]}))
     with pytest.raises(RuntimeError, match="made no re-plan"):
         bench.benchmark_replan_exec(["slide_peg"])
 

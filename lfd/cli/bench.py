@@ -51,9 +51,24 @@ import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numba
 import numpy as np
 
+from lfd.attractor import attractor, control_input
 from lfd.cli import ArgumentParser, checks
+from lfd.demo import load_demos
+from lfd.eval.methods import VARIANTS, run_skill_method
+from lfd.lqt import lqt_pose
+from lfd.manifolds import R3S3
+from lfd.paths import demo_root
+from lfd.sim.bench import sim_rtf
+from lfd.sim.tasks import SKILLS, make
+from lfd.skill import DT as SKILL_DT
+from lfd.skill import TABLE_I, ForcefulSkill, resample_demo
+from lfd.stiffness import optimize_stiffness
+from lfd.synthetic import two_frame_demos_pose
+from lfd.tphsmm import TPHSMM
+from lfd.viterbi import hsmm_viterbi
 
 __all__ = [
     "run_benchmarks",
@@ -103,7 +118,6 @@ def _median_time(fn, repeats: int, cpu: bool = False):
 
 def machine_info() -> dict:
     """Cores, load averages (1, 5, 15 min; None where unavailable) and software versions."""
-    import numba
 
     try:
         load = [round(x, 2) for x in os.getloadavg()]
@@ -131,9 +145,6 @@ def machine_info() -> dict:
 def _skill_sizes(root: Path) -> dict[str, dict]:
     """Per skill with demonstrations under ``root``: components, demos, samples (at the
     model's time base) and their product."""
-    from lfd.demo import load_demos
-    from lfd.skill import DT as SKILL_DT
-    from lfd.skill import TABLE_I, resample_demo
 
     sizes = {}
     for skill, (_, n_comp) in TABLE_I.items():
@@ -149,8 +160,7 @@ def _skill_sizes(root: Path) -> dict[str, dict]:
 
 def largest_skill(root: str | os.PathLike | None = None) -> tuple[str, dict[str, dict]]:
     """The skill of Table I with the most components x demonstration samples under ``root``
-    (default: :func:`lfd.eval.baselines.demo_root`), and the sizes of all skills found."""
-    from lfd.eval.baselines import demo_root
+    (default: :func:`lfd.paths.demo_root`), and the sizes of all skills found."""
 
     root = demo_root() if root is None else Path(root)
     sizes = _skill_sizes(root)
@@ -169,9 +179,6 @@ def benchmark_learning(skill: str | None = None, repeats: int = 3,
     the median of ``repeats`` fits (1 when ``quick``): wall time ``learn_s``, process CPU time
     ``learn_cpu_s`` and the split of :attr:`lfd.skill.ForcefulSkill.learn_times`.
     """
-    from lfd.demo import load_demos
-    from lfd.eval.baselines import demo_root
-    from lfd.skill import TABLE_I, ForcefulSkill
 
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"repeats must be a positive integer, got {repeats!r}")
@@ -224,8 +231,6 @@ def benchmark_replan_exec(skills: Sequence[str] = REPLAN_EXEC_SKILLS,
     for ``replan_exec_ms`` (median), ``..._p90_ms``, ``..._max_ms`` and ``..._n``; the
     initial synthesis of each run is excluded (:meth:`lfd.execution.ExecutionTrace.replan_stats`).
     """
-    from lfd.eval.methods import VARIANTS, run_skill_method
-    from lfd.sim.tasks import SKILLS, make
 
     skills = list(skills)
     if not skills:
@@ -289,11 +294,6 @@ def _section(out: dict, name: str, fn: Callable[[], dict], say) -> None:
 
 def _synthetic(repeats: int, quick: bool, say) -> dict:
     """The kernels on synthetic data of the paper's size (seed :data:`SYNTHETIC_SEED`)."""
-    from lfd.lqt import lqt_pose
-    from lfd.manifolds import R3S3
-    from lfd.synthetic import two_frame_demos_pose
-    from lfd.tphsmm import TPHSMM
-    from lfd.viterbi import hsmm_viterbi
 
     out: dict = {"M": M, "T": T, "N": N, "P": P}
     rng = np.random.default_rng(SYNTHETIC_SEED)
@@ -345,8 +345,6 @@ def _synthetic(repeats: int, quick: bool, say) -> dict:
     out["replan_synthetic_ms"], out["replan_synthetic_cpu_ms"] = 1e3 * wall, 1e3 * cpu
 
     if importlib.util.find_spec("lfd.stiffness") is not None:
-        from lfd.attractor import attractor, control_input
-        from lfd.stiffness import optimize_stiffness
 
         say("timing stiffness SDP (synthetic) ...")
         twists = [R3S3.log(d[:-1], d[1:]) / DT for d in data]
@@ -396,7 +394,6 @@ def run_benchmarks(repeats: int = 50, quick: bool = False, progress: bool = True
         _section(out, "replan_exec",
                  lambda: benchmark_replan_exec(replan_skills, replan_seed), say)
     if "sim" in sections and importlib.util.find_spec("lfd.sim.bench") is not None:
-        from lfd.sim.bench import sim_rtf
 
         _section(out, "sim", lambda: {"sim_rtf": float(sim_rtf(seconds=1.0 if quick else 3.0))},
                  say)

@@ -34,9 +34,9 @@ def _has_code(md: Path) -> bool:
 
 def run_page(book: Path, name: str, out: Path, timeout: int = 900) -> dict:
     """Execute one page; write its figures and tables under ``out/name``; return a summary."""
-    import jupytext
-    import nbformat
-    from nbclient import NotebookClient
+    import jupytext  # deferred: the book's packages, needed by `lfd figures` only
+    import nbformat  # deferred: the book's packages, needed by `lfd figures` only
+    from nbclient import NotebookClient  # deferred: the book's packages, for `lfd figures`
 
     md = book / f"{name}.md"
     nb = jupytext.read(md)

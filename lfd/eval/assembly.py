@@ -75,6 +75,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from lfd.eval.methods import learned_skill
 from lfd.eval.sweeps import format_table
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
 from lfd.io import json_ready
@@ -92,7 +93,7 @@ from lfd.provenance import git_commit, versions
 from lfd.sim.impedance import stiffness_matrix
 from lfd.sim.render import VideoRecorder
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
-from lfd.sim.tasks import SKILLS
+from lfd.sim.tasks import SKILLS, insert_shaft, mount_gear, slide_peg
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import (
     BRASS,
@@ -110,6 +111,7 @@ from lfd.sim.tasks.common import (
     add_slider,
     fixture_body,
     gear_looks,
+    hand_pose_in_tcp,
     jittered_start,
     pose_from,
     quat_yaw,
@@ -621,7 +623,7 @@ class ChainRecorder:
         self.video.add(self._compose(world, card))
 
     def _compose(self, world, card: list[str] | None = None) -> np.ndarray:
-        from PIL import Image, ImageDraw, ImageFont
+        from PIL import Image, ImageDraw, ImageFont  # deferred: captions of a video only
 
         top = np.concatenate([self.video.view(world), self.video.view(world, self.camera)],
                              axis=1)
@@ -690,8 +692,8 @@ class SkillOutcome:
 class AssemblyResult:
     """The outcome of :func:`run_assembly`: per-skill outcomes in chain order, the chain's
     draws, timings, the video path and the stills (skill -> RGB array of its close-up at its
-    check), the execution traces (skill -> :class:`~lfd.execution.ExecutionTrace`) and the scene in its
-    final state (neither saved)."""
+    check), the execution traces (skill -> :class:`~lfd.execution.ExecutionTrace`) and the scene
+    in its final state (neither saved)."""
 
     seed: int
     grasp: str
@@ -765,9 +767,6 @@ def _start_target(scene: AssemblyScene, skill: str) -> np.ndarray:
 def _nominal_in_tcp(skill: str) -> np.ndarray:
     """The part's pose in the hand in the skill's own scene (without the grasp jitter): what
     the skill was demonstrated and learned with."""
-    from lfd.sim.tasks import insert_shaft, mount_gear, slide_peg
-    from lfd.sim.tasks.common import hand_pose_in_tcp
-
     depth = {"mount_gear": mount_gear.GRASP_HEIGHT,
              "insert_shaft": P.SHAFT_LENGTH - insert_shaft.GRASP_FROM_TOP,
              "slide_peg": P.PEG_LENGTH - slide_peg.GRASP_FROM_TOP}[skill]
@@ -831,8 +830,6 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
     (:class:`ChainRecorder`); ``stills``: a close-up of each skill at its check
     (``still_size`` = width, height); ``n_skills``: run only the first ``n_skills`` skills of
     the chain."""
-    from lfd.eval.methods import learned_skill
-
     if method not in ("ours", "pose"):
         raise ValueError(f"method must be 'ours' or 'pose', got {method!r}")
     if not 1 <= int(n_skills) <= len(CHAIN):
@@ -965,7 +962,7 @@ def main(argv: list[str] | None = None) -> int:
     cmd = " ".join(["python -m lfd.eval.assembly", *(sys.argv[1:] if argv is None else argv)])
     res.command = cmd
     if a.stills:
-        import imageio.v3 as iio
+        import imageio.v3 as iio  # deferred: the --stills option only
 
         Path(a.stills).mkdir(parents=True, exist_ok=True)
         for s, img in res.stills.items():

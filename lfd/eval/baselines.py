@@ -70,7 +70,10 @@ from lfd.paths import DEMO_ROOT_ENV, demo_root
 from lfd.sim.impedance import DEFAULT_STIFFNESS_DIAGONAL
 from lfd.sim.oracle import play_samples
 from lfd.sim.robot import GRASP_FORCE_MAX
+from lfd.sim.tasks import insert_shaft as insert_shaft_scene
+from lfd.sim.tasks import make
 from lfd.sim.tasks import params as P
+from lfd.sim.tasks import slide_peg as slide_peg_scene
 from lfd.sim.tasks.common import hand_pose_in_tcp, pose_from, quat_yaw
 
 __all__ = [
@@ -192,7 +195,7 @@ def _manual_insert_shaft(task) -> ManualProgram:
     """insert_shaft: approach above the gear, contact at the hole, insert compliantly down to
     the plunger, stiff push beyond it (waypoints in the perceived ``global`` frame: the casing,
     origin on the hole axis at the table, z up)."""
-    from lfd.sim.tasks.insert_shaft import GEAR_Z0, GRASP_FROM_TOP
+    GEAR_Z0, GRASP_FROM_TOP = insert_shaft_scene.GEAR_Z0, insert_shaft_scene.GRASP_FROM_TOP
 
     F = task.frames()["global"]
     yaw = _frame_yaw(F)
@@ -228,7 +231,8 @@ def _manual_slide_peg(task) -> ManualProgram:
     the tooth gaps (compliant rotation) while entering them, push the washer lightly (waypoints
     in the perceived ``object`` frame: the shaft's top, x along a tooth gap; the approach keeps
     the nominal orientation of the ``global`` frame)."""
-    from lfd.sim.tasks.slide_peg import GRASP_FROM_TOP, RIB_TOP, SHAFT_TOP, WASHER_TOP
+    GRASP_FROM_TOP, RIB_TOP = slide_peg_scene.GRASP_FROM_TOP, slide_peg_scene.RIB_TOP
+    SHAFT_TOP, WASHER_TOP = slide_peg_scene.SHAFT_TOP, slide_peg_scene.WASHER_TOP
 
     frames = task.frames()
     Fo, Fg = frames["object"], frames["global"]
@@ -576,8 +580,6 @@ def record_trace(skill: str, method: str, seed: int, hz: float = 100.0,
     ``seed`` and return its executed trajectory sampled at ``hz`` (also through the evaluator's
     settling time if ``settle``), with the physical check's outcome."""
     from lfd.eval import trials  # noqa: F401  # deferred: trials imports this module; registers all
-    from lfd.sim.tasks import make
-
     fn = get_method(method)
     applies = getattr(fn, "applies_to", None)
     if applies is not None and skill not in applies:
