@@ -71,12 +71,12 @@ def data(session: nox.Session) -> None:
 
 #: The precomputed sweeps the book reads from data/results (each also records its own command).
 SWEEPS = [
-    ["python", "-m", "lfd.eval.sweeps", "--name", "table2_100", "--skills",
+    ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,ours,manual",
      "--trials", "100", "--seed", "3000", "--jobs", "2"],
-    ["python", "-m", "lfd.eval.new_poses", "--trials", "5", "--seed", "0", "--jobs", "2"],
-    ["python", "-m", "lfd.eval.ablations", "--trials", "20", "--seed", "0", "--jobs", "2"],
-    ["python", "-m", "lfd.eval.assembly", "--seed", "0",
+    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "0", "--jobs", "2"],
+    ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "0", "--jobs", "2"],
+    ["lfd", "assembly", "--seed", "0",
      "--out", "data/results/assembly/assembly_seed0.mp4",
      "--json", "data/results/assembly/assembly_seed0.json",
      "--stills", "data/results/assembly/stills_seed0"],

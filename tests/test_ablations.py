@@ -225,7 +225,7 @@ def test_run_ablations_files(tmp_path, monkeypatch):
     assert list(learn2["converged"]) == [True, True, True, False]
     assert meta["trials"] == 3 and meta["seed"] == 5 and meta["cells"] == [list(c) for c in cells]
     assert meta["command"].startswith(
-        "python -m lfd.eval.ablations --name pilot --trials 3 --seed 5")
+        "lfd sweep ablations --name pilot --trials 3 --seed 5")
     assert "--dir" in meta["command"]
     assert meta["ablations"]["ours-paperobj"]["options"] == {"objective": "paper"}
     assert meta["defaults"]["objective"] == _OPTIONS["objective"]
@@ -246,17 +246,21 @@ def test_run_ablations_bad_input(tmp_path):
 
 
 def test_load_missing_sweep(tmp_path):
-    with pytest.raises(FileNotFoundError, match="python -m lfd.eval.ablations"):
+    with pytest.raises(FileNotFoundError, match="lfd sweep ablations"):
         AT.load_ablations("ablations", tmp_path)
 
 
 def test_cli_list_and_errors(capsys):
-    assert A.ablations_main(["--list", "--skills", "slide_peg", "--curve-skills", ""]) == 0
+    from lfd.cli import main
+
+    assert main(["sweep", "ablations", "--list", "--skills", "slide_peg",
+                 "--curve-skills", ""]) == 0
     out = capsys.readouterr().out
     assert "ours-euclid" in out and "ours-N" not in out
-    assert A.ablations_main(["--list", "--skills", "nope"]) == 2
-    with pytest.raises(SystemExit):
-        A.ablations_main(["--n-grid", "a,b"])
+    assert main(["sweep", "ablations", "--list", "--skills", "nope"]) == 2
+    assert "unknown skill 'nope'" in capsys.readouterr().err
+    assert main(["sweep", "ablations", "--n-grid", "a,b"]) == 2
+    assert "--n-grid: expected comma-separated numbers" in capsys.readouterr().err
 
 
 # --- summaries ------------------------------------------------------------------------------

@@ -116,12 +116,12 @@ def test_load_round_trip(loaded, sweep_dir):
     assert loaded.meta["command"] == X.sweep_command(trials=N_FAKE, results_dir=sweep_dir)
     info = X.sweep_info(loaded.meta)
     assert info["seed"] == X.SWEEP_SEED and info["trials per cell"] == N_FAKE
-    assert "mujoco" in info["versions"] and info["command"].startswith("python -m lfd.eval.sweeps")
+    assert "mujoco" in info["versions"] and info["command"].startswith("lfd sweep trials")
 
 
 def test_sweep_command_default():
     cmd = X.sweep_command()
-    assert cmd == ("python -m lfd.eval.sweeps --name table2_100 --skills "
+    assert cmd == ("lfd sweep trials --name table2_100 --skills "
                    "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
                    "pose,replay,ours,manual --trials 100 --seed 3000")
     assert "--dir" in X.sweep_command(results_dir="/tmp/x")

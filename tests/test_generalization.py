@@ -135,7 +135,7 @@ def test_bad_inputs_are_errors(tmp_path):
         G.run_new_poses(1, skills=["pick_shaft"], methods=["ours"], out_dir=tmp_path)
     with pytest.raises(ValueError, match="trials"):
         G.run_new_poses(0, out_dir=tmp_path)
-    with pytest.raises(FileNotFoundError, match="lfd.eval.new_poses"):
+    with pytest.raises(FileNotFoundError, match="lfd sweep new-poses"):
         G.load_new_poses(tmp_path)
 
 
@@ -181,7 +181,7 @@ def test_sweep_writes_results_with_named_failures(tmp_path):
     assert (df.loc[df["shift_m"] == 0.3, "dx"] == 0.3).all()
     back, meta = G.load_new_poses(tmp_path, "np_test")
     assert list(back.columns) == G.TRIAL_COLUMNS and len(back) == len(df)
-    assert meta["command"].startswith("python -m lfd.eval.new_poses --trials 2 --seed 3")
+    assert meta["command"].startswith("lfd sweep new-poses --trials 2 --seed 3")
     assert "--dir" in meta["command"] and meta["errors"] == 0
     assert meta["shifts_m"] == [0.0, 0.3] and meta["direction_deg"] == 0.0
     assert len(meta["trial_seeds"]) == 2 and meta["versions"]["mujoco"]

@@ -185,7 +185,7 @@ def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
     assert meta["seed"] == 11 and meta["errors"] == 1 and meta["trials"] == 1
     assert set(meta["versions"]) >= {"lfd", "mujoco", "numpy", "scipy", "python"}
     assert len(meta["source_hash"]) == 64 and isinstance(meta["commit"], str)
-    assert meta["command"].startswith("python -m lfd.eval.sweeps --name unit --skills pick_shaft")
+    assert meta["command"].startswith("lfd sweep trials --name unit --skills pick_shaft")
     assert "--seed 11" in meta["command"] and meta["wall_s"] > 0
     rows = {r["method"]: r for r in meta["summary"]}
     assert rows["oracle"]["successes"] == 1 and rows["boom"]["errors"] == 1

@@ -30,6 +30,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "verify": ("lfd.cli.data", "verify_main", "check a dataset (files, skill, units, manifest)"),
     "learn": ("lfd.cli.skill", "learn_main", "learn a skill from data/demos; timings, stiffness"),
     "run": ("lfd.cli.skill", "run_main", "execute a skill once (method, disturbance, video)"),
+    "sweep": ("lfd.cli.sweep", "sweep_main", "sweeps kept under data/results (trials, "
+              "new-poses, ablations)"),
+    "assembly": ("lfd.cli.sweep", "assembly_main", "the seven skills chained in one scene"),
     "figures": ("lfd.cli.figures", "figures_main", "regenerate the book's figure and table files"),
 }
 

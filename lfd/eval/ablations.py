@@ -42,7 +42,7 @@ defaults (so the variants stay valid when the defaults change) and is executed e
 imports this module at its top); :func:`register_ablation` registers any other ``ours-N<n>`` /
 ``ours-M<m>`` in this process.
 
-The sweep (:func:`run_ablations`, CLI ``python -m lfd.eval.ablations``) runs the cells of
+The sweep (:func:`run_ablations`, CLI ``lfd sweep ablations``) runs the cells of
 :func:`sweep_cells`: the four method variants on :data:`SWEEP_SKILLS` (insert_shaft and
 press_pcb are force-dependent, slide_peg's twist is where rotations and the manifold matter),
 and the N and M curves on :data:`CURVE_SKILLS` (the cell at Table I's value is ``ours`` and is
@@ -67,7 +67,6 @@ variant meets the same scenes. The trials run through the sweep runner
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import fcntl
 import inspect
@@ -76,7 +75,6 @@ import math
 import os
 import re
 import shlex
-import sys
 import threading
 import time
 import warnings
@@ -93,7 +91,6 @@ from lfd.eval.parallel import TrialError, map_trials
 from lfd.eval.sweeps import (
     DEFAULT_DIR,
     TRIAL_COLUMNS,
-    format_table,
     load_sweep,
     parse_bool,
     parse_float,
@@ -132,7 +129,6 @@ __all__ = [
     "learning_curve",
     "compare_to_reference",
     "choose_objective",
-    "ablations_main",
 ]
 
 #: The reference method (the lfd defaults, :mod:`lfd.eval.methods`).
@@ -527,7 +523,7 @@ def _defaults() -> dict:
 def _command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants, results_dir,
              learn_repeats) -> str:
 
-    args = ["python", "-m", "lfd.eval.ablations", "--name", name, "--trials", str(trials),
+    args = ["lfd", "sweep", "ablations", "--name", name, "--trials", str(trials),
             "--seed", str(seed), "--skills", ",".join(skills),
             "--curve-skills", ",".join(curve_skills),
             "--n-grid", ",".join(map(str, n_grid)), "--m-grid", ",".join(map(str, m_grid)),
@@ -543,8 +539,8 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
                   n_grid: Sequence[int] = N_GRID, m_grid: Sequence[int] = M_GRID,
                   variants: Sequence[str] | None = None, n_jobs: int = 1, scheduler=None,
                   results_dir: str | Path | None = None, learn_repeats: int = 2,
-                  progress: bool = True, on_error: str = "keep"
-                  ) -> tuple[list[dict], list[dict], list[dict]]:
+                  progress: bool = True, on_error: str = "keep", journal: bool = False,
+                  resume: bool = False) -> tuple[list[dict], list[dict], list[dict]]:
     """Run the ablation sweep and write its three files (module docstring).
 
     ``trials`` seeded trials per cell of :func:`sweep_cells` (trial ``i`` uses
@@ -552,7 +548,9 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
     ``scheduler``), through the sweep runner :func:`lfd.eval.sweeps.run_cells`. A trial that
     raises is a row with reason ``error`` (as in :func:`lfd.eval.sweeps.run_sweep`); with
     ``on_error="raise"`` :class:`lfd.eval.parallel.TrialsFailed` is raised after the files are
-    written. Returns ``(summary rows, trial rows, learning rows)``.
+    written. ``journal``, ``resume``: as for :func:`lfd.eval.sweeps.run_cells` (the trials; the
+    learning jobs, minutes in all, run again on resume). Returns ``(summary rows, trial rows,
+    learning rows)``.
     """
     import lfd.eval.ablations as this  # deferred: picklable by reference even when run as __main__
     from lfd.eval.trials import trial_seed  # deferred: trials imports this module (registry)
@@ -616,7 +614,8 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
         results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
         on_error=on_error, timings=timings,
         counts={"learning_errors": sum(r["error"] != "" for r in learning)},
-        extra_files={f"{name}_learning.csv": (learning, learning_columns)})
+        extra_files={f"{name}_learning.csv": (learning, learning_columns)},
+        journal=journal, resume=resume)
     return res.summary, res.rows, learning
 
 
@@ -652,7 +651,7 @@ def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | Non
         raise FileNotFoundError(
             f"ablation sweep {name!r} not found in {d.resolve()} (missing "
             f"{', '.join(p.name for p in missing)}); run it from the repository root with "
-            f"`python -m lfd.eval.ablations --name {name} --trials 20 --jobs 2`")
+            f"`lfd sweep ablations --name {name} --trials 20 --jobs 2`")
     trial_rows, meta = load_sweep(name, d)
     columns, learning = read_csv_rows(d / f"{name}_learning.csv")
     types = {c: (parse_bool if c == "converged" else _number) for c in columns
@@ -770,62 +769,3 @@ def choose_objective(trial_rows: Sequence[Mapping], alpha: float = 0.05) -> dict
 
 
 # ---------------------------------------------------------------------------------------------
-def _ints(text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers, got {text!r}") from None
-
-
-def _names(text: str) -> list[str]:
-    return [v for v in text.split(",") if v]
-
-
-def ablations_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``python -m lfd.eval.ablations [--trials N] [--seed S] [--jobs J] [--dir DIR] ...``:
-    runs :func:`run_ablations` and prints the summary; exit status 1 if a trial raised."""
-    ap = argparse.ArgumentParser(prog="python -m lfd.eval.ablations",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("--name", default="ablations", help="file stem (default ablations)")
-    ap.add_argument("--trials", type=int, default=20, help="trials per cell (default 20)")
-    ap.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    ap.add_argument("--skills", type=_names, default=list(SWEEP_SKILLS),
-                    help="skills of the method variants")
-    ap.add_argument("--curve-skills", type=_names, default=list(CURVE_SKILLS),
-                    help="skills of the N and M curves")
-    ap.add_argument("--variants", type=_names, default=[n for n in ABLATIONS if n != REFERENCE],
-                    help="fixed variants (default: all of lfd.eval.ablations.ABLATIONS)")
-    ap.add_argument("--n-grid", type=_ints, default=list(N_GRID), help="values of N")
-    ap.add_argument("--m-grid", type=_ints, default=list(M_GRID), help="values of M")
-    ap.add_argument("--learn-repeats", type=int, default=2,
-                    help="fresh fits per cell for the learning times (default 2)")
-    ap.add_argument("--dir", default=None, help="results directory (default data/results)")
-    ap.add_argument("--jobs", type=int, default=1,
-                    help="local worker processes (default 1: in this process; -1: all cores)")
-    ap.add_argument("--scheduler", default=None, help="Dask scheduler address")
-    ap.add_argument("--quiet", action="store_true", help="no progress bars")
-    ap.add_argument("--list", action="store_true", help="print the cells and exit")
-    a = ap.parse_args(argv)
-    try:
-        if a.list:
-            for s, m in sweep_cells(a.skills, a.curve_skills, a.n_grid, a.m_grid, a.variants):
-                print(f"{s:<14} {m:<16} {ablation(m).description}")
-            return 0
-        summary, df, learning = run_ablations(
-            a.trials, a.seed, name=a.name, skills=a.skills, curve_skills=a.curve_skills,
-            n_grid=a.n_grid, m_grid=a.m_grid, variants=a.variants, n_jobs=a.jobs,
-            scheduler=a.scheduler, results_dir=a.dir, learn_repeats=a.learn_repeats,
-            progress=not a.quiet)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(format_table(summary))
-    errs = sum(bool(r["error"]) for r in df)
-    if errs:
-        print(f"{errs} trial(s) raised; see the 'error' column", file=sys.stderr)
-    return 1 if errs else 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(ablations_main())

@@ -57,12 +57,11 @@ The randomisation of a chain is drawn from its ``seed``: the scene and start dra
 ``TrialRandom(1000 * seed + k)`` for the k-th skill of :data:`CHAIN` (recorded in each skill's
 ``info``). Video: :class:`ChainRecorder` (two cameras side by side, a caption and a timeline).
 
-CLI: ``python -m lfd.eval.assembly --seed S --out FILE.mp4 [--json FILE] [--stills DIR]``.
+CLI: ``lfd assembly --seed S --out FILE.mp4 [--json FILE] [--stills DIR]``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -76,7 +75,6 @@ import mujoco
 import numpy as np
 
 from lfd.eval.methods import learned_skill
-from lfd.eval.sweeps import format_table
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
 from lfd.io import json_ready
 from lfd.manifolds import (
@@ -140,7 +138,6 @@ __all__ = [
     "chain_schedule",
     "run_assembly",
     "transfer",
-    "main",
 ]
 
 #: The seven skills in assembly order (paper Sec. VI-A, Table I).
@@ -934,46 +931,5 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
         video=None if video is None else str(video),
         video_frames=0 if rec is None else rec.frames, stills=images, traces=traces,
         scene=scene, versions=_versions(),
-        command=f"python -m lfd.eval.assembly --seed {int(seed)} --grasp {grasp} --method {method}"
+        command=f"lfd assembly --seed {int(seed)} --grasp {grasp} --method {method}"
                 + ("" if compensate_grasp else " --no-compensate"))
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lfd.eval.assembly",
-                                 description=__doc__.split("\n")[0])
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=None, help="MP4 file of the chain (default: no video)")
-    ap.add_argument("--json", default=None, help="write the per-skill outcomes here")
-    ap.add_argument("--stills", default=None, help="directory for a PNG close-up per skill")
-    ap.add_argument("--grasp", choices=("weld", "friction"), default="weld")
-    ap.add_argument("--method", choices=("ours", "pose"), default="ours")
-    ap.add_argument("--no-compensate", action="store_true",
-                    help="do not correct the task frames for the part's offset in the hand")
-    ap.add_argument("--fps", type=float, default=15.0)
-    ap.add_argument("--size", default="400x300", help="size of each of the two views, WxH")
-    a = ap.parse_args(argv)
-    try:
-        w, h = (int(v) for v in a.size.lower().split("x"))
-    except ValueError:
-        ap.error(f"--size must be WxH, got {a.size!r}")
-    res = run_assembly(a.seed, video=a.out, fps=a.fps, width=w, height=h, grasp=a.grasp,
-                       method=a.method, stills=a.stills is not None,
-                       compensate_grasp=not a.no_compensate, progress=True)
-    cmd = " ".join(["python -m lfd.eval.assembly", *(sys.argv[1:] if argv is None else argv)])
-    res.command = cmd
-    if a.stills:
-        import imageio.v3 as iio  # deferred: the --stills option only
-
-        Path(a.stills).mkdir(parents=True, exist_ok=True)
-        for s, img in res.stills.items():
-            iio.imwrite(Path(a.stills) / f"{s}.png", img)
-    if a.json:
-        res.save_json(a.json)
-    print(format_table(res.rows()))
-    print(f"{res.n_success}/7 skills succeeded; sim {res.sim_time:.1f} s, wall {res.wall_s:.1f} s"
-          + (f"; video {res.video} ({res.video_frames} frames)" if res.video else ""))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

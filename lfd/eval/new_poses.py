@@ -49,16 +49,14 @@ seed, success, reason, metrics, applicable, error, wall_s``) and ``<dir>/new_pos
 ``source_hash``, the rerun ``command``, ``wall_s``, backend, errors, created, and the
 explanation's inputs: :func:`frame_weights` and :func:`demo_frame_spread` per skill). CLI::
 
-    python -m lfd.eval.new_poses --trials 5 --seed 0 --jobs 2
+    lfd sweep new-poses --trials 5 --seed 0 --jobs 2
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import shlex
-import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -69,10 +67,8 @@ import numpy as np
 
 from lfd.eval.baselines import load_skill_demos, task_frame_name
 from lfd.eval.methods import applies, get_method, learned_skill
-from lfd.eval.parallel import TrialsFailed
 from lfd.eval.sweeps import (
     DEFAULT_DIR,
-    format_table,
     metrics_json,
     parse_bool,
     parse_float,
@@ -116,7 +112,6 @@ __all__ = [
     "frame_weights",
     "sweep_frame_weights",
     "render_scene",
-    "generalization_main",
 ]
 
 #: File stem of the sweep: ``data/results/new_poses.csv|json``.
@@ -388,7 +383,7 @@ SUMMARY_COLUMNS = ["skill", "method", "shift_m", "yaw_deg", "trials", "successes
 
 
 def _command(trials, seed, skills, methods, shifts, yaws, direction, out_dir, name) -> str:
-    args = ["python", "-m", "lfd.eval.new_poses", "--trials", str(trials), "--seed", str(seed),
+    args = ["lfd", "sweep", "new-poses", "--trials", str(trials), "--seed", str(seed),
             "--skills", ",".join(skills), "--methods", ",".join(methods),
             "--shifts-cm", ",".join(f"{100 * s:g}" for s in shifts),
             "--yaws-deg", ",".join(f"{y:g}" for y in yaws), "--direction-deg", f"{direction:g}"]
@@ -405,14 +400,15 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
                   yaws_deg: Sequence[float] = YAWS_DEG, direction_deg: float = DIRECTION_DEG,
                   n_jobs: int = -1, scheduler=None, progress: bool = True,
                   out_dir: str | Path | None = None, name: str = NAME,
-                  on_error: str = "raise"):
+                  on_error: str = "raise", journal: bool = False, resume: bool = False):
     """Run the sweep and write ``<out_dir>/<name>.csv|json`` (see the module docstring) with
     the sweep runner :func:`lfd.eval.sweeps.run_cells`.
 
     ``out_dir`` defaults to :data:`lfd.eval.sweeps.DEFAULT_DIR` (``data/results``). A trial that
     raises becomes a row with reason ``error`` (files written in any case); then
     ``on_error="raise"`` raises :class:`lfd.eval.parallel.TrialsFailed`, ``"keep"`` returns.
-    Returns ``(summary rows, trial rows)``.
+    ``journal``, ``resume``: as for :func:`lfd.eval.sweeps.run_cells`. Returns ``(summary rows,
+    trial rows)``.
     """
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
@@ -457,7 +453,7 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
                          out_dir, name),
         results_dir=out_dir, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
         on_error=on_error, error_fields=offset_fields, summarize_rows=summarize,
-        timings=timings, extra=explanation)
+        timings=timings, extra=explanation, journal=journal, resume=resume)
     return res.summary, res.rows
 
 
@@ -486,7 +482,7 @@ def load_new_poses(out_dir: str | Path | None = None, name: str = NAME
     if not csv.is_file() or not js.is_file():
         raise FileNotFoundError(
             f"no sweep {name!r} in {d.resolve()} (missing {csv.name} or {js.name}); run "
-            f"`python -m lfd.eval.new_poses --trials 5 --seed 0 --jobs 2` in the repository, "
+            f"`lfd sweep new-poses --trials 5 --seed 0 --jobs 2` in the repository, "
             f"or point $LFD_RESULTS_DIR to the directory holding it")
     _, rows = read_csv_rows(csv, TRIAL_TYPES)
     meta = json.loads(js.read_text())
@@ -577,59 +573,3 @@ def render_scene(skill: str, seed: int, offset: Offset, camera: str = "workcell"
 # ------------------------------------------------------------------------------------------
 # CLI
 # ------------------------------------------------------------------------------------------
-def _floats(text: str, what: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{what}: comma-separated numbers, not {text!r}") \
-            from None
-
-
-def generalization_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``python -m lfd.eval.new_poses --trials N --seed S --jobs J [--skills LIST]
-    [--methods LIST] [--shifts-cm LIST] [--yaws-deg LIST] [--direction-deg D] [--dir DIR]
-    [--name NAME] [--scheduler ADDRESS] [--quiet]``; prints the summary; exit status 1 if a
-    trial raised."""
-
-    ap = argparse.ArgumentParser(prog="python -m lfd.eval.new_poses",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=5, help="trials per (skill, method, offset)")
-    ap.add_argument("--seed", type=int, default=0, help="base seed of the trials")
-    ap.add_argument("--jobs", type=int, default=-1,
-                    help="local worker processes (default -1: all cores; 1: in this process)")
-    ap.add_argument("--skills", default=",".join(SKILLS))
-    ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--shifts-cm", default=",".join(f"{100 * s:g}" for s in SHIFTS_M),
-                    help="shift levels [cm] along --direction-deg")
-    ap.add_argument("--yaws-deg", default=",".join(f"{y:g}" for y in YAWS_DEG),
-                    help="yaw levels [deg] about the fixture's axis")
-    ap.add_argument("--direction-deg", type=float, default=DIRECTION_DEG,
-                    help="shift direction in the table plane [deg from world x]")
-    ap.add_argument("--dir", default=None, help="results directory (default data/results)")
-    ap.add_argument("--name", default=NAME, help="file stem (default new_poses)")
-    ap.add_argument("--scheduler", default=None,
-                    help="Dask scheduler address (e.g. tcp://host:8786); overrides --jobs")
-    ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    a = ap.parse_args(argv)
-    try:
-        shifts = [s / 100.0 for s in _floats(a.shifts_cm, "--shifts-cm")]
-        yaws = _floats(a.yaws_deg, "--yaws-deg")
-    except argparse.ArgumentTypeError as e:
-        ap.error(str(e))
-    try:
-        summary, _ = run_new_poses(
-            a.trials, a.seed, skills=[s for s in a.skills.split(",") if s],
-            methods=[m for m in a.methods.split(",") if m], shifts_m=shifts, yaws_deg=yaws,
-            direction_deg=a.direction_deg, n_jobs=a.jobs, scheduler=a.scheduler,
-            progress=not a.quiet, out_dir=a.dir, name=a.name)
-    except TrialsFailed as e:
-        print(e, file=sys.stderr)
-        return 1
-    except ValueError as e:  # bad skills, methods, levels or trials
-        ap.error(str(e))
-    print(format_table(summary, SUMMARY_COLUMNS))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(generalization_main())

@@ -21,7 +21,7 @@ relative to the working directory like ``data/demos``):
     sweep's parameters (for :func:`run_sweep`: ``seed`` (the base seed), ``skills``,
     ``methods``, ``trials``), ``versions`` (:func:`lfd.provenance.versions`), ``commit`` and
     ``source_hash`` (:func:`lfd.provenance.git_commit`, :func:`lfd.provenance.source_hash`),
-    ``command`` (the command line that reruns the sweep, e.g. ``python -m lfd.eval.sweeps ...``),
+    ``command`` (the command line that reruns the sweep, e.g. ``lfd sweep trials ...``),
     ``wall_s`` (wall time of the sweep), ``backend``, ``errors`` and ``created`` (UTC).
 
 Rows are plain dicts and tables plain lists of them: :func:`csv_text` writes them with the
@@ -36,14 +36,12 @@ Wilson score interval (:func:`wilson_interval`); :func:`load_sweep` reads a swee
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import json
 import math
 import numbers
 import shlex
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -60,7 +58,7 @@ __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
            "summarize", "SweepResult", "run_cells", "map_journalled", "sweep_record",
            "backend_name", "error_row",
            "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command",
-           "sweep_main", "json_default", "json_value", "metrics_json", "write_atomic",
+           "json_default", "json_value", "metrics_json", "write_atomic",
            "csv_text", "read_csv_rows", "parse_float", "parse_bool", "parse_metrics",
            "format_table"]
 
@@ -470,7 +468,7 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
 # The sweep of skills x methods
 # ---------------------------------------------------------------------------------------------
 def _command(name, skills, methods, trials, seed, results_dir) -> str:
-    args = ["python", "-m", "lfd.eval.sweeps", "--name", name, "--skills", ",".join(skills),
+    args = ["lfd", "sweep", "trials", "--name", name, "--skills", ",".join(skills),
             "--methods", ",".join(methods), "--trials", str(trials), "--seed", str(seed)]
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
@@ -480,8 +478,8 @@ def _command(name, skills, methods, trials, seed, results_dir) -> str:
 def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
                   seed: int = 0, results_dir: str | Path | None = None) -> str:
     """The command line (run from the repository root) that :func:`run_sweep` records for these
-    arguments: ``python -m lfd.eval.sweeps --name NAME --skills ... --methods ... --trials N --seed
-    S`` (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
+    arguments: ``lfd sweep trials --name NAME --skills ... --methods ... --trials N --seed S``
+    (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
     return _command(name, list(skills), list(methods), int(trials), int(seed),
                     DEFAULT_DIR if results_dir is None else results_dir)
 
@@ -553,37 +551,3 @@ def load_sweep(name: str, results_dir: str | Path | None = None) -> tuple[list[d
     _, rows = read_csv_rows(d / f"{name}.csv", TRIAL_TYPES)
     meta = json.loads((d / f"{name}.json").read_text())
     return rows, meta
-
-
-def sweep_main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``python -m lfd.eval.sweeps --name NAME --skills LIST|all --methods LIST --trials N
-    --seed S [--dir DIR] [--jobs J] [--scheduler ADDRESS] [--quiet]``: runs :func:`run_sweep`
-    and prints the summary with its Wilson intervals; exit status 1 if a trial raised."""
-    ap = argparse.ArgumentParser(prog="python -m lfd.eval.sweeps",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("--name", required=True, help="file stem of data/results/<name>.csv|json")
-    ap.add_argument("--skills", default="all", help="comma-separated skills, or 'all'")
-    ap.add_argument("--methods", default="oracle,pose-oracle", help="comma-separated methods")
-    ap.add_argument("--trials", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--dir", default=None, help=f"results directory (default {DEFAULT_DIR})")
-    ap.add_argument("--jobs", type=int, default=-1,
-                    help="local worker processes (default -1: all cores; 1: in this process)")
-    ap.add_argument("--scheduler", default=None,
-                    help="Dask scheduler address (e.g. tcp://host:8786); overrides --jobs")
-    ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    a = ap.parse_args(argv)
-    try:
-        summary, _ = run_sweep(a.name, [s for s in a.skills.split(",") if s],
-                               [m for m in a.methods.split(",") if m], a.trials, a.seed,
-                               n_jobs=a.jobs, scheduler=a.scheduler, progress=not a.quiet,
-                               results_dir=a.dir)
-    except TrialsFailed as e:
-        print(e, file=sys.stderr)
-        return 1
-    print(format_table(summary, SUMMARY_COLUMNS))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(sweep_main())
