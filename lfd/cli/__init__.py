@@ -121,10 +121,14 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - every error reaches the user as one line
         if debug:
             traceback.print_exc()
-        failed = type(e).__name__ == "TrialsFailed"
-        if failed or isinstance(e, INPUT_ERRORS):
+        if type(e).__name__ == "TrialsFailed":  # lfd.eval.parallel.TrialsFailed
+            print(f"lfd {cmd}: {len(e.failures)} of {len(e.results)} trials raised, first "
+                  f"{e.failures[0]}; the finished ones are kept, and rows with reason 'error' "
+                  "are written; --resume retries the failed ones", file=sys.stderr)
+            return 1
+        if isinstance(e, INPUT_ERRORS):
             print(f"lfd {cmd}: error: {_message(e)}", file=sys.stderr)
-            return 1 if failed else 2
+            return 2
         print(f"lfd {cmd}: internal error: {type(e).__name__}: {_message(e)} "
               "(rerun with --debug for the traceback)", file=sys.stderr)
         return 3

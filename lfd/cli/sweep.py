@@ -25,7 +25,6 @@ import imageio.v3 as iio
 from lfd.cli import ArgumentParser, CliError, checks
 from lfd.eval import ablations, assembly, new_poses, sweeps
 from lfd.eval.methods import METHODS
-from lfd.eval.parallel import TrialsFailed
 from lfd.eval.trials import resolve_names
 from lfd.sim.tasks import SKILLS
 
@@ -173,13 +172,7 @@ def _run(a) -> list[dict]:
 def sweep_main(argv: Sequence[str] | None = None) -> int:
     """``lfd sweep KIND ...``: see the module docstring; returns the exit status."""
     a = _parser().parse_args(argv)
-    try:
-        summary = _run(a)
-    except TrialsFailed as e:  # the files are written; the failed trials are rows with errors
-        print(f"lfd sweep: {len(e.failures)} of {len(e.results)} trials raised (rows with reason "
-              f"'error'); rerun with --resume to retry them. First: {e.failures[0]}",
-              file=sys.stderr)
-        return 1
+    summary = _run(a)  # TrialsFailed (files written, failed trials as rows) -> exit status 1
     if summary:
         print(sweeps.format_table(summary))
     return 0
