@@ -27,15 +27,16 @@ A reader states which kind and which versions it understands; anything else is r
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import uuid
 import zipfile
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -47,6 +48,8 @@ __all__ = [
     "save_archive",
     "load_archive",
     "json_ready",
+    "atomic_file",
+    "write_atomic",
     "META_KEY",
     "RESERVED_META_KEYS",
 ]
@@ -147,19 +150,36 @@ def save_archive(
     path = Path(path)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"save_archive: directory {path.parent} does not exist")
+    with atomic_file(path, binary=True) as f:
+        np.savez_compressed(f, **payload)
+    return path
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike, binary: bool = False) -> Iterator[IO]:
+    """A file opened for writing that replaces ``path`` only once it is complete and on disk:
+    a temporary file next to it, flushed and synced, then renamed over it (an interruption
+    leaves the old file or none, never half a file)."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     # os.open honours the umask (tempfile.mkstemp would leave the final file mode 0600)
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **payload)
+        with os.fdopen(fd, "wb" if binary else "w",
+                       **({} if binary else {"encoding": "utf-8", "newline": ""})) as f:
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return path
+
+
+def write_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`atomic_file`)."""
+    with atomic_file(path) as f:
+        f.write(text)
 
 
 def load_archive(

@@ -122,7 +122,7 @@ from lfd.frames import global_gmm as _global_gmm
 from lfd.gaussians import LOG2PI
 from lfd.io import FormatError, load_archive, save_archive
 from lfd.lqt import lqt, lqt_pose
-from lfd.manifolds import R3S3, Euclidean, Manifold, Product, Sphere3, quat_conj
+from lfd.manifolds import R3S3, Euclidean, Manifold, Product, Sphere3, quat_conj, quat_right_matrix
 from lfd.viterbi import hsmm_viterbi, segments
 
 __all__ = [
@@ -158,20 +158,6 @@ class TPHSMMWarning(UserWarning):
 # ---------------------------------------------------------------------------------------------
 # Batched kernels: all frames p, components k, samples n at once
 # ---------------------------------------------------------------------------------------------
-def _quat_right_matrix(q: np.ndarray) -> np.ndarray:
-    """Matrices ``R(q)`` (..., 4, 4) with ``a * q = R(q) a`` for (w, x, y, z) quaternions."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            np.stack([w, -x, -y, -z], axis=-1),
-            np.stack([x, w, z, -y], axis=-1),
-            np.stack([y, -z, w, x], axis=-1),
-            np.stack([z, y, -x, w], axis=-1),
-        ],
-        axis=-2,
-    )
-
-
 def _batch_log(
     manifold: Manifold, mu: np.ndarray, X: np.ndarray, out: np.ndarray | None = None
 ) -> np.ndarray:
@@ -189,7 +175,7 @@ def _batch_log(
     elif isinstance(manifold, Sphere3):
         # Log_q(x) = rotvec(x * q^-1) = 2 atan2(|v|, |w|) / |v| * sign(w) v  with (w, v) = x * q^-1:
         # the shorter of +-(x * q^-1); the products for all pairs as one matrix product
-        r = _quat_right_matrix(quat_conj(mu)) @ X  # (P, K, 4, N)
+        r = quat_right_matrix(quat_conj(mu)) @ X  # (P, K, 4, N)
         w, v = r[:, :, 0], r[:, :, 1:]
         s = np.sqrt(np.einsum("pkin,pkin->pkn", v, v))
         f = np.arctan2(s, np.abs(w))

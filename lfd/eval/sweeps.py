@@ -52,6 +52,7 @@ from statistics import NormalDist
 
 from lfd.eval.journal import TrialJournal, journal_path
 from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
+from lfd.io import write_atomic
 from lfd.provenance import git_commit, source_hash, versions
 
 __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
@@ -172,14 +173,6 @@ def json_value(x):
 def metrics_json(metrics: Mapping) -> str:
     """A trial's metrics as the JSON text of the CSV's ``metrics`` column (sorted keys)."""
     return json.dumps(metrics, sort_keys=True, default=json_default)
-
-
-def write_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file, so a crash never leaves half a file."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def _column_kind(values: list, nullable_int: bool) -> str:

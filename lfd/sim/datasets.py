@@ -28,15 +28,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
-import uuid
 from pathlib import Path
 
 import numpy as np
 
 from lfd.demo import Demo, DemoFormatError, check_plausible, load_demos
-from lfd.io import json_ready, load_archive
+from lfd.io import json_ready, load_archive, write_atomic
 from lfd.paths import demo_root
 from lfd.provenance import versions
 from lfd.sim import teacher
@@ -103,17 +101,7 @@ def _package_versions() -> dict[str, str]:
 
 
 def _write_json(path: Path, obj) -> None:
-    text = json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n"
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        with open(tmp, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
 
 
 def _read_manifest(path: Path) -> dict:
