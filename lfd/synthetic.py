@@ -12,20 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from lfd.frames import Frame, to_world
-from lfd.manifolds import R3S3, Euclidean, quat_exp, quat_mul
+from lfd.manifolds import R3S3, Euclidean, min_jerk, quat_exp, quat_mul
 
-__all__ = ["two_frame_demos_2d", "two_frame_demos_pose", "min_jerk"]
-
-
-def min_jerk(s: np.ndarray) -> np.ndarray:
-    """Minimum-jerk time scaling ``10 s^3 - 15 s^4 + 6 s^5`` on ``s`` in [0, 1].
-
-    The profile of :func:`lfd.manifolds.min_jerk`, evaluated in the factored form
-    ``s^3 (10 - 15 s + 6 s^2)``, which rounds differently in the last bit: the synthetic
-    demonstrations keep their numbers by keeping this form.
-    """
-    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-    return s**3 * (10 - 15 * s + 6 * s**2)
+__all__ = ["two_frame_demos_2d", "two_frame_demos_pose"]
 
 
 def _rot2(a: float) -> np.ndarray:

@@ -159,3 +159,14 @@ def test_bench_refuses_zero_repeats_and_writes_strict_json(capsys):
     text = json.dumps(bench._strict({"a": float("nan"), "b": [1.0, float("inf")], "c": 2}),
                       allow_nan=False)
     assert json.loads(text) == {"a": None, "b": [1.0, None], "c": 2}
+
+
+def test_rendering_needs_no_set_up():
+    """Without MUJOCO_GL, lfd.sim picks EGL before MuJoCo is first imported."""
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    env["PYTHONPATH"] = str(REPO)
+    code = ("import os, sys; import lfd.sim.render; "
+            "assert 'mujoco' in sys.modules; print(os.environ['MUJOCO_GL'])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=REPO, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "egl", out.stderr
