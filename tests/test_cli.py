@@ -165,7 +165,7 @@ def test_rendering_needs_no_set_up():
     """Without MUJOCO_GL, lfd.sim picks EGL before MuJoCo is first imported."""
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     env["PYTHONPATH"] = str(REPO)
-    code = ("import os, sys; import lfd.sim.render; "
+    code = ("import os, sys; import lfd.sim.world; "
             "assert 'mujoco' in sys.modules; print(os.environ['MUJOCO_GL'])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          cwd=REPO, timeout=120)
