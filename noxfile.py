@@ -110,9 +110,11 @@ def bench(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def lint(session: nox.Session) -> None:
-    """ruff check and format check."""
+    """ruff check, and the import rules of the floors (tests/test_layout.py)."""
     _install(session)
     session.run("ruff", "check", "lfd", "tests", "noxfile.py")
+    session.run("pytest", "-q", "-p", "no:cacheprovider", "tests/test_layout.py",
+                "tests/test_book_pages.py", env=_env())
 
 
 @nox.session(python=PYTHON, venv_backend="none")
