@@ -153,6 +153,7 @@ from lfd.stiffness import (
     StiffnessResult,
     karcher_means,
     optimize_stiffness,
+    reset_solvers,
 )
 from lfd.tphsmm import DEFAULT_REG, TPHSMM
 
@@ -551,6 +552,7 @@ class ForcefulSkill:
                                  f"is {self.skill!r}")
             check_plausible(d)  # before resampling: wrong units would make it run for minutes
         demos = [resample_demo(d, DT) for d in demos]
+        reset_solvers()  # the result must not depend on what this process learned before
         N = self.n_components
         for m, d in enumerate(demos):
             if d.T < N:

@@ -125,6 +125,7 @@ __all__ = [
     "StiffnessResult",
     "StiffnessError",
     "optimize_stiffness",
+    "reset_solvers",
     "control_input",
     "sufficient_statistics",
     "karcher_means",
@@ -658,6 +659,11 @@ class _Program:
             raise RuntimeError("stiffness program is not DPP")
         self.lock = threading.Lock()
         self.compiled = False
+        # The next solve sets up its Clarabel solver afresh (see reset_solvers) instead of
+        # updating the data of the previous one (cvxpy's warm start), whose result can differ
+        # from a fresh solver's in the last digits and, for the paper's ill-posed objective,
+        # in which of its many minimisers it returns.
+        self.fresh = True
         # Clarabel settings ever changed through ``solver_options``. cvxpy re-uses the cached
         # Clarabel solver between solves of a parametrised problem and only overwrites the
         # settings it is given, so a changed setting would leak into later calls: we pass the
@@ -695,7 +701,8 @@ class _Program:
             with warnings.catch_warnings():
                 # cvxpy warns "Solution may be inaccurate"; we raise on any non-optimal status
                 warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=cp.CLARABEL, **opts)
+                self.problem.solve(solver=cp.CLARABEL, warm_start=not self.fresh, **opts)
+            self.fresh = False
         except cp.error.SolverError as exc:
             err = str(exc)
         dt = time.perf_counter() - t0
@@ -708,6 +715,22 @@ class _Program:
 
 _PROGRAMS: dict[tuple[str, tuple[int, ...], int], _Program] = {}
 _PROGRAMS_LOCK = threading.Lock()
+
+
+def reset_solvers() -> None:
+    """Make the next solve of every cached program set up its Clarabel solver afresh.
+
+    Within one learning the programs' later solves update the solver's data (fast); across
+    learnings that would make a result depend on what the process solved before (a worker
+    that learned another skill first would return other stiffnesses). A learning
+    (:meth:`lfd.skill.ForcefulSkill.fit`) calls this first, so that every learning gives what
+    it gives in a fresh process, whatever ran before it.
+    """
+    with _PROGRAMS_LOCK:
+        programs = list(_PROGRAMS.values())
+    for prog in programs:
+        with prog.lock:
+            prog.fresh = True
 
 
 def _program(objective: str, sizes: tuple[int, ...], n_comp: int) -> _Program:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -276,3 +277,18 @@ def test_stiffness_prior_option_saves_and_loads(demos, tmp_path):
     back = ForcefulSkill.load(sk.save(tmp_path / "prior.npz"))
     assert back.stiffness_prior == prior
     np.testing.assert_array_equal(back.K, sk.K)
+
+
+def test_a_learning_does_not_depend_on_what_the_process_learned_before():
+    """The stiffness programs are cached per process and their later solves update the solver's
+    data; each learning starts with fresh solvers (lfd.stiffness.reset_solvers), so that a
+    worker that learned other skills first returns the same skill as a fresh process. The
+    paper's objective (ill-posed: many minimisers) shows any difference at once."""
+    from lfd.demo import load_demos
+
+    demos = load_demos(Path(__file__).resolve().parents[1] / "data" / "demos" / "insert_shaft")
+    first = ForcefulSkill.for_skill("insert_shaft", objective="paper").fit(demos).K
+    ForcefulSkill.for_skill("insert_shaft").fit(demos)
+    ForcefulSkill.for_skill("insert_shaft", objective="paper", n_components=6).fit(demos)
+    again = ForcefulSkill.for_skill("insert_shaft", objective="paper").fit(demos).K
+    assert np.array_equal(first, again)
