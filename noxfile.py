@@ -86,11 +86,13 @@ SWEEPS = [
 @nox.session(python=PYTHON)
 def sweeps(session: nox.Session) -> None:
     """Rerun the heavy sweeps under data/results (100-trial Table II, new part poses,
-    ablations, the whole assembly); ~45 min on 2 cores. Pass ``--scheduler ADDR`` style options
-    by running the commands of SWEEPS by hand."""
+    ablations, the whole assembly); ~45 min on 2 cores. Options after ``--`` go to every
+    ``lfd sweep`` (e.g. ``nox -s sweeps -- --resume`` continues interrupted sweeps); for other
+    options run the commands of SWEEPS by hand."""
     _install(session)
     for cmd in SWEEPS:
-        session.run(*cmd, env=_env())
+        extra = session.posargs if cmd[:2] == ["lfd", "sweep"] else []
+        session.run(*cmd, *extra, env=_env())
 
 
 @nox.session(python=PYTHON)
