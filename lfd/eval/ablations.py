@@ -86,7 +86,14 @@ import numpy as np
 from scipy.stats import fisher_exact
 
 from lfd.demo import Demo, load_demos
-from lfd.eval.methods import METHODS, demo_root, learned_skill, register, run_skill_method
+from lfd.eval.methods import (
+    METHODS,
+    demo_root,
+    evaluation_method,
+    learned_skill,
+    register,
+    run_skill_method,
+)
 from lfd.eval.parallel import TrialError, map_trials
 from lfd.eval.sweeps import (
     DEFAULT_DIR,
@@ -374,13 +381,8 @@ def run_ablation(name: str, task, config=None, *, progress: bool = False):
 
 
 def _method(name: str):
-    def fn(task, seed: int):
-        out, _ = run_ablation(name, task)
-        return out
-
-    fn.__name__ = f"method_{name.replace('-', '_')}"
-    fn.__doc__ = f"Evaluation method {name!r}: {ablation(name).description} (lfd.eval.ablations)."
-    return fn
+    return evaluation_method(name, run_ablation, f"Evaluation method {name!r}: "
+                             f"{ablation(name).description} (lfd.eval.ablations).")
 
 
 def _default_names() -> list[str]:

@@ -48,7 +48,8 @@ from lfd.paths import demo_root
 from lfd.skill import ForcefulSkill
 
 __all__ = ["MethodFn", "METHODS", "register", "get_method", "applies", "VARIANTS",
-           "EVALUATION_METHODS", "demo_root", "learned_skill", "run_skill_method", "clear_cache"]
+           "EVALUATION_METHODS", "demo_root", "learned_skill", "run_skill_method", "clear_cache",
+           "evaluation_method"]
 
 MethodFn = Callable[[object, int], "dict | None"]
 #: The registry of evaluation methods: name -> callable(task, seed) -> dict | None.
@@ -142,14 +143,22 @@ def run_skill_method(method: str, task, config: ExecutionConfig | None = None, *
     return out, trace
 
 
-def _method(name: str):
+def evaluation_method(name: str, run: Callable, doc: str) -> MethodFn:
+    """The evaluation method ``name`` (``method(task, seed) -> dict``) of an executor ``run``
+    (``run(name, task) -> (summary dict, trace)``, e.g. :func:`run_skill_method`): its summary,
+    the trace dropped."""
     def fn(task, seed: int):
-        out, _ = run_skill_method(name, task)
+        out, _ = run(name, task)
         return out
 
-    fn.__name__ = f"method_{name}"
-    fn.__doc__ = f"Evaluation method {name!r} (see lfd.eval.methods)."
+    fn.__name__ = f"method_{name.replace('-', '_')}"
+    fn.__doc__ = doc
     return fn
+
+
+def _method(name: str) -> MethodFn:
+    return evaluation_method(name, run_skill_method,
+                             f"Evaluation method {name!r} (see lfd.eval.methods).")
 
 
 #: Methods of this module by evaluation name (registered in :data:`METHODS` below).
