@@ -113,8 +113,11 @@ def test_sigint_then_resume_gives_the_rows_of_an_uninterrupted_run(tmp_path):
     subprocess.run([*args, "--out", str(tmp_path / "full.csv")], env=env, cwd=REPO, check=True,
                    capture_output=True, timeout=600)
     cut = tmp_path / "cut.csv"
+    # a process started in the background of a non-interactive shell (nox in CI, say) inherits
+    # SIGINT ignored, and Python then leaves it so: the child gets the default back before exec
     proc = subprocess.Popen([*args, "--out", str(cut)], env=env, cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     journal = journal_path(cut)
     t0 = time.monotonic()
     while time.monotonic() - t0 < 300 and proc.poll() is None:
