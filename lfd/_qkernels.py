@@ -31,12 +31,18 @@ def qmul(a0, a1, a2, a3, b0, b1, b2, b3):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def qlog(w, x, y, z):  # pragma: no cover - compiled
-    """Rotation vector of a unit quaternion, shorter of q/-q (as lfd.manifolds.quat_log)."""
+def qlog(w, x, y, z, small=1e-6):  # pragma: no cover - compiled
+    """Rotation vector of a unit quaternion, shorter of q/-q (as lfd.manifolds.quat_log).
+
+    Below ``|v| = small`` the factor ``2 atan2(|v|, w) / |v|`` is its series
+    ``(2 / w)(1 - |v|^2 / 3 w^2)``; both are exact to double precision there, so ``small`` only
+    decides which rounding a caller gets (the plant and the executor keep the cut-offs their
+    stored results were computed with: below ``1e-9`` the series is exactly ``2 / w``).
+    """
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-6:
+    if s < small:
         ww = max(w, 1e-300)
         k = 2.0 / ww * (1.0 - s * s / (3.0 * ww * ww))
     else:

@@ -147,7 +147,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from lfd._qkernels import pose_log
+from lfd._qkernels import pose_log, qlog
 from lfd.io import load_archive, save_archive
 from lfd.lqt import LQTConvergenceWarning, LQTGains, lqt_gains, lqt_pose
 from lfd.manifolds import R3S3
@@ -732,11 +732,7 @@ def _log_gauss_row(y, means, Linv, logdet, floor):  # pragma: no cover - compile
         x = yw * mx + yx * mw + yy * mz - yz * my
         yv = yw * my - yx * mz + yy * mw + yz * mx
         z = yw * mz + yx * my - yy * mx + yz * mw
-        if w < 0.0:
-            w, x, yv, z = -w, -x, -yv, -z
-        s = math.sqrt(x * x + yv * yv + z * z)
-        f = 2.0 / max(w, 1e-300) if s < 1e-9 else 2.0 * math.atan2(s, w) / s
-        e[3], e[4], e[5] = f * x, f * yv, f * z
+        e[3], e[4], e[5] = qlog(w, x, yv, z, 1e-9)
         m = 0.0
         for a in range(6):
             v = 0.0

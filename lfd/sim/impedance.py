@@ -56,7 +56,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from lfd._qkernels import mat2quat
+from lfd._qkernels import mat2quat, qlog
 from lfd.manifolds import tangent_diagonal
 from lfd.sim.robot import (
     Q_HOME,
@@ -182,16 +182,7 @@ def _quat_err(qd, q, out):  # pragma: no cover - numba
     ex = -wd * x + w * xd - yd * z + zd * y
     ey = -wd * y + w * yd - zd * x + xd * z
     ez = -wd * z + w * zd - xd * y + yd * x
-    if ew < 0.0:
-        ew, ex, ey, ez = -ew, -ex, -ey, -ez
-    s = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if s < 1e-12:
-        f = 2.0 / ew if ew > 0.0 else 2.0
-    else:
-        f = 2.0 * math.atan2(s, ew) / s
-    out[0] = f * ex
-    out[1] = f * ey
-    out[2] = f * ez
+    out[0], out[1], out[2] = qlog(ew, ex, ey, ez, 1e-12)
 
 
 @numba.njit(cache=True)
