@@ -37,15 +37,13 @@ def floor_of_module(name: str) -> str | None:
     return parts[1] if len(parts) > 1 and parts[1] in FLOORS[1:] else "core"
 
 
-def floor_of_file(path: Path) -> str:
-    parts = path.relative_to(LFD).parts
-    if parts == ("__main__.py",):  # `python -m lfd` is the command line's entry point
-        return "cli"
+def floor_of_file(path: Path, root: Path = LFD) -> str:
+    parts = path.relative_to(root).parts
     return parts[0] if len(parts) > 1 and parts[0] in FLOORS[1:] else "core"
 
 
-def module_name(path: Path) -> str:
-    rel = path.relative_to(LFD.parent).with_suffix("")
+def module_name(path: Path, root: Path = LFD) -> str:
+    rel = path.relative_to(root.parent).with_suffix("")
     parts = list(rel.parts)
     if parts[-1] == "__init__":
         parts = parts[:-1]
@@ -73,8 +71,8 @@ def violations(root: Path = LFD) -> list[str]:
         src = py.read_text()
         lines = src.splitlines()
         tree = ast.parse(src)
-        floor = floor_of_file(py)
-        me = module_name(py)
+        floor = floor_of_file(py, root)
+        me = module_name(py, root)
         for node, mod, names, at_top in imports(tree):
             where = f"{py.relative_to(root.parent)}:{node.lineno}"
             target = floor_of_module(mod)
@@ -108,12 +106,7 @@ def test_an_upward_import_is_caught(tmp_path, line, floor):
     target = pkg if floor == "core" else pkg / floor
     target.mkdir(parents=True)
     (target / "mod.py").write_text(line + "\n")
-    global LFD
-    saved, LFD = LFD, pkg
-    try:
-        found = violations(pkg)
-    finally:
-        LFD = saved
+    found = violations(pkg)
     assert len(found) == 1 and "a floor above it" in found[0]
 
 
@@ -122,11 +115,6 @@ def test_a_private_import_and_a_hidden_import_are_caught(tmp_path):
     pkg.mkdir()
     (pkg / "a.py").write_text("from lfd.manifolds import _private\n\n\ndef f():\n"
                               "    import lfd.gaussians\n")
-    global LFD
-    saved, LFD = LFD, pkg
-    try:
-        found = violations(pkg)
-    finally:
-        LFD = saved
+    found = violations(pkg)
     assert any("private _private" in f for f in found)
     assert any("inside a function" in f for f in found)
