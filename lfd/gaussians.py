@@ -141,10 +141,14 @@ def product_of_gaussians(
     means: np.ndarray,
     covs: np.ndarray,
     *,
-    max_iter: int = 30,
+    max_iter: int = 100,
     tol: float = 1e-10,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Product of P Gaussians, batched: ``means`` (..., P, dim), ``covs`` (..., P, d, d).
+
+    ``max_iter`` is a safety bound, not a budget: the iteration stops at ``tol``, within a few
+    steps when the factors are close; with the transported covariances the steps are not exact
+    Newton steps, and for factors far apart in rotation convergence can be linear and slow.
 
     In R^n: ``Sigma = (sum_p Sigma_p^-1)^-1``, ``mu = Sigma sum_p Sigma_p^-1 mu_p`` (closed form).
     On a manifold the estimate ``x`` is refined by Gauss-Newton: each factor's covariance is

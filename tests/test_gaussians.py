@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.stats import multivariate_normal
 
@@ -103,6 +103,7 @@ def test_product_on_r3s3_is_equivariant_under_a_change_of_world_frame(seed):
 
 @SETTINGS
 @given(seeds)
+@example(16565)  # factors far apart in rotation: 30 Gauss-Newton steps were not enough
 def test_product_on_r3s3_is_stationary(seed):
     """At the product mean x: sum_p Lambda_p(transported) Log_x(mu_p) = 0 (Gauss-Newton optimum)."""
     rng = np.random.default_rng(seed)
