@@ -8,7 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
@@ -71,6 +71,7 @@ def lqt_problems(draw):
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lqt_problems())
+@example((3, 3, 2, "diagonal", False, 3))  # a jerk of 5e-5 at dt = 1.5 ms: round-off / dt
 def test_matches_batch_least_squares(problem):
     order, D, T, pattern, with_vel, seed = problem
     rng = np.random.default_rng(seed)
@@ -99,8 +100,9 @@ def test_matches_batch_least_squares(problem):
     acc = U if order == 2 else X[:, 2]
     assert rel_err(res.acc, acc) < 1e-8
     # a control that is tiny next to the states (here 4e-10 beside O(1) positions) is known
-    # only to round-off of the states' scale: compare on that scale
-    floor = 1e-6 * np.abs(X).max(initial=0.0)
+    # only to round-off of the states' scale, which the control, one derivative higher than the
+    # last state, sees divided by dt: compare on that scale
+    floor = 1e-6 * np.abs(X).max(initial=0.0) / dt
     assert np.abs(res.control - U).max(initial=0.0) < 1e-8 * max(np.abs(U).max(initial=0.0), floor)
 
 
