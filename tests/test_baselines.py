@@ -93,7 +93,7 @@ def test_manual_succeeds(skill, seed):
 def test_manual_program_uses_nominal_geometry_not_true_grasp():
     """Waypoints depend on the perceived frames and nominal dimensions only: two trials with
     the same fixture pose but different grasp jitter get the same program."""
-    t = make("insert_shaft", 5)
+    t = make("insert_shaft", 5, perception="exact")
     prog = B.manual_program(t)
     # moving the perceived frame moves every waypoint rigidly
     shift = pose_from([0.003, -0.002, 0.0], quat=quat_yaw(0.02))

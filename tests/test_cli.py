@@ -59,6 +59,10 @@ def test_unknown_command_is_one_line(capsys):
     (["run", "insert_shaft", "--method", "nope"], "unknown method 'nope'"),
     (["learn", "insert_shaft", "--out", "nodir/x.npz"], "--out nodir/x.npz: directory nodir"),
     (["learn", "juggle"], "unknown skill 'juggle'"),
+    (["run", "insert_shaft", "--perception", "gps"], "argument --perception: invalid choice"),
+    (["evaluate", "--perception", "perfect"], "argument --perception: invalid choice"),
+    (["sweep", "trials", "--name", "x", "--methods", "ours", "--perception", "x"],
+     "argument --perception: invalid choice"),
 ])  # fmt: skip
 def test_bad_arguments_fail_before_any_work_as_one_line(argv, message, capsys, tmp_path,
                                                         monkeypatch):

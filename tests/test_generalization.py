@@ -85,8 +85,8 @@ def test_offset_moves_the_fixture_rigidly_and_nothing_else(skill):
     np.testing.assert_array_equal(b.q0, a.q0)
     np.testing.assert_allclose(b.start_tcp, a.start_tcp, atol=1e-12)
     # the task frames that are attached to the fixture move with it
-    for name, Fa in a.frames().items():
-        Fb = b.frames()[name]
+    for name, Fa in a.true_frames().items():
+        Fb = b.true_frames()[name]
         if name == "robot":
             np.testing.assert_allclose(Fb, Fa, atol=1e-12)
         else:

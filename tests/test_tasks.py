@@ -169,6 +169,15 @@ def test_evaluate_csv(tmp_path):
     assert list(back.columns[:5]) == ["skill", "method", "trials", "successes", "rate"]
     assert back.loc[0, "successes"] == 1 and back.loc[0, "seed"] == 7
     assert recs[0]["info"]["seed"] == trial_seed(7, 0)
+    # the perception level and the mean error of the perceived frames (calibrated by default)
+    assert back.loc[0, "perception"] == "calibrated"
+    task = make("pick_shaft", trial_seed(7, 0))
+    s = task.perception_summary()
+    assert back.loc[0, "perception_pos_mm"] == pytest.approx(s["perception_pos_mm"], abs=1e-4)
+    assert back.loc[0, "perception_yaw_deg"] == pytest.approx(s["perception_yaw_deg"], abs=1e-4)
+    assert 0 < back.loc[0, "perception_pos_mm"] < 2.0
+    trials_csv = pd.read_csv(tmp_path / "e.trials.csv")
+    assert trials_csv.loc[0, "perception"] == "calibrated"
 
 
 def test_render_still():

@@ -13,9 +13,11 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from lfd.cli import CliError
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, PERCEPTION
 
 __all__ = ["usable_cores", "count", "seed", "unique_names", "jobs", "output_file", "video_file",
-           "scheduler_reachable", "rendering_available", "VIDEO_SUFFIXES", "MAX_TRIALS"]
+           "scheduler_reachable", "rendering_available", "VIDEO_SUFFIXES", "MAX_TRIALS",
+           "add_perception"]
 
 #: Video containers the recorder writes (:class:`lfd.sim.render.VideoRecorder`).
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -132,3 +134,11 @@ def rendering_available() -> None:
         if ctypes.util.find_library(lib) is None:
             raise CliError(f"rendering needs the {lib} library for MUJOCO_GL={backend}, which is "
                            f"not installed (Debian: {how})")
+
+
+def add_perception(parser) -> None:
+    """Add ``--perception LEVEL`` (the frames every method is given, one of
+    :data:`lfd.sim.tasks.params.PERCEPTION`; default ``calibrated``) to ``parser``."""
+    parser.add_argument("--perception", default=DEFAULT_PERCEPTION, choices=list(PERCEPTION),
+                        help=f"registration error of the perceived frames (default "
+                             f"{DEFAULT_PERCEPTION}; see lfd.sim.tasks.params.PERCEPTION)")

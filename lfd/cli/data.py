@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lfd.cli import ArgumentParser
+from lfd.cli import ArgumentParser, checks
 from lfd.paths import demo_root
 from lfd.sim.datasets import TABLE_I_M, generate_demos, verify_dataset
 
@@ -37,11 +37,13 @@ def _demos_parser() -> ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace the demonstrations an earlier run wrote there")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    checks.add_perception(p)
     return p
 
 
 def demos_main(argv: list[str] | None = None) -> int:
-    """``lfd demos SKILL|all [--n M] [--seed S] [--out DIR] [--force] [--quiet]``."""
+    """``lfd demos SKILL|all [--n M] [--seed S] [--out DIR] [--force] [--quiet]
+    [--perception LEVEL]`` (the level of the frames recorded with the demonstrations)."""
     args = _demos_parser().parse_args(argv)
     if args.n is not None and args.n < 1:
         raise ValueError(f"--n must be >= 1, got {args.n}")
@@ -58,7 +60,7 @@ def demos_main(argv: list[str] | None = None) -> int:
         raise ValueError(f"unknown skill {args.skill!r}; known: {', '.join(TABLE_I_M)}, all")
     for s in skills:
         demos, entry = generate_demos(s, args.n, args.seed, outs[s], progress=not args.quiet,
-                                      overwrite=args.force)
+                                      overwrite=args.force, perception=args.perception)
         steps = [d.T for d in demos]
         print(f"{s}: kept {entry['kept']}, discarded {entry['discarded']}, steps {steps} "
               f"-> {outs[s]}")

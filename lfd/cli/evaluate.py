@@ -38,6 +38,7 @@ def _parser() -> ArgumentParser:
     ap.add_argument("--scheduler", default=None,
                     help="Dask scheduler address (e.g. tcp://host:8786); overrides --jobs")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    checks.add_perception(ap)
     return ap
 
 
@@ -62,6 +63,7 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
     else:
         checks.jobs(a.jobs, a.force_jobs)
     rows, _ = run_trials(skills, methods, a.trials, a.seed, None if out is None else str(out),
-                         a.jobs, progress=not a.quiet, scheduler=a.scheduler, resume=a.resume)
+                         a.jobs, progress=not a.quiet, scheduler=a.scheduler, resume=a.resume,
+                         perception=a.perception)
     print(format_table(rows, SUMMARY_COLUMNS))
     return 0

@@ -9,8 +9,10 @@
     label of their responsibilities; the labels serve this report only). ``--out`` saves the
     skill (``lfd.skill`` archive).
 
-``lfd run SKILL --method M --seed S [--disturb D] [--video FILE] [--trace FILE] [--skill PATH]``
-    One trial of a method on a fresh scene ``make(SKILL, S)``: prints success and reason (the
+``lfd run SKILL --method M --seed S [--perception L] [--disturb D] [--video F] [--trace F]``
+    One trial of a method on a fresh scene ``make(SKILL, S, perception=LEVEL)`` (the method is
+    given the frames of LEVEL, default ``calibrated``: :data:`lfd.sim.tasks.params.PERCEPTION`;
+    ``--skill-file PATH`` runs a saved skill): prints success and reason (the
     scene's physical check) and, for ``ours``/``pose``, the re-plan timing; ``--trace`` saves
     the execution trace (``lfd.trace`` npz), ``--video`` an MP4/GIF of the close-up camera.
     Methods: any of :data:`lfd.eval.trials.METHODS` (``ours``, ``pose``, ``replay``, ``manual``,
@@ -144,6 +146,7 @@ def _run_parser() -> ArgumentParser:
     p.add_argument("--skill-file", default=None, help="use a saved skill (ours/pose)")
     p.add_argument("--replan-hz", type=float, default=None, help="re-plan rate (ours/pose)")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
+    checks.add_perception(p)
     return p
 
 
@@ -178,7 +181,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
             kind = "force-based (ours)" if loaded.use_force else "pose-based (pose)"
             raise CliError(f"--skill-file {a.skill_file} holds a {kind} skill; run it with "
                            f"--method {'ours' if loaded.use_force else 'pose'}")
-    task = make(a.skill, a.seed)
+    task = make(a.skill, a.seed, perception=a.perception)
     if a.disturb:
         task.world.pre_hooks.append(make_disturbance(a.disturb, task))
     rec = None
@@ -192,7 +195,8 @@ def run_main(argv: Sequence[str] | None = None) -> int:
         cfg = ExecutionConfig() if a.replan_hz is None else ExecutionConfig(replan_hz=a.replan_hz)
         trace = SkillExecutor(skill, task.world, task.frames, task.T, cfg,
                               meta={"method": a.method, "seed": a.seed,
-                                    "disturbance": a.disturb or ""}).run()
+                                    "disturbance": a.disturb or "",
+                                    "perception": a.perception}).run()
         out = {"replan": trace.replan_stats()}
     else:
         out = METHODS[a.method](task, a.seed) or {}
@@ -225,7 +229,8 @@ def run_main(argv: Sequence[str] | None = None) -> int:
             return o
 
         print(json.dumps(plain({"skill": a.skill, "method": a.method, "seed": a.seed,
-                                "disturbance": a.disturb, "success": bool(ok), "reason": reason,
+                                "perception": a.perception, "disturbance": a.disturb,
+                                "success": bool(ok), "reason": reason,
                                 "metrics": metrics, "method_out": out, "wall_s": wall})))
     return 0 if ok else 1
 

@@ -72,6 +72,7 @@ def _parser() -> ArgumentParser:
     p.add_argument("--methods", required=True, help="comma-separated methods")
     p.add_argument("--trials", type=int, default=10, help="trials per cell (default 10)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    checks.add_perception(p)
     _common(p)
     p = sub.add_parser("new-poses", help=KINDS["new-poses"])
     p.add_argument("--name", default=new_poses.NAME, help=f"file stem (default {new_poses.NAME})")
@@ -128,7 +129,7 @@ def _run(a) -> list[dict]:
         skills, methods = resolve_names(skills, methods)
         backend = _backend(a)
         summary, _ = sweeps.run_sweep(a.name, skills, methods, a.trials, a.seed,
-                                      results_dir=a.dir, **backend)
+                                      results_dir=a.dir, perception=a.perception, **backend)
         return summary
     if a.kind == "new-poses":
         skills = checks.unique_names(_names(a.skills), "--skills")

@@ -54,10 +54,11 @@ from lfd.eval.journal import TrialJournal, journal_path
 from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
 from lfd.io import write_atomic
 from lfd.provenance import git_commit, source_hash, versions
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, perception_level
 
 __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
            "summarize", "SweepResult", "run_cells", "map_journalled", "sweep_record",
-           "backend_name", "error_row",
+           "backend_name", "error_row", "perception_fields",
            "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command",
            "json_default", "json_value", "metrics_json", "write_atomic",
            "csv_text", "read_csv_rows", "parse_float", "parse_bool", "parse_metrics",
@@ -67,8 +68,9 @@ __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
 DEFAULT_DIR = Path("data/results")
 
 #: Columns of the per-trial CSV, in order.
-TRIAL_COLUMNS = ["skill", "method", "trial", "seed", "success", "reason", "metrics",
-                 "applicable", "error", "wall_s"]
+TRIAL_COLUMNS = ["skill", "method", "trial", "seed", "perception", "perception_pos_mm",
+                 "perception_yaw_deg", "success", "reason", "metrics", "applicable", "error",
+                 "wall_s"]
 
 #: Columns of :func:`summarize`, in order.
 SUMMARY_COLUMNS = ["skill", "method", "trials", "successes", "rate", "ci_low", "ci_high",
@@ -282,14 +284,28 @@ def format_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None) 
 # ---------------------------------------------------------------------------------------------
 # The runner
 # ---------------------------------------------------------------------------------------------
+def perception_fields(record: Mapping) -> dict:
+    """The perception columns of a trial's CSV row from its :func:`lfd.eval.trials.run_trial`
+    record: the level and the trial's mean frame errors (NaN where the trial did not run)."""
+    p = record.get("perception", {})
+    return {"perception": p.get("level", ""),
+            "perception_pos_mm": round(p["perception_pos_mm"], 4) if "perception_pos_mm" in p
+            else NAN,
+            "perception_yaw_deg": round(p["perception_yaw_deg"], 4) if "perception_yaw_deg" in p
+            else NAN}
+
+
 def sweep_trial(spec: dict) -> dict:
-    """One trial of a sweep from its spec (``skill``, ``method``, ``trial``, ``seed``): runs
+    """One trial of a sweep from its spec (``skill``, ``method``, ``trial``, ``seed``, optional
+    ``perception``, default :data:`lfd.sim.tasks.params.DEFAULT_PERCEPTION`): runs
     :func:`lfd.eval.trials.run_trial` and returns the CSV row (metrics as JSON text)."""
     from lfd.eval import trials  # deferred: trials -> ablations -> this runner
 
-    r = trials.run_trial(spec["skill"], spec["method"], spec["seed"])
+    r = trials.run_trial(spec["skill"], spec["method"], spec["seed"],
+                         perception=spec.get("perception", DEFAULT_PERCEPTION))
     return {"skill": spec["skill"], "method": spec["method"], "trial": spec["trial"],
-            "seed": spec["seed"], "success": bool(r["success"]), "reason": r["reason"],
+            "seed": spec["seed"], **perception_fields(r),
+            "success": bool(r["success"]), "reason": r["reason"],
             "metrics": metrics_json(r["metrics"]),
             "applicable": bool(r.get("applicable", True)), "error": "",
             "wall_s": round(r["build_s"] + r["run_s"], 4)}
@@ -460,29 +476,33 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
 # ---------------------------------------------------------------------------------------------
 # The sweep of skills x methods
 # ---------------------------------------------------------------------------------------------
-def _command(name, skills, methods, trials, seed, results_dir) -> str:
+def _command(name, skills, methods, trials, seed, results_dir,
+             perception=DEFAULT_PERCEPTION) -> str:
     args = ["lfd", "sweep", "trials", "--name", name, "--skills", ",".join(skills),
-            "--methods", ",".join(methods), "--trials", str(trials), "--seed", str(seed)]
+            "--methods", ",".join(methods), "--trials", str(trials), "--seed", str(seed),
+            "--perception", perception]
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
     return shlex.join(args)
 
 
 def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
-                  seed: int = 0, results_dir: str | Path | None = None) -> str:
+                  seed: int = 0, results_dir: str | Path | None = None,
+                  perception: str = DEFAULT_PERCEPTION) -> str:
     """The command line (run from the repository root) that :func:`run_sweep` records for these
-    arguments: ``lfd sweep trials --name NAME --skills ... --methods ... --trials N --seed S``
-    (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
+    arguments: ``lfd sweep trials --name NAME --skills ... --methods ... --trials N --seed S
+    --perception LEVEL`` (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
     return _command(name, list(skills), list(methods), int(trials), int(seed),
-                    DEFAULT_DIR if results_dir is None else results_dir)
+                    DEFAULT_DIR if results_dir is None else results_dir, perception)
 
 
 def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
               seed: int = 0, *, n_jobs: int = -1, scheduler=None, progress: bool = True,
               results_dir: str | Path | None = None, on_error: str = "raise",
-              journal: bool = False, resume: bool = False) -> tuple[list[dict], list[dict]]:
+              journal: bool = False, resume: bool = False,
+              perception: str = DEFAULT_PERCEPTION) -> tuple[list[dict], list[dict]]:
     """Run ``trials`` seeded trials of every skill x method and keep the results (see the module
-    docstring).
+    docstring); every method is given the frames of the ``perception`` level.
 
     Parameters
     ----------
@@ -515,14 +535,16 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
     skills, methods = tr.resolve_names(skills, methods)
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
-    specs = [{"skill": s, "method": m, "trial": i, "seed": tr.trial_seed(seed, i)}
+    level = perception_level(perception).name
+    specs = [{"skill": s, "method": m, "trial": i, "seed": tr.trial_seed(seed, i),
+              "perception": level}
              for s in skills for i in range(int(trials)) for m in methods]
     import lfd.eval.sweeps as this  # deferred: picklable by reference even when run as __main__
 
     res = run_cells(name, this.sweep_trial, specs, columns=TRIAL_COLUMNS,
                     params={"seed": int(seed), "skills": skills, "methods": methods,
-                            "trials": int(trials)},
-                    command=_command(name, skills, methods, trials, seed, results_dir),
+                            "trials": int(trials), "perception": level},
+                    command=_command(name, skills, methods, trials, seed, results_dir, level),
                     results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler,
                     progress=progress, on_error=on_error,
                     cells=[(s, m) for s in skills for m in methods],

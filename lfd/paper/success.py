@@ -47,7 +47,7 @@ from scipy.stats import fisher_exact
 
 from lfd.eval import sweeps
 from lfd.eval.baselines import DEFAULT_K, record_trace
-from lfd.eval.sweeps import wilson_interval
+from lfd.eval.sweeps import perception_fields, wilson_interval
 from lfd.eval.trials import run_trials
 from lfd.paper.glue import Md
 from lfd.paper.tables import load_sweep, summarize
@@ -133,8 +133,7 @@ KEY_METRICS: dict[str, tuple[str, str]] = {
 }
 
 #: Columns of the per-trial rows (the sweep CSV's, :data:`lfd.eval.sweeps.TRIAL_COLUMNS`).
-_TRIAL_COLUMNS = ["skill", "method", "trial", "seed", "success", "reason", "metrics",
-                  "applicable", "error", "wall_s"]
+_TRIAL_COLUMNS = sweeps.TRIAL_COLUMNS
 
 
 def _repo_root() -> Path:
@@ -173,7 +172,8 @@ def records_frame(records: Sequence[Mapping]):
             raise ValueError(f"record lacks {', '.join(missing)}: {dict(r)!r:.200}")
         key = (r["skill"], r["method"])
         rows.append({"skill": r["skill"], "method": r["method"], "trial": count[key],
-                     "seed": int(r["seed"]), "success": bool(r["success"]),
+                     "seed": int(r["seed"]), **perception_fields(r),
+                     "success": bool(r["success"]),
                      "reason": str(r["reason"]), "metrics": dict(r.get("metrics", {})),
                      "applicable": bool(r.get("applicable", True)), "error": "",
                      "wall_s": float(r.get("build_s", 0.0)) + float(r.get("run_s", 0.0))})

@@ -39,6 +39,7 @@ from lfd.paths import demo_root
 from lfd.provenance import versions
 from lfd.sim import teacher
 from lfd.sim.tasks import make
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, perception_level
 
 __all__ = [
     "TABLE_I_M",
@@ -128,6 +129,7 @@ def generate_demos(
     max_attempts: int | None = None,
     manifest: str | Path | bool | None = None,
     overwrite: bool = False,
+    perception: str = DEFAULT_PERCEPTION,
 ) -> tuple[list[Demo], dict]:
     """Record ``n`` successful demonstrations of ``skill`` and write them to ``out_dir``.
 
@@ -158,6 +160,11 @@ def generate_demos(
         wrote (listed in the manifest's entry for this skill) are replaced or, when this run
         keeps fewer, removed (they would otherwise be loaded with the new ones); any other
         ``demo_*.npz`` is refused, never deleted.
+    perception:
+        Level of the task frames recorded with each demonstration
+        (:data:`lfd.sim.tasks.params.PERCEPTION`; default ``calibrated``: the cell's frames are
+        measured, not known); the teacher's hand follows the true parts. Recorded in the
+        manifest entry.
 
     Returns
     -------
@@ -172,6 +179,7 @@ def generate_demos(
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     params = teacher.TeacherParams() if params is None else params
+    level = perception_level(perception).name
     out_dir = demo_root() / skill if out_dir is None else Path(out_dir)
     max_attempts = 3 * n + 5 if max_attempts is None else int(max_attempts)
     mpath = None
@@ -197,7 +205,7 @@ def generate_demos(
                 )
             ts = derive_seed(skill, seed, attempt, 0)
             hs = derive_seed(skill, seed, attempt, 1)
-            task = make(skill, ts)
+            task = make(skill, ts, perception=level)
             demo = teacher.demonstrate(task, hs, params)
             demo.meta["attempt"] = attempt
             demo.meta["dataset_seed"] = int(seed)
@@ -248,6 +256,7 @@ def generate_demos(
         "T_nominal_s": float(demos[0].meta["T_nominal"]),
         "stage_names": demos[0].meta["stage_names"],
         "frames": demos[0].meta["frames"],
+        "perception": level,
         "teacher": json_ready(params.to_dict()),
         "packages": _package_versions(),
     }

@@ -1,8 +1,9 @@
 """The skill scenes of the E-bike motor assembly (paper Sec. VI-A), one module per skill.
 
 ``make(skill, seed)`` builds a randomised trial of a skill (:class:`lfd.sim.tasks.common.Task`):
-``task.world`` (the MuJoCo world with the Panda), ``task.part_poses()``, ``task.frames()``,
-``task.check()``, ``task.T``. All numbers live in :mod:`lfd.sim.tasks.params`.
+``task.world`` (the MuJoCo world with the Panda), ``task.part_poses()``, ``task.frames()`` (as
+perceived at the trial's perception level), ``task.true_frames()``, ``task.check()``,
+``task.T``. All numbers live in :mod:`lfd.sim.tasks.params`.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ FORCEFUL_SKILLS: list[str] = [s for s in ("press_pcb", "mount_gear", "insert_sha
 
 def make(skill: str, seed: int = 0, **kwargs) -> Task:
     """A randomised trial of ``skill`` (one of :data:`SKILLS`) drawn from ``seed``; keywords
-    go to the task class (``ft_noise``, ``part_offset=(dx, dy, yaw)``: see :class:`Task`)."""
+    go to the task class (``ft_noise``, ``part_offset=(dx, dy, yaw)``, ``perception``: see
+    :class:`Task`)."""
     try:
         cls = TASKS[skill]
     except KeyError:

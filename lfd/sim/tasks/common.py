@@ -37,6 +37,8 @@ __all__ = [
     "TrialRandom",
     "MOVABLE_FIXTURES",
     "check_part_offset",
+    "perceive",
+    "perception_errors",
     "jittered_start",
     "subtree_mask",
     "pose_from",
@@ -315,6 +317,28 @@ class TrialRandom:
         return nominal * self.uniform(name, 1 - P.BREAKAWAY_SPREAD, 1 + P.BREAKAWAY_SPREAD)
 
 
+def perception_errors(seed: int, level: P.PerceptionLevel) -> dict[str, np.ndarray]:
+    """The registration error ``(dx, dy, dz, dyaw)`` [m, m, m, rad] of each perceived frame
+    (:data:`params.PERCEIVED_FRAMES`) of the trial ``seed`` at ``level``: standard normals from
+    the trial's perception stream (``default_rng([seed, PERCEPTION_STREAM])``, independent of
+    the scene's draws) scaled by the level's standard deviations. Zero at ``exact``."""
+    rng = np.random.default_rng([int(seed), P.PERCEPTION_STREAM])
+    z = rng.standard_normal((len(P.PERCEIVED_FRAMES), 4))
+    return {f: z[i] * level.scaled() for i, f in enumerate(P.PERCEIVED_FRAMES)}
+
+
+def perceive(pose: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """``pose`` as perceived with the registration ``error = (dx, dy, dz, dyaw)``: moved by
+    (dx, dy, dz) in the world and turned by dyaw about the world's vertical (left-multiplied
+    quaternion). A zero error returns an unchanged copy."""
+    pose = np.array(pose, dtype=float)
+    if not np.any(error):
+        return pose
+    pose[:3] += error[:3]
+    pose[3:] = quat_mul(quat_yaw(float(error[3])), pose[3:])
+    return pose
+
+
 # ------------------------------------------------------------------------------------------
 # World with per-step hooks
 # ------------------------------------------------------------------------------------------
@@ -372,6 +396,12 @@ class Task(ABC):
     of ``seed``); the robot starts where it does without the offset (``start_pose`` of
     ``nominal_fixture_pose``). The offset is recorded in ``info`` (``part_offset_*``). None or
     zero: the scene of ``seed`` exactly. See :mod:`lfd.eval.new_poses`.
+
+    ``perception`` (a level of :data:`lfd.sim.tasks.params.PERCEPTION`, default
+    ``calibrated``) is what the methods are told: :meth:`frames` are the true frames
+    (:meth:`true_frames`) with the trial's registration error, drawn from a stream of its own,
+    so the scene of a seed is the same at every level. Quantities that a camera or a
+    calibration would not measure are in no frame.
     """
 
     name: str = ""
@@ -380,12 +410,17 @@ class Task(ABC):
     #: Width of the gripper at the start [m].
     start_width: float = GRIPPER_MAX_WIDTH
 
-    def __init__(self, seed: int = 0, *, ft_noise: bool = True, part_offset=None):
+    def __init__(self, seed: int = 0, *, ft_noise: bool = True, part_offset=None,
+                 perception: str = P.DEFAULT_PERCEPTION):
         t0 = time.perf_counter()
         offset = check_part_offset(part_offset, self.name)
+        level = P.perception_level(perception)
         self.seed = int(seed)
         self.rand = TrialRandom(self.seed)
         self.info = self.rand.info
+        #: the trial's perception level and registration error per perceived frame
+        self.perception = level
+        self.perception_error = perception_errors(self.seed, level)
         self.T = float(P.DURATION[self.name])
         self.settle = float(P.SETTLE)
         self.mu = self.rand.uniform("friction", *P.FRICTION_RANGE)
@@ -423,6 +458,9 @@ class Task(ABC):
         self.init_monitors()
         self.world.post_hooks.append(self.monitor)
         self.start_tcp = self.world.observe().tcp_pose
+        self.info["perception"] = level.name
+        self.info["perception_error"] = {f: [float(v) for v in e]
+                                         for f, e in self.perception_error.items()}
         self.build_time = time.perf_counter() - t0
 
     # -- to be defined by the skills -------------------------------------------------------
@@ -441,10 +479,29 @@ class Task(ABC):
         ...
 
     @abstractmethod
-    def frames(self) -> dict[str, np.ndarray]:
-        """Task frames (paper Table I) as poses: ``robot`` (the TCP at the start) and
-        ``object`` and/or ``global``."""
+    def true_frames(self) -> dict[str, np.ndarray]:
+        """The true task frames (paper Table I) as poses: ``robot`` (the TCP at the start) and
+        ``object`` and/or ``global``. Only the scene and the oracle use them; the methods are
+        given :meth:`frames`."""
         ...
+
+    def frames(self) -> dict[str, np.ndarray]:
+        """The task frames as the robot perceives them: :meth:`true_frames` with the trial's
+        registration error (:attr:`perception`, :func:`perceive`) on every frame but
+        ``robot`` (the robot's own encoders give its start). At the ``exact`` level these are
+        the true frames, bit for bit."""
+        return {n: perceive(p, self.perception_error[n]) if n in self.perception_error else p
+                for n, p in self.true_frames().items()}
+
+    def perception_summary(self) -> dict[str, float]:
+        """The registration error of this trial's perceived frames (the skill's Table I frames
+        but ``robot``): mean position error [mm] and mean absolute yaw error [deg]."""
+        errs = [self.perception_error[n] for n in self.frame_names if n in self.perception_error]
+        if not errs:
+            return {"perception_pos_mm": 0.0, "perception_yaw_deg": 0.0}
+        e = np.array(errs)
+        return {"perception_pos_mm": float(1e3 * np.linalg.norm(e[:, :3], axis=1).mean()),
+                "perception_yaw_deg": float(np.degrees(np.abs(e[:, 3]).mean()))}
 
     @abstractmethod
     def check(self) -> tuple[bool, str, dict]:

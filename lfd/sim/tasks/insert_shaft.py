@@ -90,7 +90,7 @@ class InsertShaft(Task):
         return {"shaft": self.body_pose("shaft"), "casing": self.fixture_pose.copy(),
                 "hole": pose_from(self.hole_top(), quat=self.fixture_pose[3:])}
 
-    def frames(self) -> dict[str, np.ndarray]:
+    def true_frames(self) -> dict[str, np.ndarray]:
         return {"robot": self.start_tcp.copy(), "global": self.fixture_pose.copy(),
                 "object": pose_from(self.hole_top(), quat=self.fixture_pose[3:])}
 

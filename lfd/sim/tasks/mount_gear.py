@@ -110,7 +110,7 @@ class MountGear(Task):
                 "tunnel_entry": self.gear_target(-P.MOUNT_SLIDE, P.CASING_TOP - P.TUNNEL_DEPTH),
                 "seat": self.gear_target(0.0, P.CASING_TOP - P.TUNNEL_DEPTH)}
 
-    def frames(self) -> dict[str, np.ndarray]:
+    def true_frames(self) -> dict[str, np.ndarray]:
         return {"robot": self.start_tcp.copy(), "global": self.fixture_pose.copy(),
                 "object": self.fixture_pose.copy()}
 

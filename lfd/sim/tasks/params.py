@@ -42,12 +42,18 @@ Randomisation of a trial (``np.random.default_rng(seed)``; values recorded in ``
 * sliding friction of parts and fixtures: U(``FRICTION_RANGE``)
 * breakaway forces (pins, click, latches): nominal x U(1 +- ``BREAKAWAY_SPREAD``)
 * wrist F/T sensor noise std: U(``FT_NOISE_FORCE``) N, U(``FT_NOISE_TORQUE``) Nm
+* perceived task frames (every frame but ``robot``): the true pose moved by a registration
+  error of the trial's perception level (:data:`PERCEPTION`), drawn from a stream of its own
+  (``np.random.default_rng([seed, PERCEPTION_STREAM])``) so that every other draw, and so the
+  scene, is the same at every level
 * initial robot pose: TCP xyz + U(+-``JITTER_START_XY``), yaw + U(+-``JITTER_START_YAW``); the
   joint configuration is found by IK started from Q_HOME + U(+-``JITTER_POSTURE``) per joint and
   becomes the controller's null-space posture.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -212,3 +218,63 @@ CONTACT_DISTURBANCE_MAX = 20.0  #: N; largest lift/push along z during contact.
 # ------------------------------------------------------------------------------------------
 FINGER_TIP_BELOW_TCP = 0.0095  #: fingertip pads end 9.5 mm beyond the TCP (URDF pad boxes).
 PAD_HALF_HEIGHT = 0.00925  #: pads span +-9.25 mm about the TCP along the hand axis.
+
+# ------------------------------------------------------------------------------------------
+# Perception: what the methods are told about the part poses (DESIGN section 11)
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PerceptionLevel:
+    """The registration error of perceived task frames at one level of perception.
+
+    Per trial and per perceived frame (every task frame but ``robot``, which the robot's own
+    encoders give), the perceived pose is the true pose moved by ``(dx, dy, dz)`` in the world
+    and turned by ``dyaw`` about the world's vertical through the frame's origin, each a normal
+    draw of standard deviation ``sigma_xy`` (dx, dy), ``sigma_z`` and ``sigma_yaw``. No roll or
+    pitch error: the fixtures stand on the table, whose plane is measured once. The error is
+    fixed for the trial (a registration, not sensor noise). ``source`` says where the numbers
+    come from.
+    """
+
+    name: str
+    sigma_xy: float  #: m, per horizontal axis
+    sigma_z: float  #: m
+    sigma_yaw: float  #: rad
+    source: str
+
+    def scaled(self) -> np.ndarray:
+        """The standard deviations ``(sigma_xy, sigma_xy, sigma_z, sigma_yaw)``."""
+        return np.array([self.sigma_xy, self.sigma_xy, self.sigma_z, self.sigma_yaw])
+
+
+#: Perception levels by name. The draws are standard normals scaled by the level, so one seed
+#: gives the same error direction at every level (common random numbers across levels).
+PERCEPTION: dict[str, PerceptionLevel] = {lv.name: lv for lv in (
+    PerceptionLevel("exact", 0.0, 0.0, 0.0,
+                    "no error: the true poses (unit tests, and the scene's own checks)"),
+    PerceptionLevel("calibrated", 0.0003, 0.0002, np.deg2rad(0.2),
+                    "fixtures located in the cell and registered once by touching reference "
+                    "features with the robot (Panda pose repeatability +-0.1 mm, datasheet; a "
+                    "three-point touch-up leaves a few tenths of a mm and ~0.2 deg), as in the "
+                    "paper's cell, whose part poses did not change (Sec. VI-B)"),
+    PerceptionLevel("camera", 0.0015, 0.001, np.deg2rad(1.0),
+                    "fiducial or RGB-D registration of a fixture at 0.5-1 m: about 1-2 mm and "
+                    "1 deg (issue 12; the error the paper's perception lacked, Sec. VI-C)"),
+    PerceptionLevel("camera2x", 0.003, 0.002, np.deg2rad(2.0),
+                    "twice the camera level: a poorly calibrated camera (robustness margin)"),
+)}
+#: The level of the paper's pages, of ``lfd evaluate``, ``lfd run`` and the sweeps.
+DEFAULT_PERCEPTION = "calibrated"
+#: Second entropy word of the perception stream (``default_rng([seed, PERCEPTION_STREAM])``).
+PERCEPTION_STREAM = 0x70657263  # "perc"
+#: Frames that are perceived, in the order of their draws (the same order in every task, so a
+#: frame's error does not depend on which other frames the skill has).
+PERCEIVED_FRAMES = ("global", "object")
+
+
+def perception_level(name: str) -> PerceptionLevel:
+    """The :class:`PerceptionLevel` called ``name``; ``ValueError`` naming the known ones."""
+    try:
+        return PERCEPTION[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown perception level {name!r}; known: "
+                         f"{', '.join(PERCEPTION)}") from None

@@ -99,7 +99,7 @@ class PickTask(Task):
     def part_poses(self) -> dict[str, np.ndarray]:
         return {self.part: self.body_pose(self.part), "holder": self.holder_pose.copy()}
 
-    def frames(self) -> dict[str, np.ndarray]:
+    def true_frames(self) -> dict[str, np.ndarray]:
         return {"robot": self.start_tcp.copy(), "object": self.part_rest.copy(),
                 "global": self.holder_pose.copy()}
 

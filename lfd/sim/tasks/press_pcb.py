@@ -130,7 +130,7 @@ class PressPCB(Task):
                 **{f"site{i + 1}": pose_from(self.site_world(i), quat=self.fixture_pose[3:])
                    for i in range(2)}}
 
-    def frames(self) -> dict[str, np.ndarray]:
+    def true_frames(self) -> dict[str, np.ndarray]:
         return {"robot": self.start_tcp.copy(), "global": self.fixture_pose.copy(),
                 "object": self.fixture_pose.copy()}
 

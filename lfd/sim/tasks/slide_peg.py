@@ -135,7 +135,7 @@ class SlidePeg(Task):
         return {"peg": self.body_pose("peg"), "casing": self.fixture_pose.copy(),
                 "shaft_top": self.shaft_top_pose()}
 
-    def frames(self) -> dict[str, np.ndarray]:
+    def true_frames(self) -> dict[str, np.ndarray]:
         return {"robot": self.start_tcp.copy(), "object": self.shaft_top_pose(),
                 "global": self.fixture_pose.copy()}
 
