@@ -181,7 +181,7 @@ PEDESTAL_HEIGHT = 0.03
 # ------------------------------------------------------------------------------------------
 # Randomisation (see module docstring)
 # ------------------------------------------------------------------------------------------
-JITTER_FIXTURE_XY = 0.004  #: +-4 mm: the registration error a camera would leave.
+JITTER_FIXTURE_XY = 0.004  #: +-4 mm: where the fixture stands (told via PERCEPTION).
 JITTER_FIXTURE_YAW = np.deg2rad(3.0)  #: +-3 deg.
 JITTER_PART_XY = 0.008  #: +-8 mm: loosely placed parts in the loading area.
 JITTER_PART_YAW = np.deg2rad(10.0)  #: +-10 deg.
