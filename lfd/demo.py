@@ -32,6 +32,7 @@ since a forceful skill cannot be learned without it.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +43,7 @@ from lfd.io import FormatError, load_archive, save_archive
 from lfd.manifolds import QUAT_TOL, R3S3
 
 __all__ = ["Demo", "load_demos", "DemoFormatError", "ImplausibleDemoError", "check_plausible",
-           "PLAUSIBLE", "DEMO_KIND", "DEMO_VERSION", "CSV_COLUMNS"]
+           "PLAUSIBLE", "DEMO_KIND", "DEMO_VERSION", "CSV_COLUMNS", "content_digest"]
 
 DEMO_KIND = "lfd.demo"
 DEMO_VERSION = 1
@@ -400,6 +401,31 @@ def _load_csv(path: Path) -> Demo:
     demo.source = str(path)
     demo.validate(str(path))
     return demo
+
+
+def content_digest(path: str | Path) -> str:
+    """SHA-256 (hex) of a demonstration file's *content*, the digest the dataset manifest records
+    and ``lfd verify`` checks (:mod:`lfd.sim.datasets`). For an ``lfd.demo`` archive: for every
+    array (sorted by name) its name, dtype, shape and little-endian bytes, then the metadata as
+    sorted JSON without the write time ``created``, so the zip container's timestamps do not
+    count; for a ``.csv`` recording (no container, no write time), its bytes."""
+    path = Path(path)
+    h = hashlib.sha256()
+    if path.suffix.lower() == ".csv":
+        h.update(path.read_bytes())
+        return h.hexdigest()
+    arrays, meta = load_archive(path, DEMO_KIND, (DEMO_VERSION,))
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        if a.dtype.byteorder == ">":
+            a = a.astype(a.dtype.newbyteorder("<"))
+        h.update(name.encode())
+        h.update(str(a.dtype.str).encode())
+        h.update(json.dumps(list(a.shape)).encode())
+        h.update(a.tobytes())
+    meta = {k: v for k, v in meta.items() if k != "created"}
+    h.update(json.dumps(meta, sort_keys=True, allow_nan=False).encode())
+    return h.hexdigest()
 
 
 def load_demos(path: str | Path, skill: str | None = None) -> list[Demo]:

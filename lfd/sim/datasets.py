@@ -18,7 +18,8 @@ Both are recorded per file and per discarded attempt, so every demonstration can
 Reproducibility. On the same machine (same packages, single-threaded MuJoCo) a regeneration
 reproduces every array and every metadata value bit for bit. The manifest's ``sha256`` is the
 digest of a file's *content* (:func:`content_digest`: array names, dtypes, shapes and bytes, and
-the metadata without the archive's write time ``created``): the ``.npz`` container itself holds
+the metadata without the archive's write time ``created``; defined in :mod:`lfd.demo`, the
+format's module, and re-exported here): the ``.npz`` container itself holds
 zip timestamps and the write time, so its bytes differ between two regenerations while its
 content does not. The manifest has no timestamps: regenerating reproduces it byte for byte.
 :func:`verify_manifest` re-checks a dataset against its manifest.
@@ -26,14 +27,13 @@ content does not. The manifest has no timestamps: regenerating reproduces it byt
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from lfd.demo import Demo, DemoFormatError, check_plausible, load_demos
+from lfd.demo import Demo, DemoFormatError, check_plausible, content_digest, load_demos
 from lfd.io import json_ready, load_archive, write_atomic
 from lfd.paths import demo_root
 from lfd.provenance import versions
@@ -75,25 +75,6 @@ def derive_seed(skill: str, seed: int, attempt: int, stream: int) -> int:
         raise ValueError("seed, attempt and stream must be non-negative integers")
     key = [int(seed), list(TABLE_I_M).index(skill), int(attempt), int(stream)]
     return int(np.random.SeedSequence(key).generate_state(1)[0])
-
-
-def content_digest(path: str | Path) -> str:
-    """SHA-256 of an ``lfd.demo`` archive's content: for every array (sorted by name) its name,
-    dtype, shape and little-endian bytes, then the metadata as sorted JSON without the write
-    time ``created``. Independent of the zip container's timestamps."""
-    arrays, meta = load_archive(path, _DEMO_KIND, (1,))
-    h = hashlib.sha256()
-    for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
-        if a.dtype.byteorder == ">":
-            a = a.astype(a.dtype.newbyteorder("<"))
-        h.update(name.encode())
-        h.update(str(a.dtype.str).encode())
-        h.update(json.dumps(list(a.shape)).encode())
-        h.update(a.tobytes())
-    meta = {k: v for k, v in meta.items() if k != "created"}
-    h.update(json.dumps(meta, sort_keys=True, allow_nan=False).encode())
-    return h.hexdigest()
 
 
 def _package_versions() -> dict[str, str]:
