@@ -1,4 +1,5 @@
-"""Sessions: tests, tests_slow, book, figures, data, sweeps, screenshots, bench, lint, lock.
+"""Sessions: tests, tests_slow, results_fresh, book, figures, data, sweeps, screenshots, bench,
+lint, lock.
 
 Every session installs the exact, hashed pins of ``environment.lock`` (``uv pip sync
 --require-hashes``) and then ``lfd`` itself without dependencies, so a run is reproducible.
@@ -34,9 +35,12 @@ def _env() -> dict[str, str]:
 
 @nox.session(python=PYTHON)
 def tests(session: nox.Session) -> None:
-    """Fast tests (math, simulation integration); the default session (~ a few minutes)."""
+    """Fast tests (math, simulation integration); the default session (~ a few minutes). The
+    check that the stored results match the code (``results_fresh``) is not among them until
+    the sweeps are rerun on the current code."""
     _install(session)
-    session.run("pytest", "-m", "not slow", "-n", "2", *session.posargs, env=_env())
+    session.run("pytest", "-m", "not slow and not stale_check", "-n", "2", *session.posargs,
+                env=_env())
 
 
 @nox.session(python=PYTHON)
@@ -44,6 +48,16 @@ def tests_slow(session: nox.Session) -> None:
     """Long simulation tests (randomised-trial stability sweeps)."""
     _install(session)
     session.run("pytest", "-m", "slow", "-n", "2", *session.posargs, env=_env())
+
+
+@nox.session(python=PYTHON)
+def results_fresh(session: nox.Session) -> None:
+    """Every stored result under data/results was computed from the current code and
+    demonstrations (its recorded results hash is ``lfd.provenance.results_hash()``); fails,
+    naming the file, when ``nox -s sweeps`` must be rerun."""
+    _install(session)
+    session.run("pytest", "-m", "stale_check", "tests/test_stored_results.py",
+                *session.posargs, env=_env())
 
 
 @nox.session(python=PYTHON)
@@ -70,13 +84,16 @@ def data(session: nox.Session) -> None:
 
 
 #: The precomputed sweeps the book reads from data/results (each also records its own command).
+#: They still run on tuning seeds (``--tuning``, and their records and pages say so) until the
+#: defaults are frozen and base seeds are drawn afresh: then each gets ``--seed S --seed-drawn
+#: YYYY-MM-DD`` in place of ``--seed ... --tuning``.
 SWEEPS = [
     ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,ours,manual",
-     "--trials", "100", "--seed", "3000", "--jobs", "2"],
-    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "0", "--jobs", "2"],
-    ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "0", "--jobs", "2"],
-    ["lfd", "assembly", "--seed", "0",
+     "--trials", "100", "--seed", "3000", "--tuning", "--jobs", "2"],
+    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "0", "--tuning", "--jobs", "2"],
+    ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "0", "--tuning", "--jobs", "2"],
+    ["lfd", "assembly", "--seed", "0", "--tuning",
      "--out", "data/results/assembly/assembly_seed0.mp4",
      "--json", "data/results/assembly/assembly_seed0.json",
      "--stills", "data/results/assembly/stills_seed0"],

@@ -225,11 +225,12 @@ def test_run_ablations_files(tmp_path, monkeypatch):
     assert list(learn2["converged"]) == [True, True, True, False]
     assert meta["trials"] == 3 and meta["seed"] == 5 and meta["cells"] == [list(c) for c in cells]
     assert meta["command"].startswith(
-        "lfd sweep ablations --name pilot --trials 3 --seed 5")
+        "lfd sweep ablations --name pilot --trials 3 --seed 5 --tuning")
     assert "--dir" in meta["command"]
     assert meta["ablations"]["ours-paperobj"]["options"] == {"objective": "paper"}
     assert meta["defaults"]["objective"] == _OPTIONS["objective"]
-    assert {"versions", "wall_s", "learn_wall_s", "created", "errors"} <= set(meta)
+    assert {"provenance", "wall_s", "learn_wall_s", "errors"} <= set(meta)
+    assert meta["provenance"]["seed"] == 5 and meta["provenance"]["tuning"]
     from lfd.eval.trials import trial_seed
 
     assert list(trials["seed"][:3]) == [trial_seed(5, i) for i in range(3)]
@@ -259,7 +260,7 @@ def test_cli_list_and_errors(capsys):
     assert "ours-euclid" in out and "ours-N" not in out
     assert main(["sweep", "ablations", "--list", "--skills", "nope"]) == 2
     assert "unknown skill 'nope'" in capsys.readouterr().err
-    assert main(["sweep", "ablations", "--n-grid", "a,b"]) == 2
+    assert main(["sweep", "ablations", "--n-grid", "a,b", "--tuning"]) == 2
     assert "--n-grid: expected comma-separated numbers" in capsys.readouterr().err
 
 

@@ -6,6 +6,7 @@ seven learned skills, ~1 min of CPU) is marked slow.
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -162,3 +163,18 @@ def test_full_chain_runs_and_records(tmp_path):
     res.save_json(tmp_path / "r.json")
     back = A.AssemblyResult.load_json(tmp_path / "r.json")
     assert [o.reason for o in back.outcomes] == [o.reason for o in res.outcomes]
+    assert back.provenance == res.provenance and res.provenance["tuning"]
+    assert res.provenance["results_hash"] and "--tuning" in res.command
+
+
+def test_a_record_without_the_provenance_block_loads_with_its_old_versions(tmp_path):
+    """Records written before the ``provenance`` block kept ``versions`` with the short commit
+    ``git``: they load, with that in the block and no results hash (pages call them stale)."""
+    rec = {"seed": 0, "grasp": "weld", "method": "ours", "outcomes": [], "info": {},
+           "sim_time": 1.0, "wall_s": 1.0, "learn_s": 0.1, "build_s": 0.1,
+           "versions": {"lfd": "0.1.0", "git": "6ab1411"}, "command": "lfd assembly --seed 0",
+           "n_success": 0}
+    (tmp_path / "old.json").write_text(json.dumps(rec))
+    back = A.AssemblyResult.load_json(tmp_path / "old.json")
+    assert back.provenance == {"commit": "6ab1411", "versions": {"lfd": "0.1.0"}}
+    assert "results_hash" not in back.to_dict()["provenance"]

@@ -59,6 +59,18 @@ def test_unknown_command_is_one_line(capsys):
     (["run", "insert_shaft", "--method", "nope"], "unknown method 'nope'"),
     (["learn", "insert_shaft", "--out", "nodir/x.npz"], "--out nodir/x.npz: directory nodir"),
     (["learn", "juggle"], "unknown skill 'juggle'"),
+    # a reported sweep needs a base seed drawn afresh, with its date; a tuning one says so
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "3000"],
+     "--seed 3000 is a tuning seed"),
+    (["sweep", "ablations", "--seed", "2021"], "--seed 2021 is a tuning seed"),
+    (["sweep", "new-poses", "--seed", "123457"], "--seed-drawn YYYY-MM-DD (the date base seed"),
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "123457",
+      "--seed-drawn", "22.12.2026"], "--seed-drawn: seed_drawn must be a date YYYY-MM-DD"),
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "123457",
+      "--seed-drawn", "2999-01-01"], "is in the future"),
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "0", "--tuning",
+      "--seed-drawn", "2026-12-22"], "--tuning and --seed-drawn exclude each other"),
+    (["assembly", "--seed", "0"], "--seed 0 is a tuning seed"),
 ])  # fmt: skip
 def test_bad_arguments_fail_before_any_work_as_one_line(argv, message, capsys, tmp_path,
                                                         monkeypatch):

@@ -123,7 +123,7 @@ def test_sweep_command_default():
     cmd = X.sweep_command()
     assert cmd == ("lfd sweep trials --name table2_100 --skills "
                    "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
-                   "pose,replay,ours,manual --trials 100 --seed 3000")
+                   "pose,replay,ours,manual --trials 100 --seed 3000 --tuning")
     assert "--dir" in X.sweep_command(results_dir="/tmp/x")
 
 

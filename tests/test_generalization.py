@@ -181,10 +181,10 @@ def test_sweep_writes_results_with_named_failures(tmp_path):
     assert (df.loc[df["shift_m"] == 0.3, "dx"] == 0.3).all()
     back, meta = G.load_new_poses(tmp_path, "np_test")
     assert list(back.columns) == G.TRIAL_COLUMNS and len(back) == len(df)
-    assert meta["command"].startswith("lfd sweep new-poses --trials 2 --seed 3")
+    assert meta["command"].startswith("lfd sweep new-poses --trials 2 --seed 3 --tuning")
     assert "--dir" in meta["command"] and meta["errors"] == 0
     assert meta["shifts_m"] == [0.0, 0.3] and meta["direction_deg"] == 0.0
-    assert len(meta["trial_seeds"]) == 2 and meta["versions"]["mujoco"]
+    assert len(meta["trial_seeds"]) == 2 and meta["provenance"]["versions"]["mujoco"]
     row = summary[(summary["method"] == "_test_hold") & (summary["shift_m"] == 0.3)].iloc[0]
     assert row["trials"] == 2 and row["successes"] == 0 and row["ci_low"] == 0.0
     assert row["failures"] == "out_of_reach:2"

@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from lfd import provenance
 from lfd.eval import methods as registry
 from lfd.eval import sweeps
 from lfd.eval.parallel import TrialError, TrialsFailed, describe_spec, map_trials
@@ -183,8 +184,11 @@ def test_run_sweep_writes_trials_and_metadata(tmp_path, monkeypatch):
     back, meta = load_sweep("unit", tmp_path)
     assert back.loc[0, "metrics"] == json.loads(ok.metrics) and back.loc[0, "seed"] == seed0
     assert meta["seed"] == 11 and meta["errors"] == 1 and meta["trials"] == 1
-    assert set(meta["versions"]) >= {"lfd", "mujoco", "numpy", "scipy", "python"}
-    assert len(meta["source_hash"]) == 64 and isinstance(meta["commit"], str)
+    block = meta["provenance"]
+    assert set(block["versions"]) >= {"lfd", "mujoco", "numpy", "scipy", "python"}
+    assert block["results_hash"] == provenance.results_hash()
+    assert isinstance(block["commit"], str) and block["seed"] == 11 and block["tuning"]
+    assert "created" not in meta and "versions" not in meta  # stamped once, in the block
     assert meta["command"].startswith("lfd sweep trials --name unit --skills pick_shaft")
     assert "--seed 11" in meta["command"] and meta["wall_s"] > 0
     rows = {r["method"]: r for r in meta["summary"]}

@@ -61,7 +61,7 @@ def test_journal_round_trip_and_refusals(tmp_path):
 def test_an_interrupted_sweep_resumes_to_the_rows_of_an_uninterrupted_one(tmp_path, monkeypatch,
                                                                          capsys):
     args = ["sweep", "trials", "--name", "s", "--skills", "pick_shaft,grasp_gear", "--methods",
-            "oracle,replay", "--trials", "2", "--seed", "4", "--jobs", "1", "--quiet"]
+            "oracle,replay", "--trials", "2", "--seed", "4", "--tuning", "--jobs", "1", "--quiet"]
     assert main([*args, "--dir", str(tmp_path / "full")]) == 0
     real = sweeps.sweep_trial
     monkeypatch.setattr(sweeps, "sweep_trial", interrupt_after(real, 3))

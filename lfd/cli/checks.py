@@ -13,9 +13,11 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from lfd.cli import CliError
+from lfd.provenance import TUNING_SEEDS, check_seed_drawn
 
-__all__ = ["usable_cores", "count", "seed", "unique_names", "jobs", "output_file", "video_file",
-           "scheduler_reachable", "rendering_available", "VIDEO_SUFFIXES", "MAX_TRIALS"]
+__all__ = ["usable_cores", "count", "seed", "reported_seed", "unique_names", "jobs",
+           "output_file", "video_file", "scheduler_reachable", "rendering_available",
+           "VIDEO_SUFFIXES", "MAX_TRIALS"]
 
 #: Video containers the recorder writes (:class:`lfd.sim.render.VideoRecorder`).
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -48,6 +50,29 @@ def seed(value: int, option: str = "--seed") -> int:
     if value < 0:
         raise CliError(f"{option} must be a non-negative integer, got {value}")
     return value
+
+
+def reported_seed(value: int, seed_drawn: str | None, tuning: bool) -> str | None:
+    """The date a reported run's base seed ``value`` was drawn (``--seed-drawn``), or ``None``
+    for a tuning run (``--tuning``). A run without either, a tuning seed
+    (:data:`lfd.provenance.TUNING_SEEDS`) without ``--tuning``, both options at once or a
+    malformed or future date is refused: a stored result says which kind it is."""
+    if tuning:
+        if seed_drawn is not None:
+            raise CliError("--tuning and --seed-drawn exclude each other: a tuning seed was not "
+                           "drawn afresh")
+        return None
+    if value in TUNING_SEEDS:
+        raise CliError(f"--seed {value} is a tuning seed ({', '.join(map(str, TUNING_SEEDS))}): "
+                       f"a reported run needs a base seed drawn afresh (--seed-drawn "
+                       f"YYYY-MM-DD), or pass --tuning")
+    if seed_drawn is None:
+        raise CliError(f"--seed-drawn YYYY-MM-DD (the date base seed {value} was drawn) is "
+                       f"required for a reported run, or pass --tuning")
+    try:
+        return check_seed_drawn(value, seed_drawn)
+    except ValueError as e:
+        raise CliError(f"--seed-drawn: {e}") from None
 
 
 def unique_names(names: Sequence[str], option: str) -> list[str]:

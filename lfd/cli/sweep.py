@@ -7,7 +7,11 @@ reads them), and ``lfd assembly``: the seven skills chained in one scene.
 ``ablations`` method variants, N and M curves (:func:`lfd.eval.ablations.run_ablations`)
 ============  =========================================================================
 
-Every argument is checked before any trial (:mod:`lfd.cli.checks`). Each finished trial is
+Every argument is checked before any trial (:mod:`lfd.cli.checks`). A run is either reported,
+on a base seed drawn afresh after the defaults were frozen (``--seed S --seed-drawn
+YYYY-MM-DD``; a tuning seed, :data:`lfd.provenance.TUNING_SEEDS`, is refused), or a tuning run
+(``--tuning``, labelled so in its record); one of the two is required, and the record's
+``provenance`` block (:func:`lfd.provenance.stamp`) says which. Each finished trial is
 journalled (``<name>.csv.partial.jsonl`` beside the results) as it completes, so an interrupted
 or failed sweep loses nothing; ``--resume`` continues it with the same arguments and writes
 exactly the files of an uninterrupted run. A sweep whose trials raised writes its files all the
@@ -49,7 +53,15 @@ def _numbers(text: str, option: str, kind=float) -> list:
         raise CliError(f"{option}: expected comma-separated numbers, got {text!r}") from None
 
 
+def _seed_options(p: ArgumentParser) -> None:
+    p.add_argument("--seed-drawn", default=None, metavar="YYYY-MM-DD",
+                   help="date the base seed was drawn (required for a reported run)")
+    p.add_argument("--tuning", action="store_true",
+                   help="a tuning run (a tuning seed allowed; the record says so)")
+
+
 def _common(p: ArgumentParser, jobs_default: int = -1) -> None:
+    _seed_options(p)
     p.add_argument("--dir", default=None, help="results directory (default data/results)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep with the same arguments")
@@ -122,13 +134,15 @@ def _backend(a) -> dict:
 def _run(a) -> list[dict]:
     checks.count(a.trials, "--trials")
     checks.seed(a.seed)
+    listing = a.kind == "ablations" and a.list  # prints the cells, runs nothing
+    drawn = None if listing else checks.reported_seed(a.seed, a.seed_drawn, a.tuning)
     if a.kind == "trials":
         skills = checks.unique_names(_names(a.skills), "--skills")
         methods = checks.unique_names(_names(a.methods), "--methods")
         skills, methods = resolve_names(skills, methods)
         backend = _backend(a)
         summary, _ = sweeps.run_sweep(a.name, skills, methods, a.trials, a.seed,
-                                      results_dir=a.dir, **backend)
+                                      results_dir=a.dir, seed_drawn=drawn, **backend)
         return summary
     if a.kind == "new-poses":
         skills = checks.unique_names(_names(a.skills), "--skills")
@@ -146,7 +160,7 @@ def _run(a) -> list[dict]:
         summary, _ = new_poses.run_new_poses(
             a.trials, a.seed, skills=skills, methods=methods, shifts_m=shifts, yaws_deg=yaws,
             direction_deg=a.direction_deg, out_dir=a.dir, name=a.name, on_error="raise",
-            **backend)
+            seed_drawn=drawn, **backend)
         return summary
     skills = checks.unique_names(_names(a.skills), "--skills")
     curve_skills = _names(a.curve_skills)  # may be empty: no N and M curves
@@ -165,7 +179,7 @@ def _run(a) -> list[dict]:
     summary, _, _ = ablations.run_ablations(
         a.trials, a.seed, name=a.name, skills=skills, curve_skills=curve_skills, n_grid=n_grid,
         m_grid=m_grid, variants=variants, results_dir=a.dir, learn_repeats=a.learn_repeats,
-        on_error="raise", **backend)
+        on_error="raise", seed_drawn=drawn, **backend)
     return summary
 
 
@@ -183,6 +197,7 @@ def _assembly_parser() -> ArgumentParser:
                         description="The whole assembly in one scene: the seven skills chained, "
                                     "each by the learned method.")
     ap.add_argument("--seed", type=int, default=0)
+    _seed_options(ap)
     ap.add_argument("--out", default=None, help="MP4 file of the chain (default: no video)")
     ap.add_argument("--json", default=None, help="write the per-skill outcomes here")
     ap.add_argument("--stills", default=None, help="directory for a PNG close-up per skill")
@@ -200,6 +215,7 @@ def assembly_main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     a = _assembly_parser().parse_args(argv)
     checks.seed(a.seed)
+    drawn = checks.reported_seed(a.seed, a.seed_drawn, a.tuning)
     try:
         w, h = (int(v) for v in a.size.lower().split("x"))
     except ValueError:
@@ -217,7 +233,8 @@ def assembly_main(argv: Sequence[str] | None = None) -> int:
         checks.rendering_available()
     res = assembly.run_assembly(a.seed, video=a.out, fps=a.fps, width=w, height=h,
                                 grasp=a.grasp, method=a.method, stills=a.stills is not None,
-                                compensate_grasp=not a.no_compensate, progress=True)
+                                compensate_grasp=not a.no_compensate, progress=True,
+                                seed_drawn=drawn)
     res.command = " ".join(["lfd assembly", *argv])
     if a.stills:
         for s, img in res.stills.items():

@@ -60,9 +60,8 @@ variant meets the same scenes. The trials run through the sweep runner
 ``<dir>/<name>.json``
     ``summary`` (Wilson 95 % intervals), ``seed``, ``cells``, ``trials``, ``ablations`` (the
     options of every method), ``defaults`` (the ForcefulSkill defaults they are relative to),
-    ``extra_demos`` (their seeds and digests), ``versions``, ``commit``, ``source_hash``,
-    ``command`` (reruns the sweep),
-    ``wall_s`` and ``learn_wall_s``, ``backend``, ``errors``, ``created``.
+    ``extra_demos`` (their seeds and digests), ``provenance`` (:func:`lfd.provenance.stamp`),
+    ``command`` (reruns the sweep), ``wall_s`` and ``learn_wall_s``, ``backend``, ``errors``.
 """
 
 from __future__ import annotations
@@ -103,10 +102,12 @@ from lfd.eval.sweeps import (
     parse_float,
     read_csv_rows,
     run_cells,
+    seed_args,
     summarize,
     sweep_trial,
 )
 from lfd.paths import data_dir
+from lfd.provenance import check_seed_drawn
 from lfd.sim.datasets import TABLE_I_M, generate_demos
 from lfd.skill import TABLE_I, ForcefulSkill
 
@@ -523,10 +524,9 @@ def _defaults() -> dict:
 
 
 def _command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants, results_dir,
-             learn_repeats) -> str:
-
+             learn_repeats, seed_drawn=None) -> str:
     args = ["lfd", "sweep", "ablations", "--name", name, "--trials", str(trials),
-            "--seed", str(seed), "--skills", ",".join(skills),
+            *seed_args(seed, seed_drawn), "--skills", ",".join(skills),
             "--curve-skills", ",".join(curve_skills),
             "--n-grid", ",".join(map(str, n_grid)), "--m-grid", ",".join(map(str, m_grid)),
             "--variants", ",".join(variants), "--learn-repeats", str(learn_repeats)]
@@ -542,7 +542,8 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
                   variants: Sequence[str] | None = None, n_jobs: int = 1, scheduler=None,
                   results_dir: str | Path | None = None, learn_repeats: int = 2,
                   progress: bool = True, on_error: str = "keep", journal: bool = False,
-                  resume: bool = False) -> tuple[list[dict], list[dict], list[dict]]:
+                  resume: bool = False, seed_drawn: str | None = None
+                  ) -> tuple[list[dict], list[dict], list[dict]]:
     """Run the ablation sweep and write its three files (module docstring).
 
     ``trials`` seeded trials per cell of :func:`sweep_cells` (trial ``i`` uses
@@ -551,8 +552,9 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
     raises is a row with reason ``error`` (as in :func:`lfd.eval.sweeps.run_sweep`); with
     ``on_error="raise"`` :class:`lfd.eval.parallel.TrialsFailed` is raised after the files are
     written. ``journal``, ``resume``: as for :func:`lfd.eval.sweeps.run_cells` (the trials; the
-    learning jobs, minutes in all, run again on resume). Returns ``(summary rows, trial rows,
-    learning rows)``.
+    learning jobs, minutes in all, run again on resume). ``seed_drawn``: as for
+    :func:`lfd.eval.sweeps.run_cells` (checked before any work). Returns ``(summary rows, trial
+    rows, learning rows)``.
     """
     import lfd.eval.ablations as this  # deferred: picklable by reference even when run as __main__
     from lfd.eval.trials import trial_seed  # deferred: trials imports this module (registry)
@@ -563,6 +565,7 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
         raise ValueError(f"trials must be a positive integer, got {trials!r}")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise ValueError(f"name must be a plain file stem, got {name!r}")
+    check_seed_drawn(seed, seed_drawn)  # before minutes of learning
     variants = [n for n in ABLATIONS if n != REFERENCE] if variants is None else list(variants)
     skills, curve_skills = list(skills), list(curve_skills)
     n_grid, m_grid = sorted(set(map(int, n_grid))), sorted(set(map(int, m_grid)))
@@ -612,12 +615,12 @@ def run_ablations(trials: int = 20, seed: int = 0, *, name: str = "ablations",
                 "defaults": _defaults(), "extra_demos": extra,
                 "learning_file": f"{name}_learning.csv"},
         command=_command(name, trials, seed, skills, curve_skills, n_grid, m_grid, variants,
-                         results_dir, learn_repeats),
+                         results_dir, learn_repeats, seed_drawn),
         results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
         on_error=on_error, timings=timings,
         counts={"learning_errors": sum(r["error"] != "" for r in learning)},
         extra_files={f"{name}_learning.csv": (learning, learning_columns)},
-        journal=journal, resume=resume)
+        journal=journal, resume=resume, seed_drawn=seed_drawn)
     return res.summary, res.rows, learning
 
 
@@ -653,7 +656,8 @@ def load_ablations(name: str = "ablations", results_dir: str | os.PathLike | Non
         raise FileNotFoundError(
             f"ablation sweep {name!r} not found in {d.resolve()} (missing "
             f"{', '.join(p.name for p in missing)}); run it from the repository root with "
-            f"`lfd sweep ablations --name {name} --trials 20 --jobs 2`")
+            f"`lfd sweep ablations --name {name} --trials 20 --seed S --seed-drawn YYYY-MM-DD "
+            f"--jobs 2` (or `--seed 0 --tuning`)")
     trial_rows, meta = load_sweep(name, d)
     columns, learning = read_csv_rows(d / f"{name}_learning.csv")
     types = {c: (parse_bool if c == "converged" else _number) for c in columns

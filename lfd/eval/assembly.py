@@ -57,7 +57,12 @@ The randomisation of a chain is drawn from its ``seed``: the scene and start dra
 ``TrialRandom(1000 * seed + k)`` for the k-th skill of :data:`CHAIN` (recorded in each skill's
 ``info``). Video: :class:`ChainRecorder` (two cameras side by side, a caption and a timeline).
 
-CLI: ``lfd assembly --seed S --out FILE.mp4 [--json FILE] [--stills DIR]``.
+The record (:meth:`AssemblyResult.save_json`) carries the ``provenance`` block of every stored
+result (:func:`lfd.provenance.stamp`: commit, results hash, versions, base seed and the date it
+was drawn, or ``tuning``).
+
+CLI: ``lfd assembly --seed S --seed-drawn YYYY-MM-DD --out FILE.mp4 [--json FILE] [--stills DIR]``
+(``--tuning`` instead of ``--seed-drawn`` on a tuning seed).
 """
 
 from __future__ import annotations
@@ -75,6 +80,7 @@ import mujoco
 import numpy as np
 
 from lfd.eval.methods import learned_skill
+from lfd.eval.sweeps import stamp_after
 from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
 from lfd.io import json_ready
 from lfd.manifolds import (
@@ -87,7 +93,7 @@ from lfd.manifolds import (
     quat_to_matrix,
     slerp,
 )
-from lfd.provenance import git_commit, versions
+from lfd.provenance import stamp
 from lfd.sim.impedance import stiffness_matrix
 from lfd.sim.render import VideoRecorder
 from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
@@ -706,7 +712,7 @@ class AssemblyResult:
     stills: dict = field(default_factory=dict)
     traces: dict = field(default_factory=dict)
     scene: AssemblyScene | None = None
-    versions: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
     command: str = ""
 
     @property
@@ -738,14 +744,16 @@ class AssemblyResult:
 
     @classmethod
     def load_json(cls, path: str | Path) -> AssemblyResult:
+        """A record saved by :meth:`save_json`; one written before records carried the
+        ``provenance`` block has its old ``versions`` (with the short commit ``git``) there,
+        without a results hash (so a page calls it stale)."""
         d = json.loads(Path(path).read_text())
         d.pop("n_success", None)
+        if "versions" in d:
+            old = dict(d.pop("versions"))
+            d.setdefault("provenance", {"commit": old.pop("git", ""), "versions": old})
         d["outcomes"] = [SkillOutcome(**o) for o in d["outcomes"]]
         return cls(**d)
-
-
-def _versions() -> dict:
-    return {**versions(), "git": git_commit()}
 
 
 def _start_target(scene: AssemblyScene, skill: str) -> np.ndarray:
@@ -810,7 +818,7 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
                  method: str = "ours", config: ExecutionConfig | None = None,
                  stills: bool = True, still_size: tuple[int, int] = (480, 360),
                  compensate_grasp: bool = True, n_skills: int = len(CHAIN),
-                 progress: bool = False) -> AssemblyResult:
+                 progress: bool = False, seed_drawn: str | None = None) -> AssemblyResult:
     """Run the seven skills of :data:`CHAIN` one after another in one :class:`AssemblyScene`.
 
     Each skill: scripted :func:`transfer` to its nominal start pose (except the first), the
@@ -826,12 +834,15 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
     with +-0.5 mm, never showed the placing skills). ``video``: MP4 path
     (:class:`ChainRecorder`); ``stills``: a close-up of each skill at its check
     (``still_size`` = width, height); ``n_skills``: run only the first ``n_skills`` skills of
-    the chain."""
+    the chain; ``seed_drawn``: the date the seed was drawn (``None``: a tuning run), recorded in
+    the result's ``provenance`` (:func:`lfd.provenance.stamp`, stamped before the run and
+    checked after it as a sweep's is, :func:`lfd.eval.sweeps.stamp_after`)."""
     if method not in ("ours", "pose"):
         raise ValueError(f"method must be 'ours' or 'pose', got {method!r}")
     if not 1 <= int(n_skills) <= len(CHAIN):
         raise ValueError(f"n_skills must be in 1..{len(CHAIN)}, got {n_skills!r}")
     chain = CHAIN[:int(n_skills)]
+    block = stamp(seed, seed_drawn)
     t_wall = time.perf_counter()
     t0 = time.perf_counter()
     skills = {s: learned_skill(s, method) for s in chain}
@@ -930,6 +941,7 @@ def run_assembly(seed: int = 0, *, video: str | Path | None = None, fps: float =
         wall_s=time.perf_counter() - t_wall, learn_s=learn_s, build_s=scene.build_time,
         video=None if video is None else str(video),
         video_frames=0 if rec is None else rec.frames, stills=images, traces=traces,
-        scene=scene, versions=_versions(),
+        scene=scene, provenance=stamp_after(block),
         command=f"lfd assembly --seed {int(seed)} --grasp {grasp} --method {method}"
+                + (f" --seed-drawn {block['seed_drawn']}" if block["seed_drawn"] else " --tuning")
                 + ("" if compensate_grasp else " --no-compensate"))

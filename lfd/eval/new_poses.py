@@ -45,11 +45,13 @@ sweep runner :func:`lfd.eval.sweeps.run_cells`. It writes, with the conventions 
 :mod:`lfd.eval.sweeps`,
 ``<dir>/new_poses.csv`` (one row per trial: ``skill, method, shift_m, yaw_deg, dx, dy, trial,
 seed, success, reason, metrics, applicable, error, wall_s``) and ``<dir>/new_poses.json``
-(``summary`` with Wilson 95 % intervals, seeds, levels, direction, versions, ``commit`` and
-``source_hash``, the rerun ``command``, ``wall_s``, backend, errors, created, and the
-explanation's inputs: :func:`frame_weights` and :func:`demo_frame_spread` per skill). CLI::
+(``summary`` with Wilson 95 % intervals, seeds, levels, direction, ``provenance``
+(:func:`lfd.provenance.stamp`), the rerun ``command``, ``wall_s``, backend, errors, and the
+explanation's inputs: :func:`frame_weights` and :func:`demo_frame_spread` per skill). CLI (a
+reported sweep on a base seed drawn afresh; ``--tuning`` instead of ``--seed-drawn`` for a
+tuning seed)::
 
-    lfd sweep new-poses --trials 5 --seed 0 --jobs 2
+    lfd sweep new-poses --trials 5 --seed S --seed-drawn YYYY-MM-DD --jobs 2
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ from lfd.eval.sweeps import (
     parse_metrics,
     read_csv_rows,
     run_cells,
+    seed_args,
 )
 from lfd.eval.sweeps import summarize as summarize_cells
 from lfd.eval.trials import trial_seed
@@ -382,8 +385,9 @@ SUMMARY_COLUMNS = ["skill", "method", "shift_m", "yaw_deg", "trials", "successes
                    "ci_low", "ci_high", "failures", "errors"]
 
 
-def _command(trials, seed, skills, methods, shifts, yaws, direction, out_dir, name) -> str:
-    args = ["lfd", "sweep", "new-poses", "--trials", str(trials), "--seed", str(seed),
+def _command(trials, seed, skills, methods, shifts, yaws, direction, out_dir, name,
+             seed_drawn=None) -> str:
+    args = ["lfd", "sweep", "new-poses", "--trials", str(trials), *seed_args(seed, seed_drawn),
             "--skills", ",".join(skills), "--methods", ",".join(methods),
             "--shifts-cm", ",".join(f"{100 * s:g}" for s in shifts),
             "--yaws-deg", ",".join(f"{y:g}" for y in yaws), "--direction-deg", f"{direction:g}"]
@@ -400,15 +404,16 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
                   yaws_deg: Sequence[float] = YAWS_DEG, direction_deg: float = DIRECTION_DEG,
                   n_jobs: int = -1, scheduler=None, progress: bool = True,
                   out_dir: str | Path | None = None, name: str = NAME,
-                  on_error: str = "raise", journal: bool = False, resume: bool = False):
+                  on_error: str = "raise", journal: bool = False, resume: bool = False,
+                  seed_drawn: str | None = None):
     """Run the sweep and write ``<out_dir>/<name>.csv|json`` (see the module docstring) with
     the sweep runner :func:`lfd.eval.sweeps.run_cells`.
 
     ``out_dir`` defaults to :data:`lfd.eval.sweeps.DEFAULT_DIR` (``data/results``). A trial that
     raises becomes a row with reason ``error`` (files written in any case); then
     ``on_error="raise"`` raises :class:`lfd.eval.parallel.TrialsFailed`, ``"keep"`` returns.
-    ``journal``, ``resume``: as for :func:`lfd.eval.sweeps.run_cells`. Returns ``(summary rows,
-    trial rows)``.
+    ``journal``, ``resume``, ``seed_drawn``: as for :func:`lfd.eval.sweeps.run_cells`. Returns
+    ``(summary rows, trial rows)``.
     """
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
@@ -450,10 +455,11 @@ def run_new_poses(trials: int = 5, seed: int = 0, *, skills: Sequence[str] = SKI
                 "shifts_m": [float(s) for s in shifts_m], "yaws_deg": [float(y) for y in yaws_deg],
                 "direction_deg": float(direction_deg)},
         command=_command(trials, seed, skills, methods, shifts_m, yaws_deg, direction_deg,
-                         out_dir, name),
+                         out_dir, name, seed_drawn),
         results_dir=out_dir, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
         on_error=on_error, error_fields=offset_fields, summarize_rows=summarize,
-        timings=timings, extra=explanation, journal=journal, resume=resume)
+        timings=timings, extra=explanation, journal=journal, resume=resume,
+        seed_drawn=seed_drawn)
     return res.summary, res.rows
 
 
@@ -482,7 +488,8 @@ def load_new_poses(out_dir: str | Path | None = None, name: str = NAME
     if not csv.is_file() or not js.is_file():
         raise FileNotFoundError(
             f"no sweep {name!r} in {d.resolve()} (missing {csv.name} or {js.name}); run "
-            f"`lfd sweep new-poses --trials 5 --seed 0 --jobs 2` in the repository, "
+            f"`lfd sweep new-poses --trials 5 --seed S --seed-drawn YYYY-MM-DD --jobs 2` (or "
+            f"`--seed 0 --tuning`) in the repository, "
             f"or point $LFD_RESULTS_DIR to the directory holding it")
     _, rows = read_csv_rows(csv, TRIAL_TYPES)
     meta = json.loads(js.read_text())

@@ -19,10 +19,15 @@ relative to the working directory like ``data/demos``):
 ``<name>.json``
     the record (:func:`sweep_record`): ``name``, ``summary`` (:func:`summarize` rows), the
     sweep's parameters (for :func:`run_sweep`: ``seed`` (the base seed), ``skills``,
-    ``methods``, ``trials``), ``versions`` (:func:`lfd.provenance.versions`), ``commit`` and
-    ``source_hash`` (:func:`lfd.provenance.git_commit`, :func:`lfd.provenance.source_hash`),
-    ``command`` (the command line that reruns the sweep, e.g. ``lfd sweep trials ...``),
-    ``wall_s`` (wall time of the sweep), ``backend``, ``errors`` and ``created`` (UTC).
+    ``methods``, ``trials``), ``provenance`` (:func:`lfd.provenance.stamp`: commit, results
+    hash, versions, created, base seed and the date it was drawn, or ``tuning``), ``command``
+    (the command line that reruns the sweep, e.g. ``lfd sweep trials ...``), ``wall_s`` (wall
+    time of the sweep), ``backend`` and ``errors``.
+
+Provenance is stamped by :func:`run_cells` before the first trial; if what
+:func:`lfd.provenance.results_hash` covers has changed by the time the trials are done (code
+edited while the sweep ran), the block's ``results_hash`` is ``None`` with a ``note`` saying so,
+and every page treats the record as stale.
 
 Rows are plain dicts and tables plain lists of them: :func:`csv_text` writes them with the
 :mod:`csv` module in the format of pandas' ``DataFrame.to_csv(index=False)`` (so files written
@@ -46,19 +51,18 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from statistics import NormalDist
 
+from lfd import provenance
 from lfd.eval.journal import TrialJournal, journal_path
 from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
 from lfd.io import write_atomic
-from lfd.provenance import git_commit, source_hash, versions
 
 __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
-           "summarize", "SweepResult", "run_cells", "map_journalled", "sweep_record",
+           "summarize", "SweepResult", "run_cells", "map_journalled", "sweep_record", "stamp_after",
            "backend_name", "error_row",
-           "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command",
+           "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command", "seed_args",
            "json_default", "json_value", "metrics_json", "write_atomic",
            "csv_text", "read_csv_rows", "parse_float", "parse_bool", "parse_metrics",
            "format_table"]
@@ -322,22 +326,35 @@ def backend_name(n_jobs: int, scheduler) -> str:
 
 
 def sweep_record(name: str, summary: Sequence[Mapping], params: Mapping, command: str,
-                 wall_s: float, backend: str, errors: int, *, timings: Mapping | None = None,
-                 counts: Mapping | None = None, extra: Mapping | None = None) -> dict:
+                 wall_s: float, backend: str, errors: int, *, stamp: Mapping,
+                 timings: Mapping | None = None, counts: Mapping | None = None,
+                 extra: Mapping | None = None) -> dict:
     """The JSON record of a sweep, in this order: ``name``, ``summary`` (NaN as null),
-    ``params`` (the sweep's own parameters), ``versions``, ``commit``, ``source_hash``,
-    ``command``, ``wall_s``, ``timings``, ``backend``, ``errors``, ``counts``, ``created``
-    (UTC, seconds), ``extra``."""
+    ``params`` (the sweep's own parameters), ``provenance`` (``stamp``, the block of
+    :func:`lfd.provenance.stamp`), ``command``, ``wall_s``, ``timings``, ``backend``,
+    ``errors``, ``counts``, ``extra``."""
     return {
         "name": name,
         "summary": [{k: json_value(v) for k, v in row.items()} for row in summary],
         **params,
-        "versions": versions(), "commit": git_commit(), "source_hash": source_hash(),
+        "provenance": dict(stamp),
         "command": command, "wall_s": round(wall_s, 3), **(timings or {}),
         "backend": backend, "errors": int(errors), **(counts or {}),
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
         **(extra or {}),
     }
+
+
+def stamp_after(block: Mapping) -> dict:
+    """``block`` (of :func:`lfd.provenance.stamp`, made before the trials) checked after them:
+    unchanged if :func:`lfd.provenance.results_hash` is still the same, else with
+    ``results_hash`` None and a ``note``: the code or the demonstrations changed while the
+    trials ran, so no single state of lfd computed them."""
+    now = provenance.results_hash()
+    if now == block["results_hash"]:
+        return dict(block)
+    return {**block, "results_hash": None,
+            "note": f"lfd changed while the trials ran (results hash {block['results_hash']} "
+                    f"at the start, {now} at the end)"}
 
 
 @dataclass
@@ -385,7 +402,7 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
               counts: Mapping | None = None,
               extra: Callable[[list[dict]], dict] | None = None,
               extra_files: Mapping[str, tuple[list[dict], Sequence[str]]] | None = None,
-              journal: bool = False, resume: bool = False,
+              journal: bool = False, resume: bool = False, seed_drawn: str | None = None,
               ) -> SweepResult:
     """Run the trials of a sweep and keep its files (the one runner; see the module docstring).
 
@@ -399,7 +416,8 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
     columns
         Columns of the per-trial CSV, in order.
     params, command
-        The sweep's parameters (first fields of the record) and the command that reruns it.
+        The sweep's parameters (first fields of the record; ``seed``, the base seed, is
+        required) and the command that reruns it.
     results_dir
         Directory of the files (default :data:`DEFAULT_DIR`); created if needed.
     n_jobs, scheduler, progress
@@ -424,10 +442,16 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
         errors), so that an interruption loses nothing; ``resume``: continue such a journal
         (the trials in it are not run again, and the files are exactly those of an
         uninterrupted run). An existing journal without ``resume`` is refused.
+    seed_drawn
+        The date (``YYYY-MM-DD``) the base seed was drawn, for a reported sweep; ``None``: a
+        tuning sweep (:func:`lfd.provenance.stamp`, which refuses a tuning seed with a date).
     """
     if on_error not in ("raise", "keep"):
         raise ValueError(f"on_error must be 'raise' or 'keep', not {on_error!r}")
+    if "seed" not in params:
+        raise ValueError("params must hold the sweep's base seed 'seed'")
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
+    block = provenance.stamp(params["seed"], seed_drawn)
     t0 = time.perf_counter()
     out = map_journalled(trial_fn, list(specs),
                          journal_path(results_dir / f"{name}.csv") if journal else None,
@@ -443,7 +467,8 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
     rows = [{c: r.get(c, NAN) for c in columns} for r in rows]
     summary = summarize_rows(rows)
     record = sweep_record(name, summary, params, command, wall, backend_name(n_jobs, scheduler),
-                          len(failures), timings=timings(rows) if timings else None,
+                          len(failures), stamp=stamp_after(block),
+                          timings=timings(rows) if timings else None,
                           counts=counts, extra=extra(rows) if extra else None)
     results_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(results_dir / f"{name}.csv", csv_text(rows, columns))
@@ -460,27 +485,39 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
 # ---------------------------------------------------------------------------------------------
 # The sweep of skills x methods
 # ---------------------------------------------------------------------------------------------
-def _command(name, skills, methods, trials, seed, results_dir) -> str:
+def seed_args(seed: int, seed_drawn: str | None) -> list[str]:
+    """The seed options of a sweep's rerun command: ``--seed S --seed-drawn DATE`` for a
+    reported sweep, ``--seed S --tuning`` for a tuning one (the CLI refuses a sweep that is
+    neither)."""
+    tail = ["--seed-drawn", str(seed_drawn)] if seed_drawn is not None else ["--tuning"]
+    return ["--seed", str(int(seed)), *tail]
+
+
+def _command(name, skills, methods, trials, seed, results_dir, seed_drawn=None) -> str:
     args = ["lfd", "sweep", "trials", "--name", name, "--skills", ",".join(skills),
-            "--methods", ",".join(methods), "--trials", str(trials), "--seed", str(seed)]
+            "--methods", ",".join(methods), "--trials", str(trials),
+            *seed_args(seed, seed_drawn)]
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
     return shlex.join(args)
 
 
 def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
-                  seed: int = 0, results_dir: str | Path | None = None) -> str:
+                  seed: int = 0, results_dir: str | Path | None = None,
+                  seed_drawn: str | None = None) -> str:
     """The command line (run from the repository root) that :func:`run_sweep` records for these
     arguments: ``lfd sweep trials --name NAME --skills ... --methods ... --trials N --seed S``
-    (plus ``--dir DIR`` unless it is :data:`DEFAULT_DIR`)."""
+    and ``--seed-drawn DATE`` or ``--tuning`` (:func:`seed_args`), plus ``--dir DIR`` unless
+    it is :data:`DEFAULT_DIR`."""
     return _command(name, list(skills), list(methods), int(trials), int(seed),
-                    DEFAULT_DIR if results_dir is None else results_dir)
+                    DEFAULT_DIR if results_dir is None else results_dir, seed_drawn)
 
 
 def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
               seed: int = 0, *, n_jobs: int = -1, scheduler=None, progress: bool = True,
               results_dir: str | Path | None = None, on_error: str = "raise",
-              journal: bool = False, resume: bool = False) -> tuple[list[dict], list[dict]]:
+              journal: bool = False, resume: bool = False, seed_drawn: str | None = None
+              ) -> tuple[list[dict], list[dict]]:
     """Run ``trials`` seeded trials of every skill x method and keep the results (see the module
     docstring).
 
@@ -503,6 +540,9 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
         :class:`lfd.eval.parallel.TrialsFailed` after the files are written, ``"keep"`` returns.
     journal, resume
         As for :func:`run_cells`: journal every finished trial; continue a journal.
+    seed_drawn
+        As for :func:`run_cells`: the date the base seed was drawn (a reported sweep), or
+        ``None`` (a tuning sweep).
 
     Returns
     -------
@@ -522,11 +562,12 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
     res = run_cells(name, this.sweep_trial, specs, columns=TRIAL_COLUMNS,
                     params={"seed": int(seed), "skills": skills, "methods": methods,
                             "trials": int(trials)},
-                    command=_command(name, skills, methods, trials, seed, results_dir),
+                    command=_command(name, skills, methods, trials, seed, results_dir,
+                                     seed_drawn),
                     results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler,
                     progress=progress, on_error=on_error,
                     cells=[(s, m) for s in skills for m in methods],
-                    journal=journal, resume=resume)
+                    journal=journal, resume=resume, seed_drawn=seed_drawn)
     return res.summary, res.rows
 
 
