@@ -50,6 +50,7 @@ from lfd.eval.baselines import DEFAULT_K, record_trace
 from lfd.eval.sweeps import wilson_interval
 from lfd.eval.trials import run_trials
 from lfd.paper.glue import Md
+from lfd.paper.provenance import recorded
 from lfd.paper.tables import load_sweep, summarize
 from lfd.provenance import versions
 from lfd.sim.tasks import params as P
@@ -65,6 +66,7 @@ __all__ = [
     "SWEEP_NAME",
     "SWEEP_TRIALS",
     "SWEEP_SEED",
+    "SWEEP_SEED_DRAWN",
     "SWEEP_ENV",
     "KEY_METRICS",
     "SuccessResults",
@@ -118,6 +120,10 @@ TABLE2_SEED = 2021
 SWEEP_NAME = "table2_100"
 SWEEP_TRIALS = 100
 SWEEP_SEED = 3000
+#: The date :data:`SWEEP_SEED` was drawn (``YYYY-MM-DD``), or None: 3000 is a tuning seed
+#: (:data:`lfd.provenance.TUNING_SEEDS`), so the sweep's command says ``--tuning`` until a base
+#: seed drawn afresh replaces it.
+SWEEP_SEED_DRAWN: str | None = None
 #: Environment variable that points :func:`resolve_sweep` to another sweep (a file stem such as
 #: ``/tmp/pilot/table2_100``, one of its two files, or a directory holding ``table2_100.*``).
 SWEEP_ENV = "LFD_TABLE2_100"
@@ -213,11 +219,12 @@ def run_table2(trials: int = PAPER_TRIALS, seed: int = TABLE2_SEED,
 # --- the precomputed sweep -------------------------------------------------------------------
 def sweep_command(name: str = SWEEP_NAME, trials: int = SWEEP_TRIALS, seed: int = SWEEP_SEED,
                   skills: Sequence[str] = TABLE2_SKILLS, methods: Sequence[str] = TABLE2_METHODS,
-                  results_dir: str | Path | None = None) -> str:
+                  results_dir: str | Path | None = None,
+                  seed_drawn: str | None = SWEEP_SEED_DRAWN) -> str:
     """The command (run from the repository root) that writes the sweep
     ``<results_dir>/<name>.csv|json`` with :func:`lfd.eval.sweeps.run_sweep` (default: the
-    100-trial sweep ``data/results/table2_100``)."""
-    return sweeps.sweep_command(name, skills, methods, trials, seed, results_dir)
+    100-trial sweep ``data/results/table2_100``; ``--tuning`` without ``seed_drawn``)."""
+    return sweeps.sweep_command(name, skills, methods, trials, seed, results_dir, seed_drawn)
 
 
 def resolve_sweep(path: str | os.PathLike | None = None) -> tuple[Path, str]:
@@ -632,7 +639,8 @@ def sweep_info(meta: Mapping) -> dict:
     """What a page shows of a sweep's record: command, base seed, trials per cell, versions,
     wall time (s and h), backend, creation time, errors and the file it was read from."""
     wall = meta.get("wall_s")
-    v = meta.get("versions", {})
+    block = recorded(meta)
+    v = block["versions"]
     return {"command": meta.get("command", "(run in this page)"),
             "seed": meta.get("seed"), "trials per cell": meta.get("trials"),
             "skills": ", ".join(meta.get("skills", [])),
@@ -640,7 +648,7 @@ def sweep_info(meta: Mapping) -> dict:
             "versions": ", ".join(f"{k} {val}" for k, val in v.items()),
             "wall time": (f"{wall:.0f} s ({wall / 3600:.2f} h)"
                           if isinstance(wall, (int, float)) and math.isfinite(wall) else "?"),
-            "backend": meta.get("backend", "?"), "created": meta.get("created", "?"),
+            "backend": meta.get("backend", "?"), "created": block.get("created", "?"),
             "errors": meta.get("errors", 0), "source": meta.get("source", "?")}
 
 
