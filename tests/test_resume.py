@@ -5,6 +5,7 @@ recorded with its error while the others are kept, and the exit status says so."
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -71,10 +72,17 @@ def test_an_interrupted_sweep_resumes_to_the_rows_of_an_uninterrupted_one(tmp_pa
     capsys.readouterr()
     assert main([*args, "--dir", str(tmp_path / "cut")]) == 2  # not without --resume
     assert "pass --resume" in capsys.readouterr().err
+    # the journal keeps the results hash it was computed with: other code cannot resume it
+    side = journal.with_name("s.csv.provenance.partial.jsonl")
+    kept = side.read_text()
+    side.write_text(json.dumps({"results_hash": "0" * 64}) + "\n")
+    assert main([*args, "--dir", str(tmp_path / "cut"), "--resume"]) == 2
+    assert "cannot be resumed as this code's" in capsys.readouterr().err
+    side.write_text(kept)
     calls = []
     monkeypatch.setattr(sweeps, "sweep_trial", lambda spec: calls.append(spec) or real(spec))
     assert main([*args, "--dir", str(tmp_path / "cut"), "--resume"]) == 0
-    assert len(calls) == 5 and not journal.exists()
+    assert len(calls) == 5 and not journal.exists() and not side.exists()
     assert rows_without_times(tmp_path / "cut" / "s.csv") == \
         rows_without_times(tmp_path / "full" / "s.csv")
 

@@ -27,7 +27,10 @@ relative to the working directory like ``data/demos``):
 Provenance is stamped by :func:`run_cells` before the first trial; if what
 :func:`lfd.provenance.results_hash` covers has changed by the time the trials are done (code
 edited while the sweep ran), the block's ``results_hash`` is ``None`` with a ``note`` saying so,
-and every page treats the record as stale.
+and every page treats the record as stale. A journalled sweep keeps the results hash it started
+with beside its journal (``<name>.csv.provenance.partial.jsonl``, :func:`journal_stamp`), and
+``resume`` refuses a journal whose trials were computed by other code or demonstrations: the
+record of a resumed sweep would otherwise claim the current hash for trials it did not run.
 
 Rows are plain dicts and tables plain lists of them: :func:`csv_text` writes them with the
 :mod:`csv` module in the format of pandas' ``DataFrame.to_csv(index=False)`` (so files written
@@ -55,13 +58,13 @@ from pathlib import Path
 from statistics import NormalDist
 
 from lfd import provenance
-from lfd.eval.journal import TrialJournal, journal_path
+from lfd.eval.journal import ResumeError, TrialJournal, journal_path
 from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
 from lfd.io import write_atomic
 
 __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
-           "summarize", "SweepResult", "run_cells", "map_journalled", "sweep_record", "stamp_after",
-           "backend_name", "error_row",
+           "summarize", "SweepResult", "run_cells", "map_journalled", "journal_stamp",
+           "sweep_record", "stamp_after", "backend_name", "error_row",
            "run_sweep", "load_sweep", "trial_frame", "sweep_trial", "sweep_command", "seed_args",
            "json_default", "json_value", "metrics_json", "write_atomic",
            "csv_text", "read_csv_rows", "parse_float", "parse_bool", "parse_metrics",
@@ -370,6 +373,31 @@ class SweepResult:
     failures: list[TrialError] = field(default_factory=list)
 
 
+def journal_stamp(journal: Path, block: Mapping, resume: bool) -> Path:
+    """Keep the results hash of a journalled run beside its ``journal`` (one JSON line in
+    ``<journal stem>.provenance.partial.jsonl``), or check it on ``resume``: a journal whose
+    hash is missing or differs from ``block["results_hash"]`` (made by
+    :func:`lfd.provenance.stamp` now) raises :class:`lfd.eval.journal.ResumeError`. A new run
+    leaves an existing journal (and its hash) alone: :class:`~lfd.eval.journal.TrialJournal`
+    refuses it. Returns the path of the hash file."""
+    side = journal.with_name(journal.name.replace(".partial.jsonl", ".provenance.partial.jsonl"))
+    if resume and journal.exists():
+        try:
+            then = json.loads(side.read_text()).get("results_hash")
+        except (OSError, ValueError, AttributeError):
+            then = None
+        if then != block["results_hash"]:
+            raise ResumeError(
+                f"{journal} holds trials computed with "
+                + (f"results hash {then[:12]}" if then else "no recorded results hash")
+                + f", lfd now gives {block['results_hash'][:12]}: they cannot be resumed as "
+                  "this code's; delete the journal and run afresh")
+    elif not journal.exists():
+        journal.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(side, json.dumps({"results_hash": block["results_hash"]}) + "\n")
+    return side
+
+
 def map_journalled(fn: Callable[[dict], object], specs: Sequence[dict], journal: Path | None,
                    *, resume: bool = False, **backend) -> list:
     """:func:`lfd.eval.parallel.map_trials` (``on_error="return"``) with an optional journal
@@ -452,11 +480,11 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
         raise ValueError("params must hold the sweep's base seed 'seed'")
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
     block = provenance.stamp(params["seed"], seed_drawn)
+    jpath = journal_path(results_dir / f"{name}.csv") if journal else None
+    side = journal_stamp(jpath, block, resume) if jpath is not None else None
     t0 = time.perf_counter()
-    out = map_journalled(trial_fn, list(specs),
-                         journal_path(results_dir / f"{name}.csv") if journal else None,
-                         resume=resume, n_jobs=n_jobs, scheduler=scheduler, progress=progress,
-                         desc=name)
+    out = map_journalled(trial_fn, list(specs), jpath, resume=resume, n_jobs=n_jobs,
+                         scheduler=scheduler, progress=progress, desc=name)
     wall = time.perf_counter() - t0
     failures = [r for r in out if isinstance(r, TrialError)]
     if cells is not None:
@@ -475,8 +503,9 @@ def run_cells(name: str, trial_fn: Callable[[dict], dict], specs: Sequence[dict]
     for fname, (frows, fcols) in (extra_files or {}).items():
         write_atomic(results_dir / fname, csv_text(frows, fcols))
     write_atomic(results_dir / f"{name}.json", json.dumps(record, indent=2) + "\n")
-    if journal and not failures:
-        journal_path(results_dir / f"{name}.csv").unlink(missing_ok=True)
+    if jpath is not None and not failures:
+        jpath.unlink(missing_ok=True)
+        side.unlink(missing_ok=True)
     if failures and on_error == "raise":
         raise TrialsFailed(out, failures)
     return SweepResult(summary, rows, record, out, failures)
