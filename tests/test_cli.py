@@ -115,6 +115,8 @@ def test_counts_seeds_names_and_jobs():
             checks.count(bad, "--trials")
     with pytest.raises(CliError, match="--seed must be a non-negative"):
         checks.seed(-1)
+    assert checks.reported_seed(123457, "2026-12-22", False) == "2026-12-22"
+    assert checks.reported_seed(0, None, True) is None  # a tuning run, labelled so
     with pytest.raises(CliError, match="--skills names insert_shaft more than once"):
         checks.unique_names(["insert_shaft", "press_pcb", "insert_shaft"], "--skills")
     cores = checks.usable_cores()
