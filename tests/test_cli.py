@@ -63,6 +63,18 @@ def test_unknown_command_is_one_line(capsys):
     (["evaluate", "--perception", "perfect"], "argument --perception: invalid choice"),
     (["sweep", "trials", "--name", "x", "--methods", "ours", "--perception", "x"],
      "argument --perception: invalid choice"),
+    # a reported sweep needs a base seed drawn afresh, with its date; a tuning one says so
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "3000"],
+     "--seed 3000 is a tuning seed"),
+    (["sweep", "ablations", "--seed", "2021"], "--seed 2021 is a tuning seed"),
+    (["sweep", "new-poses", "--seed", "123457"], "--seed-drawn YYYY-MM-DD (the date base seed"),
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "123457",
+      "--seed-drawn", "22.12.2026"], "--seed-drawn: seed_drawn must be a date YYYY-MM-DD"),
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "123457",
+      "--seed-drawn", "2999-01-01"], "is in the future"),
+    (["sweep", "trials", "--name", "x", "--methods", "oracle", "--seed", "0", "--tuning",
+      "--seed-drawn", "2026-12-22"], "--tuning and --seed-drawn exclude each other"),
+    (["assembly", "--seed", "0"], "--seed 0 is a tuning seed"),
 ])  # fmt: skip
 def test_bad_arguments_fail_before_any_work_as_one_line(argv, message, capsys, tmp_path,
                                                         monkeypatch):
@@ -107,6 +119,8 @@ def test_counts_seeds_names_and_jobs():
             checks.count(bad, "--trials")
     with pytest.raises(CliError, match="--seed must be a non-negative"):
         checks.seed(-1)
+    assert checks.reported_seed(123457, "2026-12-22", False) == "2026-12-22"
+    assert checks.reported_seed(0, None, True) is None  # a tuning run, labelled so
     with pytest.raises(CliError, match="--skills names insert_shaft more than once"):
         checks.unique_names(["insert_shaft", "press_pcb", "insert_shaft"], "--skills")
     cores = checks.usable_cores()
