@@ -21,6 +21,7 @@ parts:
     chapters:
       - file: new_poses
       - file: many_trials
+      - file: robustness
       - file: ablations
       - file: assembly
   - caption: Appendix

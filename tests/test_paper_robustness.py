@@ -119,6 +119,8 @@ def test_values(tmp_path):
     assert (v["ours_first_k"], v["ours_first_n"], v["ours_last_k"]) == (19, 20, 12)
     assert (v["pose_stiff_first_k"], v["pose_stiff_last_n"]) == (2, 10)
     assert v["camera_xy_mm"] == pytest.approx(1e3 * P.PERCEPTION["camera"].sigma_xy)
+    assert v["camera_rms_mm"] > v["camera_xy_mm"] and v["exact_rms_mm"] == 0.0
+    assert v["tightest_mm"] == min(t.margin_mm for t in page.TOLERANCES.values())
     lines = v["collapse_text"].splitlines()
     assert lines[0].startswith("- **Press-PCB, ours (lfd)**: 10/10 at `exact`, 4/10 at `camera`;"
                                " failures there: `missed_pin` 6; frame error of the failed "

@@ -446,9 +446,11 @@ def provenance_note(meta: Mapping) -> str:
 
 
 def provenance_table(res: RobustnessResults) -> pd.DataFrame:
-    """One provenance line per level's sweep (:func:`provenance_note`) and its file."""
+    """One provenance line per level's sweep (:func:`provenance_note`), its file and the
+    command that wrote it."""
     return pd.DataFrame([{"level": lv, "sweep": f"{sweep_name(lv)}.csv|json",
-                          "provenance": provenance_note(res.meta[lv])} for lv in res.levels]
+                          "provenance": provenance_note(res.meta[lv]),
+                          "command": res.meta[lv].get("command", "?")} for lv in res.levels]
                         ).set_index("level")
 
 
@@ -505,7 +507,7 @@ def _why(trials, skill: str, method: str, level: str) -> str:
 
 def robustness_values(res: RobustnessResults, summary) -> dict:
     """The text's values: trials per cell, the levels' sigmas (``<level>_xy_mm``,
-    ``<level>_yaw``), the tolerances (``<skill>_tol_mm``, ``<skill>_margin_mm``), per method the
+    ``<level>_yaw``, the rms length of the position error ``<level>_rms_mm``), the tolerances (``<skill>_tol_mm``, ``<skill>_margin_mm``), per method the
     pooled counts at the first and last level (``<m>_first_k``, ``_first_n``, ``<m>_last_k``,
     ``_last_n``; ``-`` in names becomes ``_``), ``collapse_text`` (a Markdown list, per
     collapsing cell: its counts and why, :func:`_why`), ``holds_text`` (the methods that never
@@ -517,8 +519,12 @@ def robustness_values(res: RobustnessResults, summary) -> dict:
     for lv in P.PERCEPTION.values():
         v[f"{lv.name}_xy_mm"] = 1e3 * lv.sigma_xy
         v[f"{lv.name}_yaw"] = float(np.degrees(lv.sigma_yaw))
+        # the rms length of a frame's position error (dx, dy, dz)
+        v[f"{lv.name}_rms_mm"] = 1e3 * math.sqrt(2 * lv.sigma_xy ** 2 + lv.sigma_z ** 2)
     for skill, tol in TOLERANCES.items():
         v[f"{skill}_tol_mm"], v[f"{skill}_margin_mm"] = tol.tol_mm, tol.margin_mm
+    tight = min(TOLERANCES, key=lambda k: TOLERANCES[k].margin_mm)
+    v["tightest_skill"], v["tightest_mm"] = Md(SKILL_LABELS[tight]), TOLERANCES[tight].margin_mm
     for m in methods_of(summary):
         for tag, lv in (("first", levels[0]), ("last", levels[-1])):
             s = summary[(summary["method"] == m) & (summary["level"] == lv)
