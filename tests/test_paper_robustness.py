@@ -125,9 +125,10 @@ def test_values(tmp_path):
     assert lines[0].startswith("- **Press-PCB, ours (lfd)**: 10/10 at `exact`, 4/10 at `camera`;"
                                " failures there: `missed_pin` 6; frame error of the failed "
                                "trials 3.2 mm (median), of the successful 0.8 mm")
-    assert "6 of 6 beyond the threshold 2.0 mm (`PCB_SITE_TOL`)" in lines[0]
+    assert "6 of 6 beyond the margin 2.0 mm (`PCB_SITE_TOL`)" in lines[0]
     assert lines[1].startswith("- **Slide-Peg, newthing**: 5/10")
-    assert v["holds_text"] == "pose-based (stiff)"  # ours falls on Press-PCB, newthing on the peg
+    # ours falls on Press-PCB, newthing on the peg; pose-stiff never works, so never falls
+    assert v["holds_text"] == "pose-based (stiff) (2/10 at `exact`, 2/10 at `camera`)"
     assert page.collapses(summary, drop=0.7) == []
 
 

@@ -400,7 +400,8 @@ def tolerance_table(trials) -> pd.DataFrame:
 
 def plot_tolerance(trials):
     """One panel per skill: the check's measurement against the trial's perceived-frame error,
-    filled = success, open = failure, colour = method; dashed: the check's threshold."""
+    filled = success, open = failure, colour = method; dashed: the check's threshold, dotted:
+    the mechanism's margin where it differs."""
     t = tolerance_frame(trials)
     skills, methods = [s for s in _skills_of(t)], methods_of(t)
     fig, axes = plt.subplots(1, len(skills), figsize=(3.3 * len(skills), 3.4), squeeze=False)
@@ -417,6 +418,8 @@ def plot_tolerance(trials):
                        facecolors="none", edgecolors=c)
         tol = TOLERANCES[skill]
         ax.axhline(tol.tol_mm, color="k", lw=0.8, ls="--")
+        if not math.isclose(tol.margin_mm, tol.tol_mm):
+            ax.axhline(tol.margin_mm, color="k", lw=0.8, ls=":")
         ax.set_title(SKILL_LABELS[skill])
         ax.set_xlabel("perceived-frame error [mm]")
         ax.set_ylabel(tol.label, fontsize=8)
@@ -484,7 +487,7 @@ def _count(r) -> str:
 def _why(trials, skill: str, method: str, level: str) -> str:
     """Why a cell fails at a level: its failure reasons, the perceived-frame error of its failed
     and successful trials, and the check's measurement of the failed ones against the
-    threshold."""
+    mechanism's margin (:class:`Tolerance`)."""
     g = trials[(trials["skill"] == skill) & (trials["method"] == method)
                & (trials["level"] == level) & trials["applicable"].astype(bool)]
     ok = g["success"].astype(bool)
@@ -498,10 +501,10 @@ def _why(trials, skill: str, method: str, level: str) -> str:
     if tol is not None:
         v = tolerance_frame(g[~ok])["tol_metric_mm"].dropna()
         if len(v):
-            n_out = int((v > tol.tol_mm).sum())
+            n_out = int((v > tol.margin_mm).sum())
             text += (f"; `{tol.metric}` of the failed trials {v.median():.1f} mm (median), "
-                     f"{n_out} of {len(v)} beyond the threshold {tol.tol_mm:.1f} mm "
-                     f"(`{tol.param}`)")
+                     f"{n_out} of {len(v)} beyond the margin {tol.margin_mm:.1f} mm "
+                     f"(`{tol.margin_param}`)")
     return text
 
 
@@ -511,7 +514,8 @@ def robustness_values(res: RobustnessResults, summary) -> dict:
     pooled counts at the first and last level (``<m>_first_k``, ``_first_n``, ``<m>_last_k``,
     ``_last_n``; ``-`` in names becomes ``_``), ``collapse_text`` (a Markdown list, per
     collapsing cell: its counts and why, :func:`_why`), ``holds_text`` (the methods that never
-    collapse) and ``n_collapses``."""
+    collapse, with their pooled counts at the first and last level: a method that never works
+    does not collapse either) and ``n_collapses``."""
     trials, levels = res.trials, _levels(summary)
     ns = sorted({int(n) for n in summary.loc[summary["successes"].notna(), "trials"]})
     v = {"n_trials": Md("/".join(str(n) for n in ns)), "first_level": Md(f"`{levels[0]}`"),
@@ -541,6 +545,9 @@ def robustness_values(res: RobustnessResults, summary) -> dict:
                             f"{100 * COLLAPSE_DROP:.0f} points of success at any level.")
     v["n_collapses"] = len(cols)
     fallen = {c["method"] for c in cols}
-    holds = [method_label(m) for m in methods_of(summary) if m not in fallen]
+    holds = [f"{method_label(m)} ({v[m.replace('-', '_') + '_first_k']}/"
+             f"{v[m.replace('-', '_') + '_first_n']} at `{levels[0]}`, "
+             f"{v[m.replace('-', '_') + '_last_k']}/{v[m.replace('-', '_') + '_last_n']} at "
+             f"`{levels[-1]}`)" for m in methods_of(summary) if m not in fallen]
     v["holds_text"] = Md(", ".join(holds) if holds else "none")
     return v
