@@ -142,6 +142,8 @@ def test_levels_and_provenance(tmp_path):
     assert note == ("commit 0123456789, source fedcba987654, created 2026-12-22T05:00:00+00:00, "
                     "seed 3, 10 trials per cell")
     assert page.method_label("paper") == "paper (literal)" and page.method_label("x") == "x"
+    assert page.method_color("ours", ["x", "ours"]) == page.METHOD_COLORS["ours"]
+    assert page.method_color("y", ["x", "ours", "y"]) == page.OTHER_COLORS[1]
 
 
 def test_figures(tmp_path):

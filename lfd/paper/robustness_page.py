@@ -44,6 +44,7 @@ __all__ = ["SKILLS", "LEVELS", "SWEEP_PREFIX", "DIR_ENV", "SWEEP_METHODS", "SWEE
            "SWEEP_SEED", "METHOD_ORDER", "METHOD_LABELS", "SKILL_LABELS", "COLLAPSE_DROP",
            "ERROR_BINS_MM", "Tolerance", "TOLERANCES", "RobustnessResults", "results_dir",
            "sweep_name", "sweep_command", "load_robustness", "methods_of", "method_label",
+           "METHOD_COLORS", "OTHER_COLORS", "method_color",
            "level_sigma_mm", "summary_by_level", "success_table", "plot_success",
            "failure_table", "error_bins", "plot_error_strip", "tolerance_frame",
            "tolerance_table", "plot_tolerance", "levels_table", "provenance_note",
@@ -78,7 +79,11 @@ COLLAPSE_DROP = 0.3
 #: Edges [mm] of the bins of a trial's mean perceived-frame position error (:func:`error_bins`):
 #: the tolerances of the mechanisms (1, 2, 3 mm, :data:`TOLERANCES`) are edges.
 ERROR_BINS_MM: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0, math.inf)
-COLORS = ("C1", "C5", "C2", "C4", "C0", "C3", "C6", "C7", "C8", "C9")
+#: Colours of the known methods in the figures (the same on every panel and page's figure).
+METHOD_COLORS: dict[str, str] = {"pose": "C1", "pose-stiff": "C8", "replay": "C2",
+                                 "paper": "C4", "ours": "C0", "manual": "C3"}
+#: Colours of other methods, in their order.
+OTHER_COLORS = ("C5", "C6", "C7", "C9", "k")
 
 
 @dataclass(frozen=True)
@@ -212,6 +217,15 @@ def method_label(method: str) -> str:
     return METHOD_LABELS.get(method, method)
 
 
+def method_color(method: str, methods: Sequence[str]) -> str:
+    """The colour of a method: :data:`METHOD_COLORS`, else the next of :data:`OTHER_COLORS`
+    by its place among the unknown ones of ``methods``."""
+    if method in METHOD_COLORS:
+        return METHOD_COLORS[method]
+    others = [m for m in methods if m not in METHOD_COLORS]
+    return OTHER_COLORS[others.index(method) % len(OTHER_COLORS)]
+
+
 def _skills_of(trials) -> list[str]:
     seen = list(dict.fromkeys(trials["skill"]))
     return [s for s in SKILLS if s in seen] + [s for s in seen if s not in SKILLS]
@@ -294,7 +308,7 @@ def plot_success(summary):
             x = c["sigma_mm"] + (j - (len(methods) - 1) / 2) * dx  # bars side by side
             ax.errorbar(x, c["rate"], yerr=[c["rate"] - c["ci_low"], c["ci_high"] - c["rate"]],
                         marker="o", ms=4, capsize=2, lw=1.3, elinewidth=0.8, alpha=0.85,
-                        color=COLORS[j % len(COLORS)], label=method_label(m))
+                        color=method_color(m, methods), label=method_label(m))
         ax.set_ylim(-0.05, 1.05)
         ax.set_xlabel("perception sigma per axis [mm]")
         ax.set_title(SKILL_LABELS.get(skill, skill))
@@ -344,7 +358,7 @@ def plot_error_strip(trials):
                 continue
             y = j + rng.uniform(-0.25, 0.25, len(g))
             ok = g["success"].astype(bool).to_numpy()
-            c = COLORS[j % len(COLORS)]
+            c = method_color(m, methods)
             ax.scatter(g["perception_pos_mm"][ok], y[ok], s=14, c=c)
             ax.scatter(g["perception_pos_mm"][~ok], y[~ok], s=14, facecolors="none",
                        edgecolors=c)
@@ -406,12 +420,12 @@ def plot_tolerance(trials):
     skills, methods = [s for s in _skills_of(t)], methods_of(t)
     fig, axes = plt.subplots(1, len(skills), figsize=(3.3 * len(skills), 3.4), squeeze=False)
     for ax, skill in zip(axes[0], skills, strict=True):
-        for j, m in enumerate(methods):
+        for m in methods:
             g = t[(t["skill"] == skill) & (t["method"] == m)]
             if g.empty:
                 continue
             ok = g["success"].astype(bool).to_numpy()
-            c = COLORS[j % len(COLORS)]
+            c = method_color(m, methods)
             ax.scatter(g["perception_pos_mm"][ok], g["tol_metric_mm"][ok], s=14, c=c,
                        label=method_label(m))
             ax.scatter(g["perception_pos_mm"][~ok], g["tol_metric_mm"][~ok], s=14,
@@ -420,6 +434,7 @@ def plot_tolerance(trials):
         ax.axhline(tol.tol_mm, color="k", lw=0.8, ls="--")
         if not math.isclose(tol.margin_mm, tol.tol_mm):
             ax.axhline(tol.margin_mm, color="k", lw=0.8, ls=":")
+        ax.set_yscale("symlog", linthresh=1.0)  # linear below 1 mm: stray presses far off
         ax.set_title(SKILL_LABELS[skill])
         ax.set_xlabel("perceived-frame error [mm]")
         ax.set_ylabel(tol.label, fontsize=8)
@@ -510,12 +525,13 @@ def _why(trials, skill: str, method: str, level: str) -> str:
 
 def robustness_values(res: RobustnessResults, summary) -> dict:
     """The text's values: trials per cell, the levels' sigmas (``<level>_xy_mm``,
-    ``<level>_yaw``, the rms length of the position error ``<level>_rms_mm``), the tolerances (``<skill>_tol_mm``, ``<skill>_margin_mm``), per method the
-    pooled counts at the first and last level (``<m>_first_k``, ``_first_n``, ``<m>_last_k``,
-    ``_last_n``; ``-`` in names becomes ``_``), ``collapse_text`` (a Markdown list, per
-    collapsing cell: its counts and why, :func:`_why`), ``holds_text`` (the methods that never
-    collapse, with their pooled counts at the first and last level: a method that never works
-    does not collapse either) and ``n_collapses``."""
+    ``<level>_yaw``, the rms length of the position error ``<level>_rms_mm``), the tolerances
+    (``<skill>_tol_mm``, ``<skill>_margin_mm``; the smallest margin ``tightest_skill``,
+    ``tightest_mm``), per method the pooled counts at the first and last level
+    (``<m>_first_k``, ``_first_n``, ``<m>_last_k``, ``_last_n``; ``-`` in names becomes ``_``),
+    ``collapse_text`` (a Markdown list, per collapsing cell: its counts and why, :func:`_why`),
+    ``holds_text`` (the methods that never collapse, with their pooled counts at the first and
+    last level: a method that never works does not collapse either) and ``n_collapses``."""
     trials, levels = res.trials, _levels(summary)
     ns = sorted({int(n) for n in summary.loc[summary["successes"].notna(), "trials"]})
     v = {"n_trials": Md("/".join(str(n) for n in ns)), "first_level": Md(f"`{levels[0]}`"),
