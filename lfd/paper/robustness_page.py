@@ -34,6 +34,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import ScalarFormatter
 
 from lfd.eval import sweeps
 from lfd.paper.glue import Md
@@ -314,7 +315,7 @@ def plot_success(summary):
         ax.set_title(SKILL_LABELS.get(skill, skill))
         ax.grid(alpha=0.3)
         top = ax.secondary_xaxis("top")
-        top.set_xticks(xs, levels, fontsize=7, rotation=30)
+        top.set_xticks(xs, levels, fontsize=7, rotation=90)  # exact, calibrated: 0.3 mm apart
     axes[0, 0].set_ylabel("success rate")
     axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
@@ -435,6 +436,8 @@ def plot_tolerance(trials):
         if not math.isclose(tol.margin_mm, tol.tol_mm):
             ax.axhline(tol.margin_mm, color="k", lw=0.8, ls=":")
         ax.set_yscale("symlog", linthresh=1.0)  # linear below 1 mm: stray presses far off
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.set_ylim(bottom=0.0)
         ax.set_title(SKILL_LABELS[skill])
         ax.set_xlabel("perceived-frame error [mm]")
         ax.set_ylabel(tol.label, fontsize=8)
