@@ -64,6 +64,18 @@ def test_missing_level_names_the_file_and_the_command(tmp_path):
             "ours,pose-stiff --trials 10 --seed 3 --perception camera") in msg
 
 
+def test_command_in_the_repository_has_no_dir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no data/results here: the repository's is read
+    monkeypatch.delenv(page.DIR_ENV, raising=False)
+    assert page.results_dir() == page.Path(page.__file__).parents[2] / "data" / "results"
+    with pytest.raises(FileNotFoundError) as e:
+        page.load_robustness(levels=("no_such_level",))
+    assert str(e.value).endswith(
+        "lfd sweep trials --name robustness_no_such_level --skills press_pcb,mount_gear,"
+        "insert_shaft,slide_peg --methods pose,replay,paper,ours,manual --trials "
+        f"{page.SWEEP_TRIALS} --seed {page.SWEEP_SEED} --perception no_such_level --jobs 2")
+
+
 def test_directory_from_the_environment(tmp_path, monkeypatch):
     monkeypatch.setenv(page.DIR_ENV, str(tmp_path))
     assert page.results_dir() == tmp_path

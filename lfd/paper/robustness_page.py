@@ -164,9 +164,13 @@ def sweep_command(level: str, skills: Sequence[str] = SKILLS,
                                 perception=level) + " --jobs 2"
 
 
-def _command_like(level: str, metas: Mapping[str, Mapping], d: Path) -> str:
+def _command_like(level: str, metas: Mapping[str, Mapping], d: Path | None) -> str:
     """The command of a missing level: that of a stored level's record with the level swapped
-    (same skills, methods, trials, seed), else the defaults of :func:`sweep_command`."""
+    (same skills, methods, trials, seed), else the defaults of :func:`sweep_command`; no
+    ``--dir`` for the repository's ``data/results``."""
+    if d == Path(sweeps.DEFAULT_DIR) or d.resolve() == (_repo_root() / sweeps.DEFAULT_DIR
+                                                       ).resolve():
+        d = None
     for meta in metas.values():
         if all(k in meta for k in ("skills", "methods", "trials", "seed")):
             return sweep_command(level, meta["skills"], meta["methods"], meta["trials"],
