@@ -37,6 +37,7 @@ import pandas as pd
 from matplotlib.ticker import ScalarFormatter
 
 from lfd.eval import sweeps
+from lfd.paper import provenance as paper_provenance
 from lfd.paper.glue import Md
 from lfd.paper.tables import load_sweep, summarize
 from lfd.sim.tasks import params as P
@@ -462,12 +463,11 @@ def levels_table() -> pd.DataFrame:
 
 
 def provenance_note(meta: Mapping) -> str:
-    """One line of a sweep's record: its commit, the short hash of the sources, when it was
-    created, and its base seed and trials per cell."""
-    commit = str(meta.get("commit") or "?")
-    src = str(meta.get("source_hash") or "?")
-    return (f"commit {commit[:10]}, source {src[:12]}, created {meta.get('created', '?')}, "
-            f"seed {meta.get('seed', '?')}, {meta.get('trials', '?')} trials per cell")
+    """Where a level's sweep comes from and whether lfd has changed since
+    (:func:`lfd.paper.provenance.provenance_note`, as plain text for a table cell), with its
+    trials per cell."""
+    note = str(paper_provenance.provenance_note(meta)).replace("**", "").replace("`", "")
+    return f"{note} {meta.get('trials', '?')} trials per cell."
 
 
 def provenance_table(res: RobustnessResults) -> pd.DataFrame:
