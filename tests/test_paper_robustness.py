@@ -61,7 +61,7 @@ def test_missing_level_names_the_file_and_the_command(tmp_path):
     msg = str(e.value)
     assert "robustness_camera.csv" in msg and "robustness_exact" not in msg
     assert ("lfd sweep trials --name robustness_camera --skills press_pcb,slide_peg --methods "
-            "ours,pose-stiff --trials 10 --seed 3 --perception camera") in msg
+            "ours,pose-stiff --trials 10 --seed 3 --tuning --perception camera") in msg
 
 
 def test_command_in_the_repository_has_no_dir(tmp_path, monkeypatch):
@@ -73,7 +73,8 @@ def test_command_in_the_repository_has_no_dir(tmp_path, monkeypatch):
     assert str(e.value).endswith(
         "lfd sweep trials --name robustness_no_such_level --skills press_pcb,mount_gear,"
         "insert_shaft,slide_peg --methods pose,replay,paper,ours,manual --trials "
-        f"{page.SWEEP_TRIALS} --seed {page.SWEEP_SEED} --perception no_such_level --jobs 2")
+        f"{page.SWEEP_TRIALS} --seed {page.SWEEP_SEED} --seed-drawn {page.SWEEP_SEED_DRAWN} "
+        "--perception no_such_level --jobs 2")
 
 
 def test_directory_from_the_environment(tmp_path, monkeypatch):
@@ -151,8 +152,9 @@ def test_levels_and_provenance(tmp_path):
     assert levels.loc["exact", "sigma x, y [mm]"] == 0.0
     res = page.load_robustness(write(tmp_path), LEVELS)
     note = page.provenance_table(res).loc["camera", "provenance"]
-    assert note == ("commit 0123456789, source fedcba987654, created 2026-12-22T05:00:00+00:00, "
-                    "seed 3, 10 trials per cell")
+    # a record without a results hash is stale, whatever else it says
+    assert note.startswith("No provenance recorded: treat as stale.")
+    assert note.endswith("10 trials per cell.") and "**" not in note
     assert page.method_label("paper") == "paper (literal)" and page.method_label("x") == "x"
     assert page.method_color("ours", ["x", "ours"]) == page.METHOD_COLORS["ours"]
     assert page.method_color("y", ["x", "ours", "y"]) == page.OTHER_COLORS[1]

@@ -43,7 +43,7 @@ from lfd.paper.tables import load_sweep, summarize
 from lfd.sim.tasks import params as P
 
 __all__ = ["SKILLS", "LEVELS", "SWEEP_PREFIX", "DIR_ENV", "SWEEP_METHODS", "SWEEP_TRIALS",
-           "SWEEP_SEED", "METHOD_ORDER", "METHOD_LABELS", "SKILL_LABELS", "COLLAPSE_DROP",
+           "SWEEP_SEED", "SWEEP_SEED_DRAWN", "METHOD_ORDER", "METHOD_LABELS", "SKILL_LABELS", "COLLAPSE_DROP",
            "ERROR_BINS_MM", "Tolerance", "TOLERANCES", "RobustnessResults", "results_dir",
            "sweep_name", "sweep_command", "load_robustness", "methods_of", "method_label",
            "METHOD_COLORS", "OTHER_COLORS", "method_color",
@@ -63,8 +63,10 @@ DIR_ENV = "LFD_ROBUSTNESS_DIR"
 #: Methods, trials per cell and base seed of the command printed when a level's sweep is missing
 #: and no other level's record says how the sweeps were run (the lead's choice of a fresh seed).
 SWEEP_METHODS: tuple[str, ...] = ("pose", "replay", "paper", "ours", "manual")
-SWEEP_TRIALS = 50
-SWEEP_SEED = 5000
+SWEEP_TRIALS = 20
+SWEEP_SEED = 2046175829
+#: The date :data:`SWEEP_SEED` was drawn (``secrets.randbelow``, after the defaults were frozen).
+SWEEP_SEED_DRAWN = "2026-12-22"
 #: Order of the known methods in tables and legends.
 METHOD_ORDER: tuple[str, ...] = ("pose", "pose-stiff", "replay", "paper", "ours", "manual")
 #: Names of the known methods on the page (others are shown by their registry name).
@@ -159,10 +161,12 @@ def sweep_name(level: str) -> str:
 
 def sweep_command(level: str, skills: Sequence[str] = SKILLS,
                   methods: Sequence[str] = SWEEP_METHODS, trials: int = SWEEP_TRIALS,
-                  seed: int = SWEEP_SEED, results_dir: str | os.PathLike | None = None) -> str:
-    """The command (from the repository root) that writes a level's sweep, with ``--jobs 2``."""
+                  seed: int = SWEEP_SEED, results_dir: str | os.PathLike | None = None,
+                  seed_drawn: str | None = SWEEP_SEED_DRAWN) -> str:
+    """The command (from the repository root) that writes a level's sweep, with ``--jobs 2``
+    (``seed_drawn`` None: a tuning seed, ``--tuning``)."""
     return sweeps.sweep_command(sweep_name(level), skills, methods, trials, seed, results_dir,
-                                perception=level) + " --jobs 2"
+                                seed_drawn=seed_drawn, perception=level) + " --jobs 2"
 
 
 def _command_like(level: str, metas: Mapping[str, Mapping], d: Path | None) -> str:
@@ -174,8 +178,9 @@ def _command_like(level: str, metas: Mapping[str, Mapping], d: Path | None) -> s
         d = None
     for meta in metas.values():
         if all(k in meta for k in ("skills", "methods", "trials", "seed")):
+            drawn = (meta.get("provenance") or {}).get("seed_drawn")
             return sweep_command(level, meta["skills"], meta["methods"], meta["trials"],
-                                 meta["seed"], d)
+                                 meta["seed"], d, seed_drawn=drawn)
     return sweep_command(level, results_dir=d)
 
 
