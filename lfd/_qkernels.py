@@ -7,7 +7,11 @@ order, world-frame rotation vectors) for the compiled product of Gaussians
 (the shorter of ``q`` / ``-q``) and :func:`~lfd.manifolds.quat_exp`, which the tests compare them
 with. Scalars in, tuples out: no allocation inside the loops. Also the compiled Shepperd
 conversion of a rotation matrix to a quaternion (:func:`mat2quat`, writing into a given array)
-of the 1 kHz impedance controller and the simulated robot's pose readout.
+of the 1 kHz impedance controller and the simulated robot's pose readout, and the one damping
+rule of every controller (:func:`modal_damping`: modal critical damping w.r.t. the task inertia),
+which the impedance controller (:mod:`lfd.sim.impedance`) commands and the executor
+(:mod:`lfd.execution`) models; it lives here, in the core, so that both use one definition without
+an upward import.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
-__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp", "mat2quat"]
+__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp", "mat2quat", "modal_damping"]
 
 
 @numba.njit(inline="always")
@@ -124,3 +129,32 @@ def mat2quat(R, out):  # pragma: no cover - compiled
     n = math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
     for i in range(4):
         out[i] /= n
+
+
+@numba.njit(cache=True)
+def modal_damping(K, Lam, zeta, D):  # pragma: no cover - compiled
+    """``D = zeta 2 Lambda^1/2 (Lambda^-1/2 K Lambda^-1/2)^1/2 Lambda^1/2`` into ``D`` (n, n);
+    returns the smallest eigenvalue ``w`` of ``K V = Lambda V diag(w)`` (K is positive definite
+    iff it is > 0, Lambda being so).
+
+    With the generalised eigenvectors ``V`` (``V^T Lambda V = I``): ``D = 2 zeta Lambda V
+    diag(sqrt w) V^T Lambda``, so every mode of ``Lambda e'' + D e' + K e`` has damping ratio
+    ``zeta`` (critical for 1; negative ``w`` get no damping). By Cholesky: ``Lambda = L L^T``,
+    ``A = L^-1 K L^-T = U w U^T``, ``Lambda V = L U``. ``Lam`` is symmetrised first (the
+    controller's is symmetric only to round-off).
+    """
+    L = np.linalg.cholesky(0.5 * (Lam + Lam.T))
+    Li = np.linalg.inv(L)
+    A = Li @ K @ Li.T
+    w, U = np.linalg.eigh(0.5 * (A + A.T))
+    LV = L @ U
+    n = K.shape[0]
+    for j in range(n):
+        r = math.sqrt(w[j]) if w[j] > 0.0 else 0.0
+        for i in range(n):
+            LV[i, j] *= math.sqrt(2.0 * zeta * r) if zeta > 0.0 else 0.0
+    P = LV @ LV.T
+    for i in range(n):
+        for j in range(n):
+            D[i, j] = 0.5 * (P[i, j] + P[j, i])
+    return w[0]

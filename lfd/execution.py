@@ -1,7 +1,7 @@
 """Online execution of a forceful skill (paper Sec. V-B, Alg. 1 lines 4-11).
 
 :class:`SkillExecutor` drives a robot through the small world interface of :mod:`lfd.sim.world`
-(``observe()``, ``command(pose, twist, accel, K, D)``, ``step()``, ``set_gripper()``, ``dt``; the
+(``observe()``, ``command(pose, twist, accel, K)``, ``step()``, ``set_gripper()``, ``dt``; the
 controller's model ``kinematics`` for the task-space inertia ``Lambda``), so the same code could
 drive a real Franka. Equations are numbered as in the paper's source (README): (2) modified
 Viterbi, (3) impedance controller, (5) attractor, (8) control law, (9) prepended transition.
@@ -91,13 +91,18 @@ current reference state ``(y*_t, y*'_t)`` (the command stays continuous) and siz
 
 The control law (eq. 8) and its deviations from the paper
 ----------------------------------------------------------
-``World.command(pose=y*, twist=g y*', accel=g y*'', K=K(t), D=D(t))``:
+``World.command(pose=y*, twist=g y*', accel=g y*'', K=K(t))``:
 
 * **Damping.** The paper's ``K^nu = 40`` is critical damping of a unit mass; the Panda's
-  task-space inertia is several kilograms, so ``D = 40`` under-damps it. We command ``D = zeta 2
-  Lambda^1/2 (Lambda^-1/2 K Lambda^-1/2)^1/2 Lambda^1/2`` (modal critical damping of ``Lambda e''
-  + D e' + K e``, ``zeta = damping_ratio = 1``), ``Lambda`` from the controller's model at each
-  10 ms sample. The virtual gains of eq. 5 (``K_d = 40``) stay those of the data.
+  task-space inertia is several kilograms, so ``D = 40`` under-damps it. The executor commands
+  no damping: the impedance controller applies its one rule to every method (ours, the paper's,
+  the baselines), ``D = 2 Lambda^1/2 (Lambda^-1/2 K Lambda^-1/2)^1/2 Lambda^1/2`` (modal
+  critical damping of ``Lambda e'' + D e' + K e`` w.r.t. its own model's ``Lambda(q)``, refreshed
+  at each stiffness change and every 10 ms; :class:`lfd.sim.impedance.CartesianImpedanceController`),
+  so that a comparison of methods is not one of dampings. The observation model (``"controller"``)
+  uses the same rule (:func:`critical_damping_inertia`, one compiled kernel,
+  :func:`lfd._qkernels.modal_damping`) with the commanded ``K`` and ``Lambda`` of the interval's
+  first 10 ms sample. The virtual gains of eq. 5 (``K_d = 40``) stay those of the data.
 * **Feed-forward** ``g`` (``feedforward``). The attractor is the anchor of a spring in eq. 5's
   model (damping w.r.t. the world), not a trajectory to track. Where the demonstrations pushed,
   the attractor sweeps into the surface at ``f'/K`` while the tool cannot move, and feeding its
@@ -147,7 +152,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from lfd._qkernels import pose_log, qlog
+from lfd._qkernels import modal_damping, pose_log, qlog
 from lfd.io import load_archive, save_archive
 from lfd.lqt import LQTConvergenceWarning, LQTGains, lqt_gains, lqt_pose
 from lfd.manifolds import R3S3
@@ -455,7 +460,6 @@ class ExecutionConfig:
     transition_steps_per_m, rotation_length, max_transition : ``d_y = round(steps_per_m *
         (|dp| + rotation_length |dtheta|))`` (2000/m: 5 cm/s), at most ``max_transition`` [s].
     final_observation : the terminal component's global mean as the final observation of eq. 2.
-    damping_ratio : ``zeta`` of the controller damping (modal, w.r.t. the task inertia).
     feedforward : ``"free-motion"`` (default), ``"always"`` (eq. 8 as printed) or ``"never"``:
         where the reference's velocity and acceleration are fed forward; ``free_motion_ratio``:
         a component moves freely when eq. 5's motion term exceeds this times the wrench term
@@ -491,7 +495,6 @@ class ExecutionConfig:
     outlier_sigma: float = 4.0
     lqt_residual_noise: bool = False
     final_observation: bool = True
-    damping_ratio: float = 1.0
     lqt_r: float | None = 1.0
     feedforward: str = "free-motion"
     free_motion_ratio: float = FREE_MOTION_RATIO
@@ -518,8 +521,7 @@ class ExecutionConfig:
             raise ValueError(f"replan_hz must be >= 0, got {self.replan_hz!r}")
         for name in ("transition_steps_per_m", "rotation_length", "transition_gate",
                      "max_transition", "outlier_sigma", "transition_persistence", "blend_max",
-                     "free_motion_ratio",
-                     "damping_ratio", "grasp_margin", "grasp_force", "move_force",
+                     "free_motion_ratio", "grasp_margin", "grasp_force", "move_force",
                      "gripper_debounce"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -531,33 +533,18 @@ def critical_damping_inertia(K: np.ndarray, Lam: np.ndarray, zeta: float = 1.0) 
 
     With the generalised eigenvectors ``K V = Lambda V diag(w)``, ``V^T Lambda V = I``:
     ``D = 2 zeta Lambda V diag(sqrt w) V^T Lambda``, so every mode of ``Lambda e'' + D e' + K e``
-    has damping ratio ``zeta`` (critical for 1). Compiled (it runs at every stiffness change of
-    the 1 kHz loop); ``tests/test_execution.py`` compares it with ``scipy.linalg.eigh(K, Lam)``.
+    has damping ratio ``zeta`` (critical for 1): the damping rule of the impedance controller
+    (:mod:`lfd.sim.impedance`), one compiled kernel for both (:func:`lfd._qkernels.modal_damping`);
+    ``tests/test_execution.py`` compares it with ``scipy.linalg.eigh(K, Lam)``.
     """
     K = np.ascontiguousarray(K, dtype=float)
     Lam = np.ascontiguousarray(Lam, dtype=float)
     if K.shape != Lam.shape or K.ndim != 2 or K.shape[0] != K.shape[1]:
         raise ValueError(f"K and Lam must be square and of the same shape, got {K.shape}, "
                          f"{Lam.shape}")
-    return _critical_damping(K, Lam, float(zeta))
-
-
-@numba.njit(cache=True)
-def _critical_damping(K, Lam, zeta):  # pragma: no cover - compiled
-    # generalised symmetric eigenproblem by Cholesky: Lam = L L^T, A = L^-1 K L^-T = U w U^T,
-    # V = L^-T U (V^T Lam V = I), Lam V = L U
-    L = np.linalg.cholesky(0.5 * (Lam + Lam.T))
-    Li = np.linalg.inv(L)
-    A = Li @ K @ Li.T
-    w, U = np.linalg.eigh(0.5 * (A + A.T))
-    LV = L @ U
-    n = K.shape[0]
-    for j in range(n):
-        r = math.sqrt(w[j]) if w[j] > 0.0 else 0.0
-        for i in range(n):
-            LV[i, j] *= math.sqrt(2.0 * zeta * r) if zeta > 0.0 else 0.0
-    D = LV @ LV.T
-    return 0.5 * (D + D.T)
+    D = np.empty_like(K)
+    modal_damping(K, Lam, float(zeta), D)
+    return D
 
 
 @numba.njit(cache=True)
@@ -892,9 +879,9 @@ class RunState:
     # command (eq. 8): gains and their blends
     S_cmd: np.ndarray | None = None  #: commanded compliance
     K_cmd: np.ndarray | None = None  #: commanded stiffness
-    D_cmd: np.ndarray | None = None  #: commanded damping
-    Lam_cmd: np.ndarray | None = None  #: the inertia ``D_cmd`` was computed for
-    gains_changed: bool = False  #: ``K_cmd, D_cmd`` not yet sent to the world
+    D_cmd: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+    """the controller's damping for ``K_cmd`` (its rule, :func:`critical_damping_inertia`)"""
+    gains_changed: bool = False  #: ``K_cmd`` not yet sent to the world
     next_component: int = -1  #: the plan's next component after ``component`` (-1: none)
     switch: SwitchBlend | None = None  #: the blend after the last component switch
     offset: np.ndarray | None = None  #: force_blend's anchor offset ``o`` (None: zero)
@@ -1141,7 +1128,10 @@ class SkillExecutor:
         st = self.state
         o = self.world.observe()
         x, v, f = o.tcp_pose, o.tcp_twist, o.wrench
-        k, K, D = st.component, st.K_cmd, st.D_cmd  # the gains eq. 8 used over the last interval
+        # the gains eq. 8 used over the last interval: the commanded K and the controller's
+        # damping rule for it (critical w.r.t. Lambda)
+        modal_damping(st.K_cmd, st.Lam, 1.0, st.D_cmd)  # into st.D_cmd
+        k, K, D = st.component, st.K_cmd, st.D_cmd
         y = self._virtual_attractor(ell, x, v, f)
         st.observed.append(y)
         st.y_last, st.x_last, st.v_last = y, x, v
@@ -1150,7 +1140,7 @@ class SkillExecutor:
             self.hsmm.observe(_log_gauss_row(y, gmm.means, gmm.Linv, gmm.logdet, gmm.floor))
         if self.inertia is not None:
             st.Lam = self.inertia(o.q)
-        self._blend_stiffness()  # also refreshes the damping for the new Lambda
+        self._blend_stiffness()
         self._record_sample(ell, o, k, K, D, y)
 
     def _virtual_attractor(self, ell: int, x: np.ndarray, v: np.ndarray,
@@ -1332,7 +1322,7 @@ class SkillExecutor:
         cmd.pose[:] = ref.pose if st.offset is None else R3S3.exp(ref.pose, st.offset)
         self._gripper(k, tau)
         if st.gains_changed:
-            self.world.command(cmd.pose, cmd.twist, cmd.accel, st.K_cmd, st.D_cmd)
+            self.world.command(cmd.pose, cmd.twist, cmd.accel, st.K_cmd)
             st.gains_changed = False
         else:
             self.world.command(cmd.pose, cmd.twist, cmd.accel)
@@ -1355,21 +1345,17 @@ class SkillExecutor:
         return int(p.seq[i])
 
     def _set_stiffness(self, S: np.ndarray, K: np.ndarray | None = None) -> None:
-        """Command the compliance ``S`` (6x6): ``K = S^-1`` (or the given ``K``) and its damping
-        for ``Lambda``. Nothing to do when ``S`` is the commanded array and ``Lambda`` has not
-        changed since (the 1 kHz force blend calls it at every step)."""
+        """Command the compliance ``S`` (6x6): ``K = S^-1`` (or the given ``K``); the controller
+        damps it by its rule. Nothing to do when ``S`` is the commanded array (the 1 kHz force
+        blend calls it at every step)."""
         st = self.state
-        Lam = st.Lam
-        if S is st.S_cmd and Lam is st.Lam_cmd:
+        if S is st.S_cmd:
             return
         if K is None:
             K = np.linalg.inv(S)
             K = 0.5 * (K + K.T)
-        st.K_cmd = K
-        st.D_cmd = _critical_damping(np.ascontiguousarray(K), np.ascontiguousarray(Lam),
-                                     float(self.cfg.damping_ratio))
+        st.K_cmd = np.ascontiguousarray(K)
         st.S_cmd = S
-        st.Lam_cmd = Lam
         st.gains_changed = True
 
     def _blend_stiffness(self) -> None:

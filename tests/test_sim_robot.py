@@ -470,13 +470,16 @@ def test_gripper_grasps_and_lifts_a_part():
     w = World.from_spec(spec)
 
     def move(target, seconds):
+        # min-jerk with its velocity fed forward: the damping (critical for the arm's inertia)
+        # acts on the tracking error, not against the motion
         start = w.observe().tcp_pose
         n = int(seconds / w.dt)
         for i in range(n):
             s = min(1.0, i / (0.8 * n))
+            ds = (30 * s**2 - 60 * s**3 + 30 * s**4) / (0.8 * seconds) if i < 0.8 * n else 0.0
             p = target.copy()
             p[:3] = start[:3] + (10 * s**3 - 15 * s**4 + 6 * s**5) * (target[:3] - start[:3])
-            w.command(p)
+            w.command(p, np.concatenate([ds * (target[:3] - start[:3]), np.zeros(3)]))
             w.step(1)
 
     tgt = w.observe().tcp_pose

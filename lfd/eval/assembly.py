@@ -75,7 +75,7 @@ import mujoco
 import numpy as np
 
 from lfd.eval.methods import learned_skill
-from lfd.execution import ExecutionConfig, SkillExecutor, critical_damping_inertia
+from lfd.execution import ExecutionConfig, SkillExecutor
 from lfd.io import json_ready
 from lfd.manifolds import (
     min_jerk,
@@ -502,7 +502,7 @@ class AssemblyScene:
 # ------------------------------------------------------------------------------------------
 # Scripted transfers between skills (not learned)
 # ------------------------------------------------------------------------------------------
-def _segment(world, a: np.ndarray, b: np.ndarray, duration: float, K, D) -> None:
+def _segment(world, a: np.ndarray, b: np.ndarray, duration: float, K) -> None:
     """Impedance-controlled minimum-jerk motion from pose ``a`` to ``b`` (geodesic rotation)."""
     n = max(1, int(round(duration / world.dt)))
     w = quat_log(quat_mul(b[3:], quat_conj(a[3:])))  # world-frame rotation vector a -> b
@@ -511,7 +511,7 @@ def _segment(world, a: np.ndarray, b: np.ndarray, duration: float, K, D) -> None
         s, ds = min_jerk(i / n, 1)
         pose = np.concatenate([a[:3] + s * dp, slerp(a[3:], b[3:], s)])
         twist = np.concatenate([dp, w]) * ds / duration
-        world.command(pose, twist, None, K, D)
+        world.command(pose, twist, None, K)
         world.step(1)
 
 
@@ -519,18 +519,14 @@ def transfer(world, target: np.ndarray, *, z_safe: float = Z_SAFE, gripper: floa
              release: bool = False, ik: Callable | None = None) -> float:
     """Scripted transfer to ``target`` (7-pose): open the fingers first if ``release``, lift to
     ``z_safe``, move above the target (rotating on the way), descend, settle; the fingers go to
-    ``gripper`` [m] during the lift (None: unchanged). Stiffness :data:`K_TRANSFER`, damping
-    critical for the arm's task-space inertia. ``ik(pose, q_init)`` gives the null-space
+    ``gripper`` [m] during the lift (None: unchanged). Stiffness :data:`K_TRANSFER` with the controller's damping
+    rule (critical for the arm's task-space inertia, as every method). ``ik(pose, q_init)`` gives the null-space
     posture at the target (started from ``Q_HOME``, as the per-skill scenes' start). Returns
     the duration [s]."""
     t0 = world.time
     K = stiffness_matrix(*K_TRANSFER)
-    kin = world.kinematics
-    J = kin.jacobian(world.q)
-    Lam = np.linalg.inv(J @ np.linalg.solve(kin.mass_matrix(world.q), J.T) + 1e-6 * np.eye(6))
-    D = critical_damping_inertia(K, 0.5 * (Lam + Lam.T))
     cur = world.observe().tcp_pose
-    world.command(cur, None, None, K, D)
+    world.command(cur, None, None, K)
     if release:
         world.set_gripper(GRIPPER_MAX_WIDTH)
         world.step(int(round(T_RELEASE / world.dt)))
@@ -538,14 +534,14 @@ def transfer(world, target: np.ndarray, *, z_safe: float = Z_SAFE, gripper: floa
         world.set_nullspace(q_null=ik(target, Q_HOME))
     up = np.concatenate([cur[:3], cur[3:]])
     up[2] = max(z_safe, cur[2])
-    _segment(world, cur, up, T_LIFT, K, D)
+    _segment(world, cur, up, T_LIFT, K)
     if gripper is not None:
         world.set_gripper(float(gripper))
     above = np.concatenate([target[:3], target[3:]])
     above[2] = max(z_safe, target[2])
-    _segment(world, up, above, T_MOVE, K, D)
-    _segment(world, above, np.asarray(target, dtype=float), T_DESCEND, K, D)
-    world.command(target, None, None, K, D)
+    _segment(world, up, above, T_MOVE, K)
+    _segment(world, above, np.asarray(target, dtype=float), T_DESCEND, K)
+    world.command(target, None, None, K)
     world.step(int(round(T_SETTLE / world.dt)))
     return world.time - t0
 

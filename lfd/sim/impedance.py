@@ -26,14 +26,26 @@ dynamics. We implement it as follows (all task-space quantities at the TCP, worl
   disturb the task-space behaviour; ``J^T Jbar^T C qdot + N^T C qdot = C qdot`` is the full
   Coriolis compensation. With exact model and no contact, the closed loop is
   ``Lambda e_ddot + D e_dot + K e = -f_ext`` (mass-spring-damper with the robot's own inertia).
-- If ``D`` is not given, ``D = 2 sqrtm(K)`` (matrix square root): critical damping of a unit
-  mass, which is the paper's choice (K = 400 I, D = 40 I, Sec. VI-B, "Skill Learning"). The
-  Panda's task inertia is not unit: at ``Q_HOME`` (with armature) ``Lambda_xx`` = 12.4 kg,
-  ``Lambda_zz`` = 6.3 kg, rotational 0.05-0.6 kg m^2. Translation is then under-damped (slowest
-  closed-loop mode -1.6 +- 4.7j rad/s: a 2 cm step settles to < 1 mm in ~2-3 s) and rotation
-  over-damped (time constant ~D/K = 0.3 s at 40 Nm/rad). Pass ``D`` to choose otherwise: the
-  skill executor commands inertia-aware critical damping (the book's Implementation notes,
-  "Damping").
+- **Damping: one rule for every method.** If ``D`` is not given (every evaluation method: ours,
+  the paper's, pose, replay, manual, the oracle), ``D = zeta 2 Lambda^1/2 (Lambda^-1/2 K
+  Lambda^-1/2)^1/2 Lambda^1/2`` with ``zeta = damping_ratio`` (default 1): modal critical
+  damping of ``Lambda e'' + D e' + K e`` w.r.t. the controller model's own ``Lambda(q)``
+  (:func:`lfd._qkernels.modal_damping`, the kernel the executor's observation model uses too).
+  The paper's ``D = 40`` for ``K = 400`` (Sec. VI-B, "Skill Learning") is ``2 sqrtm(K)``
+  (:func:`critical_damping`), critical for a UNIT mass; the Panda's task inertia is not unit (at
+  ``Q_HOME`` with armature ``Lambda_xx`` is about 12 kg, ``Lambda_zz`` 6 kg, rotational
+  0.05-0.6 kg m^2), so that rule under-damps translation (a replayed motion overshoots into a
+  contact and succeeds by impact) and over-damps rotation. With one rule, a comparison of
+  methods compares what they command (poses, stiffness), not their dampings.
+
+  Refresh: ``D`` is recomputed when ``K`` changes (with the ``Lambda`` of the latest control
+  step, or at the null-space posture before the first step) and, at constant ``K``, every
+  ``damping_refresh`` seconds (default 10 ms, the model's sample rate, at which the skill
+  executor used to refresh it) inside the compiled step, with that step's ``Lambda``; the first
+  step after :meth:`~CartesianImpedanceController.reset` refreshes it too. ``set_stiffness`` with
+  an unchanged ``K`` (equal entries) returns at once, so a method that repeats its ``K`` every
+  step pays nothing for it. An explicit ``D`` (symmetric PSD) overrides the rule until the next
+  ``K`` without ``D``.
 - Torque limits: ``tau`` is the total command (gravity included), saturated at
   :data:`lfd.sim.robot.TORQUE_LIMITS`. The torque-rate limit (:data:`TORQUE_RATE_LIMIT`,
   1000 Nm/s, i.e. 1 Nm per 1 ms step) acts on ``tau - g(q)``, like libfranka's ``limitRate``
@@ -56,7 +68,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from lfd._qkernels import mat2quat, qlog
+from lfd._qkernels import mat2quat, modal_damping, qlog
 from lfd.manifolds import tangent_diagonal
 from lfd.sim.robot import (
     Q_HOME,
@@ -74,6 +86,7 @@ __all__ = [
     "DEFAULT_STIFFNESS_DIAGONAL",
     "DEFAULT_TRANSLATIONAL_STIFFNESS",
     "CartesianImpedanceController",
+    "DAMPING_REFRESH",
     "critical_damping",
     "orientation_error",
     "stiffness_matrix",
@@ -84,7 +97,7 @@ DEFAULT_TRANSLATIONAL_STIFFNESS = 400.0
 DEFAULT_ROTATIONAL_STIFFNESS = 40.0
 """Rotational stiffness [Nm/rad]. The paper gives 400 "with appropriate dimensions"; 400 Nm/rad
 would be far stiffer than the translational part at the fingertips (lever ~0.1 m), so we use a
-tenth: 1 deg of error gives 0.7 Nm, D = 2 sqrt(40) = 12.6 Nm s/rad."""
+tenth: 1 deg of error gives 0.7 Nm."""
 DEFAULT_STIFFNESS_DIAGONAL = tangent_diagonal(DEFAULT_TRANSLATIONAL_STIFFNESS,
                                               DEFAULT_ROTATIONAL_STIFFNESS)
 """Default stiffness as a 6-vector: (400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
@@ -92,6 +105,9 @@ DEFAULT_STIFFNESS_DIAGONAL.setflags(write=False)
 DEFAULT_STIFFNESS = np.diag(DEFAULT_STIFFNESS_DIAGONAL)
 """Default 6x6 stiffness: diag(400, 400, 400 N/m, 40, 40, 40 Nm/rad)."""
 DEFAULT_STIFFNESS.setflags(write=False)
+DAMPING_REFRESH = 0.01
+"""Period [s] at which the damping rule re-reads ``Lambda(q)`` at constant stiffness: the skill
+model's 10 ms sample (the task inertia changes with the arm's configuration, slowly)."""
 DEFAULT_NULLSPACE_STIFFNESS = 10.0
 """Joint-space posture stiffness [Nm/rad] of the null-space task (damping 2 sqrt(k))."""
 
@@ -107,14 +123,43 @@ def _mat6(x, name: str) -> np.ndarray:
         a = np.diag(a)
     if a.shape != (6, 6):
         raise ValueError(f"{name} must be a 6x6 matrix or a 6-vector (diagonal), got {a.shape}")
-    if not np.isfinite(a).all():
+    out = np.empty((6, 6))
+    # compiled: this runs at every gain change of the 1 kHz loop (the force blend: every step)
+    err = _symmetrized(np.ascontiguousarray(a), out)
+    if err == 1:
         raise ValueError(f"{name} contains NaN or inf")
-    # np.allclose(a, a.T, rtol=1e-9, atol=1e-9 max(1, max|a|)), without its overhead (this runs
-    # at every gain change of the 1 kHz loop)
-    absa = np.abs(a)
-    if not (np.abs(a - a.T) <= 1e-9 * max(1.0, float(absa.max())) + 1e-9 * absa.T).all():
+    if err == 2:
         raise ValueError(f"{name} must be symmetric")
-    return 0.5 * (a + a.T)
+    return out
+
+
+@numba.njit(cache=True)
+def _symmetrized(a, out):  # pragma: no cover - numba
+    """``out = (a + a^T) / 2``; 1 if ``a`` is not finite, 2 if not symmetric to
+    ``|a - a^T| <= 1e-9 max(1, max|a|) + 1e-9 |a^T|`` (as ``np.allclose``), else 0."""
+    amax = 1.0
+    for i in range(6):
+        for j in range(6):
+            v = a[i, j]
+            if not math.isfinite(v):
+                return 1
+            if abs(v) > amax:
+                amax = abs(v)
+    for i in range(6):
+        for j in range(6):
+            if abs(a[i, j] - a[j, i]) > 1e-9 * amax + 1e-9 * abs(a[j, i]):
+                return 2
+            out[i, j] = 0.5 * (a[i, j] + a[j, i])
+    return 0
+
+
+@numba.njit(cache=True)
+def _same(a, b):  # pragma: no cover - numba
+    """Whether the flat arrays ``a`` and ``b`` (same size) are equal entry by entry."""
+    for i in range(a.size):
+        if a[i] != b[i]:
+            return False
+    return True
 
 
 def _check_spd(K: np.ndarray, name: str) -> None:
@@ -144,7 +189,9 @@ def stiffness_matrix(
 def critical_damping(K: np.ndarray) -> np.ndarray:
     """``D = 2 sqrtm(K)``: critical damping of a unit mass (paper: K = 400 I -> D = 40 I).
 
-    ``K`` (6x6, or a 6-vector diagonal) must be symmetric positive semi-definite.
+    Not the controller's rule (module docstring, "Damping": modal critical damping w.r.t. the
+    arm's task inertia); kept to state the paper's numbers. ``K`` (6x6, or a 6-vector diagonal)
+    must be symmetric positive semi-definite.
     """
     K = _mat6(K, "K")
     w, V = np.linalg.eigh(K)
@@ -223,7 +270,9 @@ def _impedance_kernel(
     C qd + g; grav (7) g; jdqd (6) Jdot qd; H (4,4) homogeneous TCP pose; q, qd (7).
     target = [p_d (3), quat_d wxyz (4), v_d (6), a_d (6)]; K, D (6,6);
     nullspace = [q_0 (7), K_0 diag (7), D_0 diag (7)]; limits = [tau_max (7), dtau_max];
-    params = [coriolis (0/1), lambda_reg]; state (7) previous user torque (in/out);
+    params = [coriolis (0/1), lambda_reg, refresh (0/1), zeta]: with refresh, D is first
+    overwritten by the damping rule for this step's Lambda (:func:`modal_damping`);
+    state (7) previous user torque (in/out);
     out = [tau (7), F (6), e (6), xdot (6)]; work: scratch (>= 200).
     Returns True if the torque is finite.
     """
@@ -307,6 +356,9 @@ def _impedance_kernel(
                 s -= A[k, i] * Lam[k, c]
             Lam[i, c] = s / A[i, i]
 
+    if params[2] != 0.0:  # the damping rule, refreshed with this step's Lambda
+        modal_damping(K, Lam, params[3], D)
+
     # u = a_d - Jdot qd (with Omega) or a_d (without). fvec = K e + D (v_d - xdot) + Lambda u.
     for i in range(6):
         u[i] = target[13 + i] - (jdqd[i] if coriolis else 0.0)
@@ -381,7 +433,11 @@ class CartesianImpedanceController:
         Control period [s] (1 kHz: 1e-3), used by the torque-rate limit.
     K, D:
         Initial stiffness (6x6 SPD, N/m and Nm/rad; default :data:`DEFAULT_STIFFNESS`) and
-        damping (6x6 symmetric PSD; default ``2 sqrtm(K)``).
+        damping (6x6 symmetric PSD; default: the damping rule of the module docstring, modal
+        critical damping w.r.t. this model's ``Lambda(q)``).
+    damping_ratio, damping_refresh:
+        ``zeta`` of the damping rule (1: critical) and the period [s] at which it re-reads
+        ``Lambda`` at constant ``K`` (default :data:`DAMPING_REFRESH`).
     q_null, nullspace_stiffness, nullspace_damping:
         Posture of the null-space task (default :data:`lfd.sim.robot.Q_HOME`), its joint
         stiffness [Nm/rad] (scalar or 7) and damping [Nm s/rad] (default ``2 sqrt(stiffness)``).
@@ -411,6 +467,8 @@ class CartesianImpedanceController:
         torque_limits: Sequence[float] | np.ndarray = TORQUE_LIMITS,
         torque_rate_limit: float = TORQUE_RATE_LIMIT,
         lambda_reg: float = 1e-6,
+        damping_ratio: float = 1.0,
+        damping_refresh: float = DAMPING_REFRESH,
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
@@ -421,13 +479,23 @@ class CartesianImpedanceController:
             raise ValueError(f"torque_rate_limit must be positive, got {torque_rate_limit}")
         if not (np.isfinite(lambda_reg) and lambda_reg >= 0):
             raise ValueError(f"lambda_reg must be >= 0, got {lambda_reg}")
+        if not (np.isfinite(damping_ratio) and damping_ratio >= 0):
+            raise ValueError(f"damping_ratio must be >= 0, got {damping_ratio}")
+        if not (np.isfinite(damping_refresh) and damping_refresh > 0):
+            raise ValueError(f"damping_refresh must be positive, got {damping_refresh}")
         self.kin = kinematics
         self.model = kinematics.model
         self.data = self.model.createData()
         self.frame = kinematics.tcp_frame
         self.dt = float(dt)
         self._limits = np.concatenate([limits, [torque_rate_limit * dt]])
-        self._params = np.array([1.0 if coriolis else 0.0, float(lambda_reg)])
+        self._params = np.array([1.0 if coriolis else 0.0, float(lambda_reg), 0.0,
+                                 float(damping_ratio)])
+        #: control steps between two refreshes of the damping rule at constant K
+        self._refresh_steps = max(1, int(round(damping_refresh / dt)))
+        self._since_refresh = 0
+        self._auto_damping = False  # D follows the damping rule (no explicit D)
+        self._lam_valid = False  # the kernel's Lambda (work[127:163]) is of a control step
         self._state = np.zeros(7)
         self._out = np.zeros(25)
         self._work = np.zeros(200)
@@ -437,12 +505,13 @@ class CartesianImpedanceController:
         self._D = np.zeros((6, 6))
         self._K_src: np.ndarray | None = None
         self._null = np.zeros(21)
+        self._null[:7] = check_vec(q_null, 7, "q_null")
         self._teach = False
         self._teach_damping = np.zeros(7)
         self._user = np.zeros(7)
         self._zeros7 = np.zeros(7)
-        self.set_stiffness(K, D)
         self.set_nullspace(q_null, nullspace_stiffness, nullspace_damping)
+        self.set_stiffness(K, D)
         self._has_target = False
 
     # -- configuration --------------------------------------------------------------------
@@ -450,26 +519,47 @@ class CartesianImpedanceController:
     def set_stiffness(self, K, D=None) -> None:
         """Set stiffness ``K`` (6x6 SPD, or 6-vector diagonal) and damping ``D``.
 
-        ``D`` (symmetric PSD) defaults to ``2 sqrtm(K)`` (:func:`critical_damping`).
+        ``D`` (symmetric PSD) defaults to the damping rule (module docstring: modal critical
+        damping w.r.t. ``Lambda`` of the latest control step, refreshed every
+        ``damping_refresh``). Without ``D``, an unchanged ``K`` (equal entries) is a no-op.
         """
         Kin = np.asarray(K, dtype=float)
+        src = self._K_src
         if (
             D is None
-            and self._K_src is not None
-            and Kin.shape == self._K_src.shape
-            and (np.array_equal(Kin, self._K_src))
+            and src is not None
+            and Kin.shape == src.shape
+            and _same(Kin.ravel(), src.ravel())
         ):
-            return  # unchanged: skip the SPD check and the matrix square root
+            return  # unchanged: no check, no damping computation
         Km = _mat6(Kin, "K")
-        _check_spd(Km, "K")
         if D is None:
-            Dm = critical_damping(Km)
+            # the damping rule; its generalised eigenvalues check that K is positive definite
+            if modal_damping(Km, self._inertia(), self._params[3], self._D) <= 0.0:
+                _check_spd(Km, "K")  # raises, naming K's eigenvalues
+                raise ValueError("K must be symmetric positive definite")
+            # D is of the latest step's Lambda: refresh N steps after it (at the first step if
+            # there was none)
+            self._since_refresh = 1 if self._lam_valid else self._refresh_steps
         else:
+            _check_spd(Km, "K")
             Dm = _mat6(D, "D")
             _check_psd(Dm, "D")
+            self._D[:] = Dm
         self._K[:] = Km
-        self._D[:] = Dm
+        self._auto_damping = D is None
         self._K_src = Kin.copy() if D is None else None
+
+    def _inertia(self) -> np.ndarray:
+        """``Lambda`` of the latest control step (the kernel's), or at the null-space posture
+        before the first step (where the arm is started)."""
+        if not self._lam_valid:
+            q = self._null[:7].copy()
+            J = self.kin.jacobian(q)
+            A = J @ np.linalg.solve(self.kin.mass_matrix(q), J.T) + self._params[1] * np.eye(6)
+            Lam = np.linalg.inv(A)
+            return 0.5 * (Lam + Lam.T)
+        return self._work[127:163].reshape(6, 6)
 
     def set_target(self, pose, twist=None, accel=None, K=None, D=None) -> None:
         """Desired TCP pose ``x_d`` (7: x, y, z, qw, qx, qy, qz), twist ``xd_dot`` and
@@ -485,6 +575,7 @@ class CartesianImpedanceController:
             _check_psd(Dm, "D")
             self._D[:] = Dm
             self._K_src = None
+            self._auto_damping = False
         self._target[:7] = p
         self._target[7:13] = v
         self._target[13:19] = a
@@ -523,9 +614,11 @@ class CartesianImpedanceController:
             self._has_target = False
 
     def reset(self) -> None:
-        """Forget the torque-rate limiter state and the target (call after a simulation reset)."""
+        """Forget the torque-rate limiter state and the target (call after a simulation reset);
+        the damping rule re-reads ``Lambda`` at the next step (the configuration jumped)."""
         self._state[:] = 0.0
         self._has_target = False
+        self._since_refresh = self._refresh_steps
 
     # -- state --------------------------------------------------------------------------
 
@@ -580,6 +673,9 @@ class CartesianImpedanceController:
             jdqd = pin.getFrameClassicalAcceleration(
                 model, data, fid, pin.LOCAL_WORLD_ALIGNED
             ).vector
+            refresh = self._auto_damping and self._since_refresh >= self._refresh_steps
+            self._params[2] = 1.0 if refresh else 0.0
+            self._since_refresh = 1 if refresh else self._since_refresh + 1
             ok = _impedance_kernel(
                 J,
                 data.M,
@@ -599,6 +695,7 @@ class CartesianImpedanceController:
                 self._out,
                 self._work,
             )
+            self._lam_valid = True
         if not ok:
             raise RuntimeError(
                 f"impedance controller produced a non-finite torque at q={q}, qd={qd}"

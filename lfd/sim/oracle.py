@@ -68,7 +68,7 @@ class Segment:
     label: str = ""
     gripper: float | None = None
     grip_force: float = 70.0
-    D: np.ndarray | None = None  #: damping (6 diag); default 2 sqrt(K)
+    D: np.ndarray | None = None  #: damping (6 diag); default the controller's rule
     wiggle: tuple[float, float] = (0.0, 0.0)  #: (radius [m], frequency [Hz]) of a lateral circle
 
 
@@ -155,7 +155,6 @@ def plan_press_pcb(task, force: float = 28.0) -> list[Segment]:
     is the press force commanded through ``x_d = seat - F/K``."""
     yaw = task.fixture_yaw
     Kpress = tangent_diagonal([1500, 1500, 2000], 150)
-    Dpress = 2.0 * np.sqrt(Kpress * np.array([3, 3, 3, 0.05, 0.05, 0.05]))  # ~critical, 3 kg
     F = force  # default 28 N: > 2 x 9.9 N (site 1, pins 1+2), well under 65 N
     tip = P.FINGER_TIP_BELOW_TCP
     segs = []
@@ -168,8 +167,8 @@ def plan_press_pcb(task, force: float = 28.0) -> list[Segment]:
             segs.append(Segment(0.8, tcp_down(touch + [0, 0, 0.008], yaw), Kpress, "transition"))
         segs += [
             Segment(0.3, tcp_down(touch + [0, 0, 0.002], yaw), Kpress, "press"),
-            Segment(0.9, tcp_down(press, yaw), Kpress, "press", D=Dpress),
-            Segment(0.25, tcp_down(press, yaw), Kpress, "press", D=Dpress),
+            Segment(0.9, tcp_down(press, yaw), Kpress, "press"),
+            Segment(0.25, tcp_down(press, yaw), Kpress, "press"),
             Segment(0.4, tcp_down(touch + [0, 0, 0.008 if first else 0.03], yaw),
                     Kpress if first else FREE, "release" if first else "retreat"),
         ]
@@ -290,7 +289,7 @@ def run_oracle(task: Task, **kwargs) -> Recording:
 def replay_poses(task: Task, rec: Recording, K: np.ndarray = DEFAULT_K) -> None:
     """Replay the recorded TCP poses (100 Hz, linearly / geodesically interpolated to 1 kHz)
     with finite-difference twists at stiffness ``K`` (default :data:`DEFAULT_K`, critical
-    damping ``2 sqrt(K)``), and the recorded gripper commands at their times."""
+    the controller's damping rule), and the recorded gripper commands at their times."""
     w = task.world
     t = np.asarray(rec.t)
     poses = np.asarray(rec.pose)

@@ -6,8 +6,10 @@ the same skill code could drive a real Franka:
 
 - :meth:`World.observe` -> :class:`Observation`: TCP pose (7), twist (6, world), wrench (6,
   world), joint state, gripper width, time;
-- :meth:`World.command`: desired pose, twist, acceleration, stiffness ``K``, damping ``D`` of the
-  Cartesian impedance controller (paper eq. 3 / eq. 8, :mod:`lfd.sim.impedance`);
+- :meth:`World.command`: desired pose, twist, acceleration, stiffness ``K`` (and optionally
+  damping ``D``; by default the controller's one damping rule, modal critical damping w.r.t.
+  its model's task inertia) of the Cartesian impedance controller (paper eq. 3 / eq. 8,
+  :mod:`lfd.sim.impedance`);
 - :meth:`World.step`, :meth:`World.reset`, :meth:`World.set_gripper`, :meth:`World.set_teaching`
   (kinesthetic teaching: gravity compensation) and :meth:`World.apply_tcp_wrench` (an external
   push / the simulated teacher's hand).
@@ -507,8 +509,8 @@ class World:
     def command(self, pose, twist=None, accel=None, K=None, D=None) -> None:
         """Impedance target (paper eq. 8): pose ``y*`` (7), twist ``y*'`` and acceleration
         ``y*''`` (6, world; default 0), stiffness ``K`` (6x6 SPD or 6 diagonal; default: keep
-        the current one) and damping ``D`` (default: ``2 sqrtm(K)`` when ``K`` is given, else
-        keep). Held (zero-order) until the next command. Raises ``ValueError`` on bad input and
+        the current one) and damping ``D`` (default: the controller's damping rule, critical
+        w.r.t. its model's task inertia, :mod:`lfd.sim.impedance`). Held (zero-order) until the next command. Raises ``ValueError`` on bad input and
         ``RuntimeError`` in teaching mode."""
         if self.controller.teaching:
             raise RuntimeError("the robot is in teaching mode: call set_teaching(False) first")
