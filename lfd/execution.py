@@ -98,8 +98,9 @@ The control law (eq. 8) and its deviations from the paper
   no damping: the impedance controller applies its one rule to every method (ours, the paper's,
   the baselines), ``D = 2 Lambda^1/2 (Lambda^-1/2 K Lambda^-1/2)^1/2 Lambda^1/2`` (modal
   critical damping of ``Lambda e'' + D e' + K e`` w.r.t. its own model's ``Lambda(q)``, refreshed
-  at each stiffness change and every 10 ms; :class:`lfd.sim.impedance.CartesianImpedanceController`),
-  so that a comparison of methods is not one of dampings. The observation model (``"controller"``)
+  at each stiffness change and every 10 ms;
+  :class:`lfd.sim.impedance.CartesianImpedanceController`), so that a comparison of methods is not
+  one of dampings. The observation model (``"controller"``)
   uses the same rule (:func:`critical_damping_inertia`, one compiled kernel,
   :func:`lfd._qkernels.modal_damping`) with the commanded ``K`` and ``Lambda`` of the interval's
   first 10 ms sample. The virtual gains of eq. 5 (``K_d = 40``) stay those of the data.

@@ -519,9 +519,10 @@ def transfer(world, target: np.ndarray, *, z_safe: float = Z_SAFE, gripper: floa
              release: bool = False, ik: Callable | None = None) -> float:
     """Scripted transfer to ``target`` (7-pose): open the fingers first if ``release``, lift to
     ``z_safe``, move above the target (rotating on the way), descend, settle; the fingers go to
-    ``gripper`` [m] during the lift (None: unchanged). Stiffness :data:`K_TRANSFER` with the controller's damping
-    rule (critical for the arm's task-space inertia, as every method). ``ik(pose, q_init)`` gives the null-space
-    posture at the target (started from ``Q_HOME``, as the per-skill scenes' start). Returns
+    ``gripper`` [m] during the lift (None: unchanged). Stiffness :data:`K_TRANSFER` with the
+    controller's damping rule (critical for the arm's task-space inertia, as every method).
+    ``ik(pose, q_init)`` gives the null-space posture at the target (started from ``Q_HOME``, as the
+    per-skill scenes' start). Returns
     the duration [s]."""
     t0 = world.time
     K = stiffness_matrix(*K_TRANSFER)

@@ -7,9 +7,10 @@ Two methods, registered in :data:`lfd.eval.trials.METHODS` (``method(task, seed)
     1 kHz control rate) and its gripper actions, at the DEFAULT stiffness of the paper
     (``K = 400 N/m``, ``40 Nm/rad``, :data:`DEFAULT_K`) with the controller's damping rule, the
     one of every method (modal critical damping w.r.t. the arm's task inertia,
-    :mod:`lfd.sim.impedance`; the paper's ``D = 40`` is critical for a unit mass only). The demonstration is
-    chosen per trial from the skill's dataset (``data/demos/<skill>/demo_*.npz``) by a seeded
-    draw (:func:`select_demo`; the file is recorded in the trial's ``method_out``). What is
+    :mod:`lfd.sim.impedance`; the paper's ``D = 40`` is critical for a unit mass only). The
+    demonstration is chosen per trial from the skill's dataset
+    (``data/demos/<skill>/demo_*.npz``) by a seeded draw (:func:`select_demo`; the file is recorded
+    in the trial's ``method_out``). What is
     replayed is the measured motion of the kinesthetic teacher, tremor and hesitations
     included (paper: "raw human demonstrations are quite shaky ... replaying such small
     unnecessary movements are often harmful"), and NOT the force: where the teacher pushed
@@ -489,8 +490,8 @@ def lead_in_duration(current: np.ndarray, first: np.ndarray) -> float:
 
 def run_replay(task, demo: Demo, K: np.ndarray = DEFAULT_K) -> dict:
     """Replay ``demo`` on ``task`` at stiffness ``K`` (6, diagonal; default :data:`DEFAULT_K`,
-    the controller's damping rule), re-targeted to the trial's task frame (:func:`retarget`), after a
-    min-jerk lead-in to its first pose. Poses are interpolated between the 100 Hz samples
+    the controller's damping rule), re-targeted to the trial's task frame (:func:`retarget`),
+    after a min-jerk lead-in to its first pose. Poses are interpolated between the 100 Hz samples
     (position linearly, orientation along the geodesic), the recorded twists linearly; no
     acceleration feed-forward. Gripper actions from :func:`gripper_events`."""
     if demo.skill not in (None, task.name):

@@ -7,8 +7,9 @@ A *method* is a callable ``method(task, seed) -> dict | None`` registered in :da
 under a name with :func:`register`: it drives ``task.world`` through the skill for ``task.T``
 seconds; the evaluator (:func:`lfd.eval.trials.run_trial`) then settles and checks. There is one
 way to register: each module that defines methods calls :func:`register` at import (this module:
-``ours``, ``paper``, ``pose``, ``pose-stiff``; :mod:`lfd.eval.baselines`: ``replay``, ``manual``; :mod:`lfd.eval.ablations`:
-the variants on its default grids; :mod:`lfd.eval.trials`: ``oracle``, ``pose-oracle``), and
+``ours``, ``paper``, ``pose``, ``pose-stiff``; :mod:`lfd.eval.baselines`: ``replay``,
+``manual``; :mod:`lfd.eval.ablations`: the variants on its default grids; :mod:`lfd.eval.trials`:
+``oracle``, ``pose-oracle``), and
 :mod:`lfd.eval.trials` imports all of them at its top, so the registry is complete wherever
 trials run. A method with an ``applies_to`` attribute (a set of skills) is not run on other
 skills (:func:`applies`). :func:`get_method` looks a name up with an error that lists the

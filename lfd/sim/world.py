@@ -510,8 +510,9 @@ class World:
         """Impedance target (paper eq. 8): pose ``y*`` (7), twist ``y*'`` and acceleration
         ``y*''`` (6, world; default 0), stiffness ``K`` (6x6 SPD or 6 diagonal; default: keep
         the current one) and damping ``D`` (default: the controller's damping rule, critical
-        w.r.t. its model's task inertia, :mod:`lfd.sim.impedance`). Held (zero-order) until the next command. Raises ``ValueError`` on bad input and
-        ``RuntimeError`` in teaching mode."""
+        w.r.t. its model's task inertia, :mod:`lfd.sim.impedance`). Held (zero-order) until the
+        next command. Raises ``ValueError`` on bad input and ``RuntimeError`` in teaching
+        mode."""
         if self.controller.teaching:
             raise RuntimeError("the robot is in teaching mode: call set_teaching(False) first")
         self.controller.set_target(pose, twist, accel, K, D)
