@@ -41,8 +41,9 @@ dynamics. We implement it as follows (all task-space quantities at the TCP, worl
   Refresh: ``D`` is recomputed when ``K`` changes (with the ``Lambda`` of the latest control
   step, or at the null-space posture before the first step) and, at constant ``K``, every
   ``damping_refresh`` seconds (default 10 ms, the model's sample rate, at which the skill
-  executor used to refresh it) inside the compiled step, with that step's ``Lambda``; the first
-  step after :meth:`~CartesianImpedanceController.reset` refreshes it too. ``set_stiffness`` with
+  executor used to refresh it) after a control step, with that step's ``Lambda`` (the compiled
+  step itself stays free of allocation); the first step after
+  :meth:`~CartesianImpedanceController.reset` refreshes it too. ``set_stiffness`` with
   an unchanged ``K`` (equal entries) returns at once, so a method that repeats its ``K`` every
   step pays nothing for it. An explicit ``D`` (symmetric PSD) overrides the rule until the next
   ``K`` without ``D``.
@@ -270,9 +271,7 @@ def _impedance_kernel(
     C qd + g; grav (7) g; jdqd (6) Jdot qd; H (4,4) homogeneous TCP pose; q, qd (7).
     target = [p_d (3), quat_d wxyz (4), v_d (6), a_d (6)]; K, D (6,6);
     nullspace = [q_0 (7), K_0 diag (7), D_0 diag (7)]; limits = [tau_max (7), dtau_max];
-    params = [coriolis (0/1), lambda_reg, refresh (0/1), zeta]: with refresh, D is first
-    overwritten by the damping rule for this step's Lambda (:func:`modal_damping`);
-    state (7) previous user torque (in/out);
+    params = [coriolis (0/1), lambda_reg]; state (7) previous user torque (in/out);
     out = [tau (7), F (6), e (6), xdot (6)]; work: scratch (>= 200).
     Returns True if the torque is finite.
     """
@@ -355,9 +354,6 @@ def _impedance_kernel(
             for k in range(i + 1, 6):
                 s -= A[k, i] * Lam[k, c]
             Lam[i, c] = s / A[i, i]
-
-    if params[2] != 0.0:  # the damping rule, refreshed with this step's Lambda
-        modal_damping(K, Lam, params[3], D)
 
     # u = a_d - Jdot qd (with Omega) or a_d (without). fvec = K e + D (v_d - xdot) + Lambda u.
     for i in range(6):
@@ -489,8 +485,8 @@ class CartesianImpedanceController:
         self.frame = kinematics.tcp_frame
         self.dt = float(dt)
         self._limits = np.concatenate([limits, [torque_rate_limit * dt]])
-        self._params = np.array([1.0 if coriolis else 0.0, float(lambda_reg), 0.0,
-                                 float(damping_ratio)])
+        self._params = np.array([1.0 if coriolis else 0.0, float(lambda_reg)])
+        self._zeta = float(damping_ratio)
         #: control steps between two refreshes of the damping rule at constant K
         self._refresh_steps = max(1, int(round(damping_refresh / dt)))
         self._since_refresh = 0
@@ -535,12 +531,12 @@ class CartesianImpedanceController:
         Km = _mat6(Kin, "K")
         if D is None:
             # the damping rule; its generalised eigenvalues check that K is positive definite
-            if modal_damping(Km, self._inertia(), self._params[3], self._D) <= 0.0:
+            if modal_damping(Km, self._inertia(), self._zeta, self._D) <= 0.0:
                 _check_spd(Km, "K")  # raises, naming K's eigenvalues
                 raise ValueError("K must be symmetric positive definite")
-            # D is of the latest step's Lambda: refresh N steps after it (at the first step if
-            # there was none)
-            self._since_refresh = 1 if self._lam_valid else self._refresh_steps
+            # D is of the latest step's Lambda: refreshed N steps after it (after the first step
+            # if there was none)
+            self._since_refresh = 0 if self._lam_valid else self._refresh_steps - 1
         else:
             _check_spd(Km, "K")
             Dm = _mat6(D, "D")
@@ -618,7 +614,7 @@ class CartesianImpedanceController:
         the damping rule re-reads ``Lambda`` at the next step (the configuration jumped)."""
         self._state[:] = 0.0
         self._has_target = False
-        self._since_refresh = self._refresh_steps
+        self._since_refresh = self._refresh_steps - 1
 
     # -- state --------------------------------------------------------------------------
 
@@ -673,9 +669,6 @@ class CartesianImpedanceController:
             jdqd = pin.getFrameClassicalAcceleration(
                 model, data, fid, pin.LOCAL_WORLD_ALIGNED
             ).vector
-            refresh = self._auto_damping and self._since_refresh >= self._refresh_steps
-            self._params[2] = 1.0 if refresh else 0.0
-            self._since_refresh = 1 if refresh else self._since_refresh + 1
             ok = _impedance_kernel(
                 J,
                 data.M,
@@ -696,6 +689,12 @@ class CartesianImpedanceController:
                 self._work,
             )
             self._lam_valid = True
+            # the damping rule's refresh at constant K, with this step's Lambda (from the next
+            # step on; outside the kernel, which stays free of allocation)
+            self._since_refresh += 1
+            if self._auto_damping and self._since_refresh >= self._refresh_steps:
+                modal_damping(self._K, self._work[127:163].reshape(6, 6), self._zeta, self._D)
+                self._since_refresh = 0
         if not ok:
             raise RuntimeError(
                 f"impedance controller produced a non-finite torque at q={q}, qd={qd}"
