@@ -7,7 +7,11 @@ order, world-frame rotation vectors) for the compiled product of Gaussians
 (the shorter of ``q`` / ``-q``) and :func:`~lfd.manifolds.quat_exp`, which the tests compare them
 with. Scalars in, tuples out: no allocation inside the loops. Also the compiled Shepperd
 conversion of a rotation matrix to a quaternion (:func:`mat2quat`, writing into a given array)
-of the 1 kHz impedance controller and the simulated robot's pose readout.
+of the 1 kHz impedance controller and the simulated robot's pose readout, and the single-pose
+:func:`exp_pose` / :func:`log_pose` callable from Python (the executor's per-step anchor, its
+10 ms observation and transition check): the same operations in the same order as
+:meth:`lfd.manifolds.R3S3.exp` / :meth:`~lfd.manifolds.R3S3.log`, so the results are the same
+bits, without numpy's per-call overhead on a 7-vector (the tests compare them bit for bit).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import math
 
 import numba
 
-__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp", "mat2quat"]
+__all__ = ["qmul", "qlog", "qexp", "pose_log", "pose_exp", "exp_pose", "log_pose", "mat2quat"]
 
 
 @numba.njit(inline="always")
@@ -88,6 +92,20 @@ def pose_exp(x, v, out):  # pragma: no cover - compiled
     out[4] = q[1]
     out[5] = q[2]
     out[6] = q[3]
+
+
+@numba.njit(cache=True)
+def exp_pose(x, v, out):  # pragma: no cover - compiled
+    """:func:`pose_exp` callable from Python: ``out[:7] = Exp_x(v)``; returns ``out``."""
+    pose_exp(x, v, out)
+    return out
+
+
+@numba.njit(cache=True)
+def log_pose(x, y, out):  # pragma: no cover - compiled
+    """:func:`pose_log` callable from Python: ``out[:6] = Log_x(y)``; returns ``out``."""
+    pose_log(x, y, out)
+    return out
 
 
 @numba.njit(cache=True)

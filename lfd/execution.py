@@ -147,7 +147,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from lfd._qkernels import pose_log, qlog
+from lfd._qkernels import exp_pose, log_pose, pose_log, qlog
 from lfd.io import load_archive, save_archive
 from lfd.lqt import LQTConvergenceWarning, LQTGains, lqt_gains, lqt_pose
 from lfd.manifolds import R3S3
@@ -1163,18 +1163,19 @@ class SkillExecutor:
         ar = (cmd.twist - st.cmd_twist_prev) / DT if ell > 0 else np.zeros(6)
         st.v_prev, st.cmd_twist_prev = v.copy(), cmd.twist.copy()
         K, D = st.K_cmd, st.D_cmd
+        # Exp of one pose: the compiled exp_pose (R3S3.exp's operations, the same bits)
         if not self.skill.use_force:
             y = x.copy()
         elif self.cfg.observation == "eq5":
             u = self.skill.K_d @ v + a - f
-            y = R3S3.exp(x, np.linalg.solve(K, u))
+            y = exp_pose(x, np.linalg.solve(K, u), np.empty(7))
         elif self.cfg.observation == "controller":
             u = D @ (v - cmd.twist) + st.Lam @ (a - ar) - f
-            y = R3S3.exp(x, np.linalg.solve(K, u))
+            y = exp_pose(x, np.linalg.solve(K, u), np.empty(7))
         else:  # eq. 8's closed loop under tracking (x' = y*', x'' = y*''): K (y - x) = -f
-            y = R3S3.exp(x, np.linalg.solve(K, -f))
+            y = exp_pose(x, np.linalg.solve(K, -f), np.empty(7))
         if st.offset_cmd is not None:  # force_blend: the spring's anchor was y* + o
-            y = R3S3.exp(y, -st.offset_cmd)
+            y = exp_pose(y, -st.offset_cmd, np.empty(7))
         y[3:] /= np.linalg.norm(y[3:])
         return y
 
@@ -1226,7 +1227,7 @@ class SkillExecutor:
         samples; ``d_y`` then grows with the distance from ``z`` (transition speed
         ``1 / transition_steps_per_m``), at most :attr:`max_transition_steps`."""
         st, cfg = self.state, self.cfg
-        e = R3S3.log(z_pose, st.y_last)
+        e = log_pose(z_pose, st.y_last, np.empty(6))
         maha2 = float(e @ np.linalg.solve(st.gmm.covs[current] + self.transition_noise_cov, e))
         dist = float(np.linalg.norm(e[:3]) + cfg.rotation_length * np.linalg.norm(e[3:]))
         st.outside = st.outside + 1 if maha2 > cfg.transition_gate else 0
@@ -1329,7 +1330,10 @@ class SkillExecutor:
             self._blend_forces()  # every control step: the offset follows the reference
         # force_blend: the anchor is y* shifted by the stiffness-weighted attractor's offset
         st.offset_cmd = st.offset
-        cmd.pose[:] = ref.pose if st.offset is None else R3S3.exp(ref.pose, st.offset)
+        if st.offset is None:
+            cmd.pose[:] = ref.pose
+        else:  # compiled Exp of one pose, in place (R3S3.exp's operations, the same bits)
+            exp_pose(ref.pose, st.offset, cmd.pose)
         self._gripper(k, tau)
         if st.gains_changed:
             self.world.command(cmd.pose, cmd.twist, cmd.accel, st.K_cmd, st.D_cmd)

@@ -323,3 +323,22 @@ def test_xyzw_reorder_refuses_other_shapes():
         quat_from_xyzw([1.0, 0.0, 0.0])
     with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
         quat_to_xyzw(np.zeros((2, 3)))
+
+
+# the compiled single-pose Exp / Log of the executor's 1 kHz loop (lfd._qkernels) against the
+# numpy maps they replace there: the same operations in the same order, so the same bits,
+# across the series branches (|v_rot| < 1e-4 for Exp, |v| < 1e-6 for Log) and both signs of q
+@SETTINGS
+@given(poses, vec3, rotvecs(), st.floats(-14.0, 0.0), st.booleans())
+def test_compiled_single_pose_exp_log_are_r3s3s_bits(x, dp, w, log_scale, flip):
+    from lfd._qkernels import exp_pose, log_pose
+
+    v = np.concatenate([dp, w * 10.0 ** log_scale])
+    y = exp_pose(x, v, np.empty(7))
+    np.testing.assert_array_equal(y, R3S3.exp(x, v))
+    y[3:] /= np.linalg.norm(y[3:])
+    if flip:
+        y[3:] *= -1.0
+    np.testing.assert_array_equal(log_pose(x, y, np.empty(6)), R3S3.log(x, y))
+    out = np.empty(7)
+    assert exp_pose(x, v, out) is out  # written in place (the executor's anchor pose)
