@@ -104,6 +104,44 @@ def test_replan_exec_errors(monkeypatch):
         bench.benchmark_replan_exec(["slide_peg"])
 
 
+def test_trial_walls_time_every_applicable_method_after_a_warm_up(monkeypatch):
+    # a fake trial whose wall is set by the method (ours 3x replay), manual not applicable to
+    # slide_peg: the warm-up trial is not timed, the ratio is of the timed trials' means
+    calls = []
+    cost = {"ours": 0.3, "replay": 0.1, "manual": 0.2}
+
+    def fake_trial(skill, method, seed):
+        calls.append((skill, method, seed))
+        if method == "manual" and skill == "slide_peg":
+            return {"applicable": False, "success": False, "build_s": 0.0, "run_s": 0.0}
+        first = sum(c[:2] == (skill, method) for c in calls) == 1
+        run = 100.0 if first else cost[method] * (1 + (seed % 2))  # the warm-up is slow
+        return {"applicable": True, "success": method != "replay", "build_s": 0.01,
+                "run_s": run}
+
+    monkeypatch.setattr(bench, "run_trial", fake_trial)
+    res = bench.benchmark_trial_walls(["press_pcb", "slide_peg"], ["ours", "replay", "manual"],
+                                      seed=3, trials=2)
+    seeds = [bench.trial_seed(3, i) for i in range(2)]
+    assert res["trial_wall_seeds"] == seeds
+    per = res["trial_wall_s"]["press_pcb"]
+    mult = np.mean([1 + (s % 2) for s in seeds])
+    assert per["ours"]["wall_s"] == pytest.approx(0.01 + 0.3 * mult)
+    assert per["replay"]["successes"] == 0 and per["ours"]["successes"] == 2
+    assert per["ours_over_replay"] == pytest.approx((0.01 + 0.3 * mult) / (0.01 + 0.1 * mult))
+    assert "manual" in per and "manual" not in res["trial_wall_s"]["slide_peg"]
+    assert res["trial_ours_over_replay"] == max(
+        p["ours_over_replay_cpu"] for p in res["trial_wall_s"].values())
+    assert len(calls) == 2 * 3 * 3 - 2  # warm-up + 2 per pair; manual on slide_peg: one probe
+    json.dumps(res)
+    with pytest.raises(ValueError, match="unknown skill"):
+        bench.benchmark_trial_walls(["juggle"])
+    with pytest.raises(ValueError, match="no skills or no methods"):
+        bench.benchmark_trial_walls([], ["ours"])
+    with pytest.raises(ValueError, match="positive integer"):
+        bench.benchmark_trial_walls(["press_pcb"], trials=0)
+
+
 def test_target_report():
     rep = bench.target_report({"learn_s": 0.7, "replan_exec_ms": 0.5, "sim_rtf": 12.0,
                                "replan_synthetic_ms": "n/a"})
@@ -128,7 +166,8 @@ def test_run_benchmarks_records_machine_seeds_targets_and_errors(monkeypatch, ca
     assert res["targets"]["replan_exec_ms"]["met"] is True and "learn_s" not in res["targets"]
     m = res["machine"]
     assert m["cores"] >= 1 and len(m["load_start"]) == 3 and len(m["load_end"]) == 3
-    assert res["seeds"] == {"synthetic": bench.SYNTHETIC_SEED, "replan_exec": 3}
+    assert res["seeds"] == {"synthetic": bench.SYNTHETIC_SEED, "replan_exec": 3,
+                            "trials": bench.TRIAL_WALL_SEED}
     assert "ERROR in learn" in out
 
 
@@ -141,3 +180,9 @@ def test_bad_section_and_cli_parsing(monkeypatch):
                              "--replan-skills", "slide_peg", "--replan-seed", "4"]) == 0
     assert seen["sections"] == ["learn"] and seen["learn_skill"] == "pick_shaft"
     assert seen["replan_skills"] == ["slide_peg"] and seen["replan_seed"] == 4
+    assert bench.bench_main(["--only", "trials", "--trial-skills", "press_pcb",
+                             "--trial-methods", "ours,replay", "--trial-seed", "7",
+                             "--trials", "3"]) == 0
+    assert seen["sections"] == ["trials"] and seen["trial_skills"] == ["press_pcb"]
+    assert seen["trial_methods"] == ["ours", "replay"]
+    assert seen["trial_seed_base"] == 7 and seen["trials"] == 3

@@ -24,12 +24,21 @@ caches):
                            with a fixed seed, the initial synthesis excluded
                            (``ExecutionTrace.replan_stats``); median, p90, max, count, per skill
 ``sim_rtf``                simulation real-time factor with the controller in the loop, one core
+``trial_wall_s``           per-trial wall (and process CPU) time of each method on task scenes, as
+                           ``lfd evaluate`` counts it (scene build + execution + settle + check,
+                           :func:`lfd.eval.trials.run_trial`), a few trials per skill after one
+                           untimed warm-up trial per (skill, method) (learning, JIT); per skill
+                           the ratio ``ours / replay`` of the mean walls and of the mean CPU
+                           times, and ``trial_ours_over_replay`` (the largest CPU ratio): the
+                           cost of the sweeps (``nox -s sweeps``) is the sum of these trials
 =========================  ========================================================================
 
 Targets (:data:`TARGETS`; the book's Implementation notes, "Performance"): the learning of the
 largest skill (``learn_s``), one re-plan inside real executions within the 1 ms control cycle
 (``replan_exec_ms``, median; the synthetic cold figure is reported against the same target for
-reference) and the simulation's real-time factor (``sim_rtf``). They are reported (``targets``
+reference), the simulation's real-time factor (``sim_rtf``) and ours' trial against
+replay's on the same scenes (``trial_ours_over_replay``: the executor's own work per trial, on
+top of the simulation that every method pays). They are reported (``targets``
 in the JSON: value, target, met), never asserted. The JSON also records the machine (cores, load
 averages before and after) and every seed: on a shared machine the wall times include waiting
 for a core (a re-plan doing the same work as the others, same LQT iterations and gains reuse,
@@ -58,6 +67,7 @@ from lfd.attractor import attractor, control_input
 from lfd.cli import ArgumentParser, checks
 from lfd.demo import load_demos
 from lfd.eval.methods import VARIANTS, run_skill_method
+from lfd.eval.trials import run_trial, trial_seed
 from lfd.lqt import lqt_pose
 from lfd.manifolds import R3S3
 from lfd.paths import demo_root
@@ -81,6 +91,11 @@ __all__ = [
     "TARGETS",
     "REPLAN_EXEC_SKILLS",
     "REPLAN_EXEC_SEED",
+    "benchmark_trial_walls",
+    "TRIAL_WALL_SKILLS",
+    "TRIAL_WALL_METHODS",
+    "TRIAL_WALL_SEED",
+    "TRIAL_WALL_TRIALS",
 ]
 
 #: name -> (comparison, limit, what is measured): the performance floor the project keeps.
@@ -89,7 +104,16 @@ TARGETS: dict[str, tuple[str, float, str]] = {
     "replan_exec_ms": ("<=", 1.0, "median re-plan inside real executions, wall ms"),
     "replan_synthetic_ms": ("<=", 1.0, "one cold re-plan on synthetic data (reference), ms"),
     "sim_rtf": (">=", 10.0, "simulation real-time factor with the controller, one core"),
+    "trial_ours_over_replay": ("<=", 2.0, "ours' trial over replay's on the same scenes, CPU"),
 }
+
+#: Scenes, methods, base seed and trials of ``trial_wall_s`` (the two scenes where ours'
+#: trial cost the most over replay's; the trials' seeds are ``trial_seed(seed, i)`` of
+#: :mod:`lfd.eval.trials`, a tuning seed's).
+TRIAL_WALL_SKILLS = ("press_pcb", "slide_peg")
+TRIAL_WALL_METHODS = ("ours", "pose", "replay", "manual")
+TRIAL_WALL_SEED = 3
+TRIAL_WALL_TRIALS = 2
 
 #: Scenes and seed of ``replan_exec_ms`` (the insertion with the most components and the
 #: largest skill of Table I by component count).
@@ -267,6 +291,59 @@ def benchmark_replan_exec(skills: Sequence[str] = REPLAN_EXEC_SKILLS,
 
 
 # ---------------------------------------------------------------------------------------------
+# trial_wall_s: the per-trial cost of each method, the cost of the sweeps
+# ---------------------------------------------------------------------------------------------
+def benchmark_trial_walls(skills: Sequence[str] = TRIAL_WALL_SKILLS,
+                          methods: Sequence[str] = TRIAL_WALL_METHODS,
+                          seed: int = TRIAL_WALL_SEED, trials: int = TRIAL_WALL_TRIALS) -> dict:
+    """Per-trial wall and process CPU time of every method on ``trials`` scenes per skill.
+
+    A trial is :func:`lfd.eval.trials.run_trial` (what ``lfd evaluate`` times: build, execute,
+    settle, check) of the trial seeds ``trial_seed(seed, i)``; one untimed trial per (skill,
+    method) first, so that the learning of the skill (``learn_s``) and the JIT compilation are
+    not counted. A method that does not apply to a skill is left out. Per skill and method:
+    mean ``wall_s``, ``cpu_s``, the ``successes``; per skill ``ours_over_replay`` (walls) and
+    ``ours_over_replay_cpu``. ``trial_ours_over_replay``: the largest CPU ratio over the skills
+    (CPU time: on a shared machine the walls include waiting for a core).
+    """
+    skills, methods = list(skills), list(methods)
+    if not skills or not methods:
+        raise ValueError("benchmark_trial_walls: no skills or no methods given")
+    unknown = [s for s in skills if s not in SKILLS]
+    if unknown:
+        raise ValueError(f"unknown skill(s) {unknown}; known: {', '.join(SKILLS)}")
+    if int(trials) != trials or trials < 1:
+        raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    seeds = [trial_seed(int(seed), i) for i in range(int(trials))]
+    walls: dict[str, dict] = {}
+    for skill in skills:
+        per: dict[str, dict] = {}
+        for method in methods:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                if not run_trial(skill, method, seeds[0])["applicable"]:  # warm-up
+                    continue
+                w, c, ok = [], [], 0
+                for s in seeds:
+                    c0 = time.process_time()
+                    r = run_trial(skill, method, s)
+                    c.append(time.process_time() - c0)
+                    w.append(r["build_s"] + r["run_s"])
+                    ok += bool(r["success"])
+            per[method] = {"wall_s": float(np.mean(w)), "cpu_s": float(np.mean(c)),
+                           "successes": ok, "trials": len(seeds)}
+        if "ours" in per and "replay" in per:
+            per["ours_over_replay"] = per["ours"]["wall_s"] / per["replay"]["wall_s"]
+            per["ours_over_replay_cpu"] = per["ours"]["cpu_s"] / per["replay"]["cpu_s"]
+        walls[skill] = per
+    out: dict = {"trial_wall_s": walls, "trial_wall_seeds": seeds}
+    ratios = [p["ours_over_replay_cpu"] for p in walls.values() if "ours_over_replay_cpu" in p]
+    if ratios:
+        out["trial_ours_over_replay"] = float(max(ratios))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
 def target_report(res: dict) -> dict:
     """``{name: {"value", "target", "met"}}`` for every figure of :data:`TARGETS` in ``res``."""
     out = {}
@@ -368,13 +445,17 @@ def run_benchmarks(repeats: int = 50, quick: bool = False, progress: bool = True
                    learn_skill: str | None = None, learn_repeats: int = 3,
                    replan_skills: Sequence[str] = REPLAN_EXEC_SKILLS,
                    replan_seed: int = REPLAN_EXEC_SEED, sections: Sequence[str] | None = None,
+                   trial_skills: Sequence[str] = TRIAL_WALL_SKILLS,
+                   trial_methods: Sequence[str] = TRIAL_WALL_METHODS,
+                   trial_seed_base: int = TRIAL_WALL_SEED, trials: int = TRIAL_WALL_TRIALS,
                    ) -> dict:
     """Run the benchmarks; return a dict of figures (module docstring), with ``targets``,
     ``machine``, ``seeds`` and, if any section failed, ``errors``.
 
-    ``sections`` (default all): a subset of ``synthetic``, ``learn``, ``replan_exec``, ``sim``.
+    ``sections`` (default all): a subset of ``synthetic``, ``learn``, ``replan_exec``, ``sim``,
+    ``trials``.
     """
-    all_sections = ("synthetic", "learn", "replan_exec", "sim")
+    all_sections = ("synthetic", "learn", "replan_exec", "sim", "trials")
     sections = all_sections if sections is None else tuple(sections)
     bad = [s for s in sections if s not in all_sections]
     if bad:
@@ -383,7 +464,8 @@ def run_benchmarks(repeats: int = 50, quick: bool = False, progress: bool = True
         repeats = max(3, repeats // 10)
     say = print if progress else (lambda *a, **k: None)
     out: dict = {"repeats": repeats, "quick": bool(quick),
-                 "seeds": {"synthetic": SYNTHETIC_SEED, "replan_exec": int(replan_seed)}}
+                 "seeds": {"synthetic": SYNTHETIC_SEED, "replan_exec": int(replan_seed),
+                           "trials": int(trial_seed_base)}}
     machine = machine_info()
     if "synthetic" in sections:
         _section(out, "synthetic", lambda: _synthetic(repeats, quick, say), say)
@@ -397,6 +479,9 @@ def run_benchmarks(repeats: int = 50, quick: bool = False, progress: bool = True
 
         _section(out, "sim", lambda: {"sim_rtf": float(sim_rtf(seconds=1.0 if quick else 3.0))},
                  say)
+    if "trials" in sections:
+        _section(out, "trials", lambda: benchmark_trial_walls(trial_skills, trial_methods,
+                                                              trial_seed_base, trials), say)
     machine["load_end"] = machine_info()["load"]
     machine["load_start"] = machine.pop("load")
     out["machine"] = machine
@@ -419,6 +504,13 @@ def _table(res: dict) -> str:
         rows.append(f"  re-plans {skill:<13} n {r.get('n')}, median {r.get('median_ms', 0):.3f} "
                     f"ms, p90 {r.get('p90_ms', 0):.3f}, max {r.get('max_ms', 0):.3f}; "
                     f"{'success' if r['success'] else 'FAILURE'} ({r['reason']})")
+    for skill, per in res.get("trial_wall_s", {}).items():
+        cells = ", ".join(f"{k} {v['wall_s']:.2f} s (cpu {v['cpu_s']:.2f})"
+                          for k, v in per.items() if isinstance(v, dict))
+        ratio = per.get("ours_over_replay")
+        tail = (f"; ours/replay {ratio:.2f} (cpu {per['ours_over_replay_cpu']:.2f})"
+                if ratio is not None else "")
+        rows.append(f"  trial {skill:<16} {cells}{tail}")
     m = res.get("machine", {})
     rows.append(f"  machine: {m.get('cores')} cores, load {m.get('load_start')} -> "
                 f"{m.get('load_end')}")
@@ -459,14 +551,27 @@ def bench_main(argv=None) -> int:
                     help="comma-separated scenes of replan_exec_ms")
     ap.add_argument("--replan-seed", type=int, default=REPLAN_EXEC_SEED,
                     help="scene seed of replan_exec_ms")
+    ap.add_argument("--trial-skills", default=",".join(TRIAL_WALL_SKILLS),
+                    help="comma-separated scenes of trial_wall_s")
+    ap.add_argument("--trial-methods", default=",".join(TRIAL_WALL_METHODS),
+                    help="comma-separated methods of trial_wall_s")
+    ap.add_argument("--trial-seed", type=int, default=TRIAL_WALL_SEED,
+                    help="base seed of trial_wall_s's trials")
+    ap.add_argument("--trials", type=int, default=TRIAL_WALL_TRIALS,
+                    help="timed trials per skill and method of trial_wall_s")
     ap.add_argument("--only", default=None,
-                    help="comma-separated sections: synthetic, learn, replan_exec, sim")
+                    help="comma-separated sections: synthetic, learn, replan_exec, sim, trials")
     a = ap.parse_args(argv)
     checks.count(a.repeats, "--repeats", 1, 100_000)
     checks.count(a.learn_repeats, "--learn-repeats", 1, 1000)
     checks.seed(a.replan_seed, "--replan-seed")
+    checks.seed(a.trial_seed, "--trial-seed")
+    checks.count(a.trials, "--trials", 1, 1000)
     return main(json_out=a.json, repeats=a.repeats, quick=a.quick, learn_skill=a.learn_skill,
                 learn_repeats=a.learn_repeats,
                 replan_skills=[s for s in a.replan_skills.split(",") if s],
                 replan_seed=a.replan_seed,
+                trial_skills=[s for s in a.trial_skills.split(",") if s],
+                trial_methods=[s for s in a.trial_methods.split(",") if s],
+                trial_seed_base=a.trial_seed, trials=a.trials,
                 sections=None if a.only is None else [s for s in a.only.split(",") if s])
