@@ -593,6 +593,15 @@ def _force_blend_kernel(y, mu_a, mu_b, Ka, Kb, beta):  # pragma: no cover - comp
     return off, Kbeta, 0.5 * (S + S.T)
 
 
+@numba.njit(cache=True)
+def _force_blend_gains(y, mu_a, mu_b, Ka, Kb, beta, Lam, zeta):  # pragma: no cover - compiled
+    """:func:`_force_blend_kernel` and the :func:`critical_damping` of its ``K_beta`` for
+    ``Lam`` in one compiled call (the blend's every control step): ``(o, K_beta, K_beta^-1,
+    D)``, the same operations as the two calls, so the same bits."""
+    off, Kbeta, S = _force_blend_kernel(y, mu_a, mu_b, Ka, Kb, beta)
+    return off, Kbeta, S, _critical_damping(Kbeta, Lam, zeta)
+
+
 _TRACE_SAMPLE_FIELDS = {
     "time": (), "ref_pose": (7,), "ref_twist": (6,), "ref_accel": (6,), "stiffness": (6, 6),
     "damping": (6, 6), "component": (), "pose": (7,), "twist": (6,), "wrench": (6,),
@@ -1456,6 +1465,15 @@ class SkillExecutor:
         if a == b or beta <= 0.0 or beta >= 1.0:
             c = b if beta >= 1.0 else a
             off, g, S, Kbeta = None, float(model.ff[c]), model.S[c], model.K[c]
+        elif st.replan_blend is None:  # the blend's steady case: gains and damping at once
+            off, Kbeta, S, D = _force_blend_gains(st.ref.pose, st.gmm.means[a], st.gmm.means[b],
+                                                  model.K[a], model.K[b], beta, st.Lam,
+                                                  float(cfg.damping_ratio))
+            st.offset = off
+            st.ff = (1.0 - beta) * float(model.ff[a]) + beta * float(model.ff[b])
+            st.K_cmd, st.D_cmd, st.S_cmd, st.Lam_cmd = Kbeta, D, S, st.Lam
+            st.gains_changed = True  # what _set_stiffness(S, Kbeta) does with a new S
+            return
         else:
             off, Kbeta, S = _force_blend_kernel(st.ref.pose, st.gmm.means[a], st.gmm.means[b],
                                                 model.K[a], model.K[b], beta)

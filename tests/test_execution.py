@@ -137,6 +137,13 @@ def test_force_blend_kernel():
         d, e = R3S3.log(mu_a, mu_b), R3S3.log(mu_a, y)
         want = np.clip((e @ (w * d)) / (d @ (w * d)), 0.0, 1.0)
         assert ex_mod._progress_kernel(mu_a, mu_b, y, w) == pytest.approx(want, abs=1e-12)
+        # the fused call of the blend's control step: the kernel and the inertia-aware critical
+        # damping of its K_beta, bit for bit (the executor's commands must not change)
+        C = rng.normal(size=(6, 6))
+        Lam = C @ C.T + 0.5 * np.eye(6)
+        fused = ex_mod._force_blend_gains(y, mu_a, mu_b, Ka, Kb, beta, Lam, 1.0)
+        for got, want in zip(fused, (o, Kbeta, S, critical_damping_inertia(Kbeta, Lam, 1.0))):
+            np.testing.assert_array_equal(got, want)
 
 
 # ---------------------------------------------------------------------------------------------
