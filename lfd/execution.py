@@ -1324,9 +1324,9 @@ class SkillExecutor:
         # eq. 8 with the reference's derivatives scaled by the feed-forward gain (1: tracking;
         # 0: the attractor as the anchor of the spring, damping w.r.t. the world, eq. 5's model)
         g = st.ff
-        if g > 0.0:
-            cmd.twist[:] = g * ref.twist
-            cmd.accel[:] = g * ref.accel
+        if g > 0.0:  # in place (g * ref.twist without a temporary: the same products)
+            np.multiply(ref.twist, g, out=cmd.twist)
+            np.multiply(ref.accel, g, out=cmd.accel)
         else:
             cmd.twist[:] = 0.0
             cmd.accel[:] = 0.0
