@@ -43,7 +43,8 @@ from lfd.paper.tables import load_sweep, summarize
 from lfd.sim.tasks import params as P
 
 __all__ = ["SKILLS", "LEVELS", "SWEEP_PREFIX", "DIR_ENV", "SWEEP_METHODS", "SWEEP_TRIALS",
-           "SWEEP_SEED", "SWEEP_SEED_DRAWN", "METHOD_ORDER", "METHOD_LABELS", "SKILL_LABELS", "COLLAPSE_DROP",
+           "SWEEP_SEED", "SWEEP_SEED_DRAWN", "METHOD_ORDER", "METHOD_LABELS", "SKILL_LABELS",
+           "COLLAPSE_DROP",
            "ERROR_BINS_MM", "Tolerance", "TOLERANCES", "RobustnessResults", "results_dir",
            "sweep_name", "sweep_command", "load_robustness", "methods_of", "method_label",
            "METHOD_COLORS", "OTHER_COLORS", "method_color",
