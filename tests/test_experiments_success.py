@@ -32,7 +32,11 @@ FAKE = {("press_pcb", "pose"): 0, ("press_pcb", "replay"): 1, ("press_pcb", "our
         ("insert_shaft", "pose"): 0, ("insert_shaft", "replay"): 0,
         ("insert_shaft", "ours"): 16, ("insert_shaft", "manual"): 18,
         ("slide_peg", "pose"): 2, ("slide_peg", "replay"): 20, ("slide_peg", "ours"): 18,
-        ("slide_peg", "manual"): 18}
+        ("slide_peg", "manual"): 18,
+        ("press_pcb", "paper"): 12, ("mount_gear", "paper"): 17, ("insert_shaft", "paper"): 9,
+        ("slide_peg", "paper"): 15, ("press_pcb", "pose-stiff"): 3,
+        ("mount_gear", "pose-stiff"): 10, ("insert_shaft", "pose-stiff"): 1,
+        ("slide_peg", "pose-stiff"): 4}
 REASON = {"press_pcb": "pins_not_seated", "mount_gear": "not_seated",
           "insert_shaft": "no_click", "slide_peg": "not_pushed_down"}
 
@@ -56,8 +60,9 @@ def sweep_dir(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(lfd.eval.sweeps, "sweep_trial", fake_trial)
     try:
-        lfd.eval.sweeps.run_sweep(X.SWEEP_NAME, X.TABLE2_SKILLS, X.TABLE2_METHODS, N_FAKE,
-                              X.SWEEP_SEED, n_jobs=1, progress=False, results_dir=d)
+        lfd.eval.sweeps.run_sweep(X.SWEEP_NAME, X.TABLE2_SKILLS, X.SWEEP_METHODS, N_FAKE,
+                              X.SWEEP_SEED, n_jobs=1, progress=False, results_dir=d,
+                              seed_drawn=X.SWEEP_SEED_DRAWN)
     finally:
         mp.undo()
     return d
@@ -71,27 +76,37 @@ def loaded(sweep_dir):
 # --- the paper's numbers ---------------------------------------------------------------------
 def test_paper_table2_is_the_papers():
     """Typed from the LaTeX (table:results): rows pose, replay, ours, manual; columns Press-PCB,
-    Mount-Gear, Insert-Shaft, Slide-Peg."""
+    Mount-Gear, Insert-Shaft, Slide-Peg. Our five rows: the paper's "ours" row stands beside
+    both our `paper` and `ours`; the sensitivity run has no number in the paper."""
     assert X.TABLE2_SKILLS == ("press_pcb", "mount_gear", "insert_shaft", "slide_peg")
-    assert X.TABLE2_METHODS == ("pose", "replay", "ours", "manual")
-    rows = {m: tuple(X.PAPER_TABLE2[m][s] for s in X.TABLE2_SKILLS) for m in X.TABLE2_METHODS}
+    assert X.TABLE2_METHODS == ("pose", "replay", "paper", "ours", "manual")
+    assert X.SENSITIVITY_METHODS == ("pose-stiff",)
+    assert X.SWEEP_METHODS == X.TABLE2_METHODS + X.SENSITIVITY_METHODS
+    rows = {m: tuple(X.PAPER_TABLE2[m][s] for s in X.TABLE2_SKILLS) for m in X.PAPER_TABLE2}
     assert rows == {"pose": (0, 3, 0, 1), "replay": (0, 4, 0, 2), "ours": (9, 10, 8, 9),
                     "manual": (None, None, 9, 9)}
     assert X.PAPER_TRIALS == 10
+    assert [X.paper_count(m, "press_pcb") for m in X.TABLE2_METHODS] == [0, 0, 9, 9, None]
+    assert X.paper_count("pose-stiff", "slide_peg") is None
     assert [X.METHOD_LABELS[m] for m in X.TABLE2_METHODS] == [
-        "Pose-based", "Demo-replay", "Ours", "Manual"]
+        "Pose-based", "Demo-replay", "Paper (as written)", "Ours (lfd variant)", "Manual"]
+    assert set(X.METHOD_COLORS) >= set(X.SWEEP_METHODS)
     assert [X.SKILL_LABELS[s] for s in X.TABLE2_SKILLS] == [
         "Press-PCB", "Mount-Gear", "Insert-Shaft", "Slide-Peg"]
 
 
-def test_seeds_are_not_the_tuning_seeds():
-    for s in (X.TABLE2_SEED, X.SWEEP_SEED):
-        assert s not in (0, 1, 3, 7, 1000, 2000)
+def test_seeds_are_fresh():
+    """The lead's seeds drawn on 2026-12-22, not tuning seeds, each with its date."""
+    from lfd.provenance import TUNING_SEEDS, check_seed_drawn
+
+    assert (X.TABLE2_SEED, X.SWEEP_SEED) == (1718548738, 351531135)
+    for s, drawn in ((X.TABLE2_SEED, X.TABLE2_SEED_DRAWN), (X.SWEEP_SEED, X.SWEEP_SEED_DRAWN)):
+        assert s not in TUNING_SEEDS and check_seed_drawn(s, drawn) == "2026-12-22"
     assert X.TABLE2_SEED != X.SWEEP_SEED
 
 
 def test_methods_are_registered():
-    for m in X.TABLE2_METHODS:
+    for m in X.SWEEP_METHODS:
         assert m in lfd.eval.trials.METHODS
     # manual programs exist for the paper's two skills only (N/A elsewhere)
     assert set(lfd.eval.trials.METHODS["manual"].applies_to) == {"insert_shaft", "slide_peg"}
@@ -114,6 +129,7 @@ def test_load_round_trip(loaded, sweep_dir):
     assert loaded.meta["source"] == str((sweep_dir / X.SWEEP_NAME).resolve())
     # the recorded command is the one sweep_command gives for the same arguments
     assert loaded.meta["command"] == X.sweep_command(trials=N_FAKE, results_dir=sweep_dir)
+    assert loaded.meta["missing"] == []
     info = X.sweep_info(loaded.meta)
     assert info["seed"] == X.SWEEP_SEED and info["trials per cell"] == N_FAKE
     assert "mujoco" in info["versions"] and info["command"].startswith("lfd sweep trials")
@@ -123,8 +139,8 @@ def test_sweep_command_default():
     cmd = X.sweep_command()
     assert cmd == ("lfd sweep trials --name table2_100 --skills "
                    "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
-                   "pose,replay,ours,manual --trials 100 --seed 3000 --tuning --perception "
-                   "calibrated")
+                   "pose,replay,paper,ours,manual,pose-stiff --trials 100 --seed 351531135 "
+                   "--seed-drawn 2026-12-22 --perception calibrated")
     assert "--dir" in X.sweep_command(results_dir="/tmp/x")
 
 
@@ -151,10 +167,22 @@ def test_missing_sweep_names_file_and_command(tmp_path):
     assert X.sweep_command() in msg and X.SWEEP_ENV in msg
 
 
-def test_incomplete_or_failed_sweep_is_an_error(loaded):
+def test_incomplete_or_failed_sweep_is_an_error(loaded, sweep_dir, tmp_path):
     df = loaded.trials
+    part = df[~((df["skill"] == "slide_peg") & (df["method"] == "manual"))]
     with pytest.raises(ValueError, match="slide_peg/manual"):
-        X.check_cells(df[~((df["skill"] == "slide_peg") & (df["method"] == "manual"))])
+        X.check_cells(part)
+    assert X.check_cells(part, allow_missing=True) == ["slide_peg/manual"]
+    # a stored sweep without the paper row is read with allow_missing, the cells named
+    csv = (sweep_dir / f"{X.SWEEP_NAME}.csv").read_text().splitlines()
+    old = [line for line in csv if ",paper," not in line]
+    (tmp_path / "old.csv").write_text("\n".join(old) + "\n")
+    (tmp_path / "old.json").write_text((sweep_dir / f"{X.SWEEP_NAME}.json").read_text())
+    with pytest.raises(ValueError, match="press_pcb/paper"):
+        X.load_table2_100(tmp_path / "old")
+    res = X.load_table2_100(tmp_path / "old", allow_missing=True)
+    assert res.meta["missing"] == [f"{s}/paper" for s in X.TABLE2_SKILLS]
+    assert "Paper (as written)" not in X.success_table(res.summary).index
     bad = df.copy()
     bad.loc[3, "error"] = "RuntimeError: boom"
     with pytest.raises(ValueError, match="1 trial.*boom"):
@@ -164,11 +192,14 @@ def test_incomplete_or_failed_sweep_is_an_error(loaded):
 # --- tables ------------------------------------------------------------------------------------
 def test_success_table(loaded):
     t = X.success_table(loaded.summary)
-    assert list(t.index) == ["Pose-based", "Demo-replay", "Ours", "Manual"]
+    assert list(t.index) == ["Pose-based", "Demo-replay", "Paper (as written)",
+                             "Ours (lfd variant)", "Manual"]
     assert list(t.columns.get_level_values(0).unique()) == [
         "Press-PCB", "Mount-Gear", "Insert-Shaft", "Slide-Peg"]
-    assert t.loc["Ours", ("Press-PCB", "lfd")] == "19/20"
-    assert t.loc["Ours", ("Press-PCB", "paper")] == "9/10"
+    assert t.loc["Ours (lfd variant)", ("Press-PCB", "lfd")] == "19/20"
+    assert t.loc["Ours (lfd variant)", ("Press-PCB", "paper")] == "9/10"
+    assert t.loc["Paper (as written)", ("Press-PCB", "lfd")] == "12/20"
+    assert t.loc["Paper (as written)", ("Press-PCB", "paper")] == "9/10"
     assert t.loc["Manual", ("Mount-Gear", "lfd")] == "N/A"
     assert t.loc["Manual", ("Mount-Gear", "paper")] == "N/A"
     assert t.loc["Demo-replay", ("Slide-Peg", "lfd")] == "20/20"
@@ -178,7 +209,9 @@ def test_success_table(loaded):
 
 def test_failure_table(loaded):
     f = X.failure_table(loaded.summary)
-    assert f.loc["Ours", "Press-PCB"] == "pins_not_seated 1"
+    assert f.loc["Ours (lfd variant)", "Press-PCB"] == "pins_not_seated 1"
+    assert f.loc["Paper (as written)", "Press-PCB"] == "pins_not_seated 8"
+    assert "Pose-based at ours' free-space stiffness" not in f.index
     assert f.loc["Demo-replay", "Slide-Peg"] == "-"
     assert f.loc["Manual", "Press-PCB"] == "N/A"
     s = pd.DataFrame({"skill": ["slide_peg"] * 3, "method": ["pose"] * 3,
@@ -194,7 +227,8 @@ def test_failure_table(loaded):
 def test_metric_table(loaded):
     m = X.metric_table(loaded.trials)
     col = "Press-PCB: peak press force [N]"
-    assert m.loc["Ours", col] == f"{np.median(np.arange(N_FAKE)):.1f} [0.0, {N_FAKE - 1:.1f}]"
+    assert m.loc["Ours (lfd variant)", col] == (
+        f"{np.median(np.arange(N_FAKE)):.1f} [0.0, {N_FAKE - 1:.1f}]")
     assert m.loc["Manual", col] == "N/A"
     rows = pd.DataFrame([{"skill": "slide_peg", "method": "pose", "success": False,
                           "metrics": {"washer_travel_mm": -0.0001}, "applicable": True}])
@@ -208,7 +242,10 @@ def test_compare_with_paper(loaded):
     from scipy.stats import fisher_exact
 
     c = X.compare_with_paper(loaded.summary).set_index(["skill", "method"])
-    assert len(c) == 14  # 16 cells minus the two N/A
+    assert len(c) == 18  # 20 cells minus the two N/A; pose-stiff has no number in the paper
+    assert "pose-stiff" not in set(c.index.get_level_values("method"))
+    assert c.loc[("press_pcb", "paper"), "paper"] == c.loc[("press_pcb", "ours"), "paper"] == 9
+    assert c.loc[("press_pcb", "paper"), "paper_row"] == "ours"
     assert ("press_pcb", "manual") not in c.index
     r = c.loc[("slide_peg", "replay")]
     assert r["successes"] == 20 and r["paper"] == 2
@@ -228,7 +265,9 @@ def test_plot_rates(loaded):
         "Press-PCB", "Mount-Gear", "Insert-Shaft", "Slide-Peg"]
     assert sum(t.get_text() == "N/A" for t in ax.texts) == 2
     labels = ax.get_legend_handles_labels()[1]
-    assert "Ours (lfd, n = 20)" in labels and "paper (out of 10)" in labels
+    assert "Ours (lfd variant), n = 20" in labels and "paper (out of 10)" in labels
+    assert "Paper (as written), n = 20" in labels
+    assert sum(label == "paper (out of 10)" for label in labels) == 1
     plt.close(fig)
 
 
@@ -257,6 +296,10 @@ def test_run_table2_real_trial():
     assert res.trials.loc[res.trials["method"] == "replay", "seed"].item() == (
         lfd.eval.trials.trial_seed(X.TABLE2_SEED, 0))
     assert res.meta["seed"] == X.TABLE2_SEED and res.meta["source"] == "run"
+    assert res.meta["seed_drawn"] == X.TABLE2_SEED_DRAWN == "2026-12-22"
+    assert res.meta["provenance"]["seed_drawn"] == "2026-12-22"
+    assert res.meta["perception"] == "calibrated"
+    assert X.build_note(res.meta).startswith("Computed now, by this build")
     assert X.KEY_METRICS["mount_gear"][0] in res.trials.iloc[1]["metrics"]
 
 
