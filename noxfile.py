@@ -84,13 +84,14 @@ def data(session: nox.Session) -> None:
 
 
 #: The precomputed sweeps the book reads from data/results (each also records its own command).
-#: They still run on tuning seeds (``--tuning``, and their records and pages say so) until the
-#: defaults are frozen and base seeds are drawn afresh: then each gets ``--seed S --seed-drawn
-#: YYYY-MM-DD`` in place of ``--seed ... --tuning``.
+#: A sweep on a base seed drawn afresh after the defaults were frozen says ``--seed S
+#: --seed-drawn YYYY-MM-DD`` (table2_100: ``lfd.paper.success.sweep_command()``); the others still
+#: run on tuning seeds (``--tuning``, and their records and pages say so) until theirs are drawn.
 SWEEPS = [
     ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
-     "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,ours,manual",
-     "--trials", "100", "--seed", "3000", "--tuning", "--jobs", "2"],
+     "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods",
+     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "351531135",
+     "--seed-drawn", "2026-12-22", "--perception", "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "0", "--tuning", "--jobs", "2"],
     ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "0", "--tuning", "--jobs", "2"],
     ["lfd", "assembly", "--seed", "0", "--tuning",

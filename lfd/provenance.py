@@ -52,8 +52,8 @@ DISTRIBUTIONS: tuple[str, ...] = ("mujoco", "numpy", "scipy", "pin")
 PACKAGE_DIR = Path(lfd.__file__).resolve().parent
 
 #: Base seeds looked at while the skills, scenes, baselines and defaults were tuned (DESIGN.md
-#: section 11, issue 12): no reported result may use them. 2021 is the seed of the book's page
-#: *Table II*, run in the page while the defaults were still being changed.
+#: section 11, issue 12): no reported result may use them. 2021 was the seed of the book's page
+#: *Table II* while the defaults were still being changed (a fresh seed has replaced it).
 TUNING_SEEDS: tuple[int, ...] = (0, 1, 3, 7, 1000, 2000, 2021, 3000)
 
 #: Subpackages of lfd whose every file can change a result: the simulation (scenes, teacher,

@@ -286,21 +286,33 @@ def test_records_frame_and_errors():
 
 
 def test_run_table2_real_trial():
-    """One real trial through lfd.eval.trials.run_trials: manual is N/A on mount_gear, and
-    replay gives a verdict from the physical check (about 2 s)."""
-    res = X.run_table2(trials=1, seed=X.TABLE2_SEED, skills=["mount_gear"],
-                       methods=["manual", "replay"], n_jobs=1)
+    """One real trial through lfd.eval.trials.run_trials on a tuning seed (the fresh seeds are
+    the lead's reported runs): manual is N/A on mount_gear, and replay gives a verdict from the
+    physical check (about 2 s); the record says the seed is a tuning one."""
+    res = X.run_table2(trials=1, seed=7, skills=["mount_gear"], methods=["manual", "replay"],
+                       n_jobs=1)
     s = res.summary.set_index("method")
     assert pd.isna(s.loc["manual", "successes"]) and s.loc["manual", "failures"] == "N/A"
     assert int(s.loc["replay", "trials"]) == 1
     assert res.trials.loc[res.trials["method"] == "replay", "seed"].item() == (
-        lfd.eval.trials.trial_seed(X.TABLE2_SEED, 0))
-    assert res.meta["seed"] == X.TABLE2_SEED and res.meta["source"] == "run"
+        lfd.eval.trials.trial_seed(7, 0))
+    assert res.meta["seed"] == 7 and res.meta["source"] == "run"
+    assert res.meta["seed_drawn"] is None and res.meta["provenance"]["tuning"]
+    assert res.meta["perception"] == "calibrated"
+    assert "a **tuning** seed" in X.build_note(res.meta)
+    assert X.KEY_METRICS["mount_gear"][0] in res.trials.iloc[1]["metrics"]
+
+
+def test_run_table2_records_the_fresh_seed():
+    """The book's seed carries its drawing date into the run's record (checked on a cell where
+    the method does not apply, so no scene of the fresh seed is evaluated here)."""
+    res = X.run_table2(trials=1, skills=["mount_gear"], methods=["manual"], n_jobs=1)
+    assert res.meta["seed"] == X.TABLE2_SEED and res.meta["provenance"]["seed"] == X.TABLE2_SEED
     assert res.meta["seed_drawn"] == X.TABLE2_SEED_DRAWN == "2026-12-22"
     assert res.meta["provenance"]["seed_drawn"] == "2026-12-22"
-    assert res.meta["perception"] == "calibrated"
     assert X.build_note(res.meta).startswith("Computed now, by this build")
-    assert X.KEY_METRICS["mount_gear"][0] in res.trials.iloc[1]["metrics"]
+    assert f"base seed {X.TABLE2_SEED}, drawn 2026-12-22" in X.build_note(res.meta)
+    assert int(res.trials["applicable"].sum()) == 0
 
 
 def test_peak_contact():
@@ -321,3 +333,16 @@ def test_peak_contact():
     with pytest.raises(ValueError, match="fewer than 2"):
         X.peak_contact(SimpleNamespace(t=t[:1], pose=pose[:1], target=target[:1],
                                        wrench=wrench[:1]))
+
+
+def test_nox_reruns_the_pages_sweep():
+    """``nox -s sweeps`` writes table2_100 with the command the page shows (and records)."""
+    import ast
+    import shlex
+    from pathlib import Path
+
+    tree = ast.parse((Path(__file__).resolve().parents[1] / "noxfile.py").read_text())
+    sweeps = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                  and any(getattr(t, "id", None) == "SWEEPS" for t in n.targets))
+    cmd = next(c for c in sweeps if "table2_100" in c)
+    assert cmd[:cmd.index("--jobs")] == shlex.split(X.sweep_command())
