@@ -105,6 +105,7 @@ from lfd.sim.tasks.common import (
     TrialRandom,
     add_box,
     add_chamfer_ring,
+    add_chamfered_rib,
     add_ring,
     add_slider,
     fixture_body,
@@ -112,7 +113,6 @@ from lfd.sim.tasks.common import (
     hand_pose_in_tcp,
     jittered_start,
     pose_from,
-    quat_yaw,
     slider_excludes,
 )
 from lfd.sim.tasks.grasp_gear import GraspGear
@@ -215,14 +215,9 @@ def build_shaft_with_ribs(body, mu: float, teeth_angle: float) -> None:
     r = P.SHAFT_RADIUS
     add_box(body, "shaft_geom", (r, 0.5 * P.SHAFT_LENGTH - r), (0, 0, 0.5 * P.SHAFT_LENGTH),
             geomtype=CAPSULE, rgba=STEEL, friction=mu, mass=P.SHAFT_MASS)
-    r0, r1 = 0.006, P.PEG_RIB_OUTER
     for k in range(P.PEG_N_KEYS):
         a = teeth_angle + math.pi / 4 + k * math.pi / 2
-        rc = 0.5 * (r0 + r1)
-        add_box(body, f"shaft_rib{k}", (0.5 * (r1 - r0), P.PEG_RIB_HALF_WIDTH,
-                                        0.5 * (RIB_Z1 - RIB_Z0)),
-                (rc * math.cos(a), rc * math.sin(a), 0.5 * (RIB_Z0 + RIB_Z1)),
-                quat=quat_yaw(a), rgba=STEEL, friction=mu, mass=1e-3)
+        add_chamfered_rib(body, f"shaft_rib{k}", a, RIB_Z0, RIB_Z1, mu, mass=1e-3)
 
 
 def build_assembly_casing(fx, mu: float, click_force: float, latch_force: float) -> None:
@@ -291,8 +286,8 @@ class _ChainPickShaft(PickShaft):
 
 
 class _ChainSlidePeg(SlidePeg):
-    """slide_peg on the chain's shaft: the object frame (the shaft's top with x along a tooth
-    gap) is the shaft's registered pose at the skill's start, not the constant of the scene."""
+    """slide_peg on the chain's shaft: the object frame (the shaft's top, with the casing's
+    orientation) is the shaft's registered pose at the skill's start, not the scene's constant."""
 
     registered_top: np.ndarray | None = None
 
@@ -790,9 +785,9 @@ def grasp_correction(scene: AssemblyScene, skill: str) -> np.ndarray:
 
 
 def _register_shaft(scene: AssemblyScene) -> None:
-    """slide_peg's object frame from the shaft's true pose (a camera's registration): its top
-    on its axis, x along the tooth gap nearest to the casing's x axis; the teeth angle of its
-    check follows."""
+    """slide_peg's object frame from the shaft's true pose (a camera's registration of a round
+    shaft): its top on its axis, with the casing's orientation (the teeth angle is not seen);
+    the teeth angle of its check (the scene's truth) follows the shaft's turn in its hole."""
     v = scene.views["slide_peg"]
     sh = scene.body_pose("shaft")
     top = pose_mul(sh, pose_from([0, 0, P.SHAFT_LENGTH]))[:3]
@@ -800,8 +795,7 @@ def _register_shaft(scene: AssemblyScene) -> None:
     R = quat_to_matrix(local[3:])
     yaw = math.atan2(R[1, 0], R[0, 0])
     v.teeth_angle = wrap_quarter(yaw + scene.teeth_angle)
-    v.registered_top = pose_from(top, quat=quat_mul(scene.casing_pose[3:],
-                                                    quat_yaw(v.teeth_angle)))
+    v.registered_top = pose_from(top, quat=scene.casing_pose[3:])  # a round shaft: no teeth
     v.info["teeth_angle_registered"] = float(v.teeth_angle)
 
 

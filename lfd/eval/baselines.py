@@ -15,7 +15,8 @@ Two methods, registered in :data:`lfd.eval.trials.METHODS` (``method(task, seed)
     stops there too and the default stiffness pushes with only ``K`` times the tracking error.
 
     Re-targeting. The paper did not move the parts between demonstration and execution; our
-    trials jitter the fixture by a few mm and degrees (and slide_peg's teeth angle), so a replay
+    trials jitter the fixture by a few mm and degrees (and slide_peg's unseen teeth angle, which
+    no frame carries: a replayed twist was right for its demonstration's teeth only), so a replay
     in world coordinates would miss for a reason the paper never had. The recorded poses are
     therefore expressed in the skill's task frame (``global`` or ``object``, the non-robot frame
     of :attr:`Task.frame_names`) at the start of the demonstration and mapped to the same frame
@@ -164,8 +165,9 @@ def _k(trans: float | Sequence[float], rot: float | Sequence[float]) -> np.ndarr
 #: Hand-tuned stiffness per stage of the manual programs, diagonal in the task frame
 #: (translation x, y, z [N/m], rotation about x, y, z [Nm/rad]). Free-space moves are firm for
 #: accurate positioning; insertion is compliant laterally (the chamfer and the hole guide the
-#: part) and firm along the axis; the shaft's click gets a stiff push, the peg's twist a soft
-#: rotation (the ribs' flanks finish the alignment).
+#: part) and firm along the axis; the shaft's click gets a stiff push. The peg's twist and push
+#: are free to turn about the axis (0.1 Nm/rad: the chamfers' torque under the 10 N push is
+#: ~0.05 Nm and must turn the peg up to 45 deg), upright about x, y.
 MANUAL_STIFFNESS: dict[str, dict[str, np.ndarray]] = {
     "insert_shaft": {
         "approach": _k(1000.0, 60.0),
@@ -177,8 +179,8 @@ MANUAL_STIFFNESS: dict[str, dict[str, np.ndarray]] = {
         "approach": _k(1000.0, 60.0),
         "attach": _k([300.0, 300.0, 600.0], 40.0),
         "slide": _k([300.0, 300.0, 600.0], 40.0),
-        "twist": _k([300.0, 300.0, 600.0], 10.0),
-        "push": _k([300.0, 300.0, 800.0], 20.0),
+        "twist": _k([300.0, 300.0, 1000.0], [40.0, 40.0, 0.1]),
+        "push": _k([300.0, 300.0, 800.0], [40.0, 40.0, 0.1]),
     },
 }
 
@@ -227,47 +229,43 @@ def _manual_insert_shaft(task) -> ManualProgram:
 
 
 def _manual_slide_peg(task) -> ManualProgram:
-    """slide_peg: approach above the shaft, attach, slide down to just above the ribs, twist to
-    the tooth gaps (compliant rotation) while entering them, push the washer lightly (waypoints
-    in the perceived ``object`` frame: the shaft's top, x along a tooth gap; the approach keeps
-    the nominal orientation of the ``global`` frame)."""
+    """slide_peg: approach above the shaft, attach, slide down to just above the ribs, push
+    lightly onto the teeth with a compliant rotation about the axis (the chamfered teeth ends
+    turn the peg into the nearest gap: the programmer does not know the teeth angle, a camera
+    does not see it), push the washer lightly (waypoints in the perceived ``object`` frame:
+    the shaft's top, with the casing's orientation)."""
     GRASP_FROM_TOP, RIB_TOP = slide_peg_scene.GRASP_FROM_TOP, slide_peg_scene.RIB_TOP
     SHAFT_TOP, WASHER_TOP = slide_peg_scene.SHAFT_TOP, slide_peg_scene.WASHER_TOP
 
-    frames = task.frames()
-    Fo, Fg = frames["object"], frames["global"]
-    yaw_g = _frame_yaw(Fg)
-    R = quat_to_matrix(quat_yaw(yaw_g))
+    Fo = task.frames()["object"]
+    yaw = _frame_yaw(Fo)  # the keys stay along the casing's axes, as the peg was picked
+    R = quat_to_matrix(quat_yaw(yaw))
     K = {s: _block_rotate(k, R) for s, k in MANUAL_STIFFNESS["slide_peg"].items()}
     peg_in_tcp = hand_pose_in_tcp(P.PEG_LENGTH - GRASP_FROM_TOP)
-    # the keys' angle of the nominal start (keys along the casing's axes) and the nearest
-    # angle of the tooth gaps (object x, repeating every 90 deg)
-    yaw0 = yaw_g
-    gap = _frame_yaw(Fo)
-    quarter = 0.5 * math.pi
-    yaw1 = gap + quarter * round((yaw0 - gap) / quarter)
     axis = Fo[:3]  # the shaft's axis passes through the object frame's origin (vertical)
     top_z = Fo[2]
 
-    def tcp_for_peg(bottom_above_top: float, yaw: float) -> np.ndarray:
+    def tcp_for_peg(bottom_above_top: float) -> np.ndarray:
         peg = pose_from([axis[0], axis[1], top_z + bottom_above_top], quat=quat_yaw(yaw))
         return pose_mul(peg, pose_inv(peg_in_tcp))
 
     rib = RIB_TOP - SHAFT_TOP
+    flank = rib - 0.5 * (P.PEG_RIB_ROOF + P.PEG_KEY_ROOF)  # key tips on the rib flanks
     washer = WASHER_TOP - SHAFT_TOP
     f_push = MANUAL_FORCE["slide_peg"]
+    kz_twist = MANUAL_STIFFNESS["slide_peg"]["twist"][2]
     kz_push = MANUAL_STIFFNESS["slide_peg"]["push"][2]
     z_push = washer - P.PEG_LATCH_TRAVEL - f_push / kz_push  # beyond the washer's contact
     wps = [
-        Waypoint(tcp_for_peg(0.006, yaw0), 0.9, K["approach"], "approach"),
-        Waypoint(tcp_for_peg(-0.006, yaw0), 0.6, K["attach"], "attach"),
-        Waypoint(tcp_for_peg(rib + 0.002, yaw0), 0.9, K["slide"], "slide"),
-        Waypoint(tcp_for_peg(rib - 0.004, yaw1), 0.9, K["twist"], "twist"),
-        Waypoint(tcp_for_peg(z_push, yaw1), 1.4, K["push"], "push"),
+        Waypoint(tcp_for_peg(0.006), 0.9, K["approach"], "approach"),
+        Waypoint(tcp_for_peg(-0.006), 0.6, K["attach"], "attach"),
+        Waypoint(tcp_for_peg(rib + 0.002), 0.9, K["slide"], "slide"),
+        Waypoint(tcp_for_peg(flank - f_push / kz_twist), 0.9, K["twist"], "twist"),
+        Waypoint(tcp_for_peg(z_push), 1.4, K["push"], "push"),
     ]
     return ManualProgram("slide_peg", wps, {
         "frame": "object", "push_force_n": f_push, "push_stiffness_n_per_m": kz_push,
-        "twist_deg": math.degrees(yaw1 - yaw0),
+        "twist_rot_stiffness_nm_per_rad": float(MANUAL_STIFFNESS["slide_peg"]["twist"][5]),
         "peg_bottom_below_tcp_m": P.PEG_LENGTH - GRASP_FROM_TOP})
 
 

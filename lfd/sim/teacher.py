@@ -152,6 +152,10 @@ STAGE_NAMES: dict[str, tuple[str, ...]] = {
     "press_pcb": ("approach", "press", "release", "transition", "press", "retreat"),
 }
 
+#: The teacher's rotational stiffness about the tool axis while twisting slide_peg's peg
+#: [Nm/rad]: a loose pinch (see HAND_STIFFNESS["slide_peg"]).
+TWIST_HAND_ROT_STIFFNESS = 0.1
+
 #: The hand's stiffness per skill and stage, in the task frame (fixture/part, z up).
 #: Translational N/m, rotational Nm/rad. Human arm endpoint stiffness is ~200-500 N/m relaxed
 #: and rises to ~1-3 kN/m with co-contraction (Mussa-Ivaldi 1985, Burdet 2001); the wrist is
@@ -175,14 +179,17 @@ HAND_STIFFNESS: dict[str, dict[str, StageImpedance]] = {
         "wiggle": _S((300, 300, 600), 10),
         "push": _S((600, 600, 2500), 15),
     },
-    # slide_peg: precise attach, slide down, twist compliantly about the axis (z) to find the
-    # teeth, small push
+    # slide_peg: precise attach, slide down, then a light push with the handle held loosely
+    # about the tool axis (z): the chamfers' torque under a 10 N push is ~0.05 Nm (0.5 F at
+    # the keys' 9.5 mm radius), so the hand yields at ~0.1 Nm/rad, the stiffness of a loose
+    # pinch that lets a knob turn between the fingertips (a relaxed wrist, 2-5 Nm/rad, would
+    # hold the keys on the flanks); upright about x, y as before
     "slide_peg": {
         "approach": _S(300, 5),
         "attach": _S((800, 800, 500), 8),
         "slide": _S((500, 500, 500), 8),
-        "twist": _S((500, 500, 500), (8, 8, 2)),
-        "push": _S((500, 500, 1500), (8, 8, 4)),
+        "twist": _S((500, 500, 1500), (8, 8, TWIST_HAND_ROT_STIFFNESS)),
+        "push": _S((500, 500, 1500), (8, 8, TWIST_HAND_ROT_STIFFNESS)),
     },
     # press_pcb: stiff presses, an accurate transition (< 2 mm), relaxed approach and retreat
     "press_pcb": {
@@ -346,19 +353,23 @@ def _script_insert_shaft(task) -> list[HandSegment]:
 
 
 def _script_slide_peg(task) -> list[HandSegment]:
-    _, ang = task.peg_local()  # the teacher sees how far the keys are from the tooth gaps
+    # The teacher does not know the teeth angle (hidden inside the peg): it keeps the peg's
+    # orientation (``yaw0``, where the hand holds it now) and, in "twist" and "push", holds the
+    # handle loosely about the tool axis (HAND_STIFFNESS) while pushing lightly: the chamfered
+    # rib tops and key bottoms turn the peg into the nearest gap, and the recorded pose shows
+    # the twist they produced.
     yaw0 = task.peg_local_yaw()
-    yaw1 = yaw0 - ang
     F = PUSH_FORCE["slide_peg"]
     kz = HAND_STIFFNESS["slide_peg"]["push"].k_trans[2]
-    pt = lambda z, yaw: task.tcp_for_peg(task.peg_target(z, yaw))  # noqa: E731
-    push = pt(WASHER_TOP - P.PEG_LATCH_TRAVEL - F / kz, yaw1)
+    pt = lambda z: task.tcp_for_peg(task.peg_target(z, yaw0))  # noqa: E731
+    flank = RIB_TOP - 0.5 * (P.PEG_RIB_ROOF + P.PEG_KEY_ROOF)  # key tip on a rib's flank
+    push = pt(WASHER_TOP - P.PEG_LATCH_TRAVEL - F / kz)
     return [
-        HandSegment("approach", 0.9, pt(SHAFT_TOP + 0.006, yaw0), free=True, aim=False),
-        HandSegment("attach", 0.6, pt(SHAFT_TOP - 0.006, yaw0)),
-        HandSegment("slide", 0.9, pt(RIB_TOP + 0.002, yaw0)),
-        HandSegment("twist", 0.9, pt(RIB_TOP - 0.004, yaw1)),
-        HandSegment("push", 0.8, pt(WASHER_TOP + 0.002, yaw1)),  # down the ribs, slowing
+        HandSegment("approach", 0.9, pt(SHAFT_TOP + 0.006), free=True, aim=False),
+        HandSegment("attach", 0.6, pt(SHAFT_TOP - 0.006)),
+        HandSegment("slide", 0.9, pt(RIB_TOP + 0.002)),
+        HandSegment("twist", 1.0, pt(flank - F / kz)),  # a light push onto the chamfers
+        HandSegment("push", 0.8, pt(WASHER_TOP + 0.002)),  # down the ribs, slowing
         HandSegment("push", 0.6, push),
         HandSegment("push", 0.5, push),
     ]

@@ -711,6 +711,31 @@ def build_shaft_geoms(body, mu: float, mass: float = P.SHAFT_MASS) -> None:
             geomtype=CAPSULE, rgba=STEEL, friction=mu, mass=mass)
 
 
+def quat_chamfer(yaw: float) -> np.ndarray:
+    """Orientation of a chamfer bar: local x radial at angle ``yaw`` about z, turned 45 deg
+    about that radial axis (its square section then stands on a corner: a 45 deg roof)."""
+    c, s = math.cos(math.pi / 8), math.sin(math.pi / 8)
+    return quat_mul(quat_yaw(yaw), np.array([c, s, 0.0, 0.0]))
+
+
+def add_chamfered_rib(body, name: str, angle: float, z0: float, ridge: float, mu: float,
+                      mass: float | None = None) -> None:
+    """One of the shaft's ribs (inline teeth) at ``angle``: radii 6 mm - ``PEG_RIB_OUTER``,
+    straight from ``z0`` up to the foot of its chamfered end, a 45 deg roof (a square bar on
+    its corner, MuJoCo has no wedge) with the ridge at ``ridge``."""
+    r0, r1 = 0.006, P.PEG_RIB_OUTER
+    w, h = P.PEG_RIB_HALF_WIDTH, P.PEG_RIB_ROOF
+    rc = 0.5 * (r0 + r1)
+    c, s = rc * math.cos(angle), rc * math.sin(angle)
+    z1 = ridge - h
+    m = None if mass is None else 0.9 * mass
+    add_box(body, name, (0.5 * (r1 - r0), w, 0.5 * (z1 - z0)), (c, s, 0.5 * (z0 + z1)),
+            quat=quat_yaw(angle), rgba=STEEL, friction=mu, mass=m)
+    add_box(body, f"{name}_roof", (0.5 * (r1 - r0), h / math.sqrt(2), h / math.sqrt(2)),
+            (c, s, z1), quat=quat_chamfer(angle), rgba=STEEL, friction=mu,
+            mass=None if mass is None else 0.1 * mass)
+
+
 def build_peg_geoms(body, mu: float, mass: float = P.PEG_MASS) -> None:
     """The peg (sleeve; origin on its axis at the bottom, z up): a 16-gon wall of boxes and
     ``PEG_N_KEYS`` inward keys along the lower ``PEG_KEY_HEIGHT`` at angles ``k 90 deg``."""
@@ -718,14 +743,21 @@ def build_peg_geoms(body, mu: float, mass: float = P.PEG_MASS) -> None:
     m_wall = 0.8 * mass / n
     add_ring(body, "peg_wall", P.PEG_WALL_INNER, P.PEG_OUTER_RADIUS, 0.0, P.PEG_LENGTH, n,
              rgba=BLUE, friction=mu, mass=m_wall)
+    w, h = P.PEG_KEY_HALF_WIDTH, P.PEG_KEY_ROOF
+    m_key = 0.2 * mass / P.PEG_N_KEYS
     for k in range(P.PEG_N_KEYS):
         a = 2 * math.pi * k / P.PEG_N_KEYS
         r0, r1 = P.PEG_KEY_INNER, P.PEG_WALL_INNER + 0.0005
         rc = 0.5 * (r0 + r1)
-        add_box(body, f"peg_key{k}",
-                (0.5 * (r1 - r0), P.PEG_KEY_HALF_WIDTH, 0.5 * P.PEG_KEY_HEIGHT),
-                (rc * math.cos(a), rc * math.sin(a), 0.5 * P.PEG_KEY_HEIGHT), quat=quat_yaw(a),
-                rgba=BLUE, friction=mu, mass=0.2 * mass / P.PEG_N_KEYS)
+        c, s = rc * math.cos(a), rc * math.sin(a)
+        add_box(body, f"peg_key{k}", (0.5 * (r1 - r0), w, 0.5 * (P.PEG_KEY_HEIGHT - h)),
+                (c, s, 0.5 * (P.PEG_KEY_HEIGHT + h)), quat=quat_yaw(a), rgba=BLUE, friction=mu,
+                mass=0.8 * m_key)
+        # the chamfered end: a square bar turned 45 deg about the radial axis, its lower half
+        # a roof pointing down, the ridge at the peg's bottom (z = 0)
+        add_box(body, f"peg_key{k}_roof", (0.5 * (r1 - r0), h / math.sqrt(2), h / math.sqrt(2)),
+                (c, s, h), quat=quat_chamfer(a), rgba=BLUE, friction=mu,
+                mass=0.2 * m_key)
 
 
 def hand_pose_in_tcp(depth: float, yaw: float = 0.0, dx: float = 0.0, dy: float = 0.0):

@@ -142,6 +142,11 @@ PEG_RIB_OUTER = 0.0095  #: ribs reach 9.5 mm (corners 9.96 mm): 1.1 mm of radial
 PEG_RIB_TOP = 0.060  #: rib tops above the casing top (the slide section is above them).
 PEG_TEETH_TOL = np.deg2rad(5.0)  #: angular play of the teeth (from the geometry above).
 PEG_TEETH_ANGLE_RANGE = np.deg2rad(30.0)  #: the shaft's teeth angle varies per trial.
+# Chamfered teeth ends (ISO 4156 / DIN 5480 splines are chamfered to ease assembly): pointed
+# 45 deg roofs, one box turned 45 deg about the radial axis on each rib top and key bottom.
+PEG_RIB_ROOF = PEG_RIB_HALF_WIDTH  #: 45 deg roof over the rib's full width: ridge height [m].
+PEG_KEY_ROOF = PEG_KEY_HALF_WIDTH  #: key bottoms pointed alike: a key on a flank slides to a gap.
+PEG_ENGAGED_BELOW = PEG_RIB_ROOF + PEG_KEY_ROOF + 0.002  #: key tips past both roofs (+2 mm).
 PEG_LATCH_FORCE = 5.0  #: N; breakaway of the retaining washer ("small force").
 PEG_LATCH_TRAVEL = 0.002  #: washer travel.
 PEG_LATCH_CLICK = 0.0016  #: washer displacement counted as pushed down.

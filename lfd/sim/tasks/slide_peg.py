@@ -32,6 +32,7 @@ from lfd.sim.tasks.common import (
     STEEL,
     Task,
     add_box,
+    add_chamfered_rib,
     add_ring,
     add_slider,
     build_casing_block,
@@ -75,14 +76,9 @@ class SlidePeg(Task):
         add_box(fx, "shaft_geom", (rs, 0.5 * P.SHAFT_LENGTH - rs),
                 (0, 0, SHAFT_TIP + 0.5 * P.SHAFT_LENGTH), geomtype=mujoco.mjtGeom.mjGEOM_CAPSULE,
                 rgba=STEEL, friction=mu)
-        r0, r1 = 0.006, P.PEG_RIB_OUTER
-        z0, z1 = WASHER_TOP + 0.001, RIB_TOP
         for k in range(P.PEG_N_KEYS):
             a = self.teeth_angle + math.pi / 4 + k * math.pi / 2
-            rc = 0.5 * (r0 + r1)
-            add_box(fx, f"shaft_rib{k}", (0.5 * (r1 - r0), P.PEG_RIB_HALF_WIDTH, 0.5 * (z1 - z0)),
-                    (rc * math.cos(a), rc * math.sin(a), 0.5 * (z0 + z1)), quat=quat_yaw(a),
-                    rgba=STEEL, friction=mu)
+            add_chamfered_rib(fx, f"shaft_rib{k}", a, WASHER_TOP + 0.001, RIB_TOP, mu)
         wb, _ = add_slider(fx, "washer", (0, 0, WASHER_TOP - 0.001), travel=P.PEG_LATCH_TRAVEL,
                            frictionloss=self.latch_force, mass=P.PEG_LATCH_MASS)
         add_ring(wb, "washer_geom", 0.0086, 0.0124, -0.001, 0.001, 8, rgba=BRASS, friction=mu)
@@ -97,7 +93,16 @@ class SlidePeg(Task):
         return float(np.arctan2(R[1, 0], R[0, 0]))
 
     def shaft_top_pose(self) -> np.ndarray:
-        """Pose of the shaft's top with x along the middle of a tooth gap (the object frame)."""
+        """Pose of the shaft's top with the fixture's orientation (the object frame).
+
+        What a camera measures of a round shaft: its axis and top. The ribs' angle is not in
+        it (a 1.6 cm shaft's teeth seen from above the peg are hidden by the peg itself, and
+        the skill does not need it: the chamfers and a compliant twist find the gaps)."""
+        return pose_mul(self.fixture_pose, pose_from([0, 0, SHAFT_TOP]))
+
+    def teeth_pose(self) -> np.ndarray:
+        """The shaft's top with x along the middle of a tooth gap: the scene's truth, for the
+        oracle and the check only (no method is given it)."""
         return pose_mul(self.fixture_pose, pose_from([0, 0, SHAFT_TOP],
                                                      quat=quat_yaw(self.teeth_angle)))
 
@@ -153,7 +158,7 @@ class SlidePeg(Task):
                    "washer_travel_mm": round(1e3 * travel, 3)}
         if radial > P.PEG_ATTACH_TOL or pos[2] > SHAFT_TOP:
             return False, "not_attached", metrics
-        if pos[2] > RIB_TOP - 0.002:
+        if pos[2] > RIB_TOP - P.PEG_ENGAGED_BELOW:
             return False, "teeth_not_aligned", metrics
         if travel < P.PEG_LATCH_CLICK:
             return False, "not_pushed_down", metrics
