@@ -380,6 +380,35 @@ def test_teacher_stiffness_is_stage_dependent(dataset):
             st = {s["name"]: s for s in d.meta["teacher"]["stages"]}
             assert np.array(st[stiff]["K_trans"])[2, 2] >= 2000
             assert np.array(st[soft]["K_trans"])[2, 2] <= 400
+    from lfd.sim.teacher import TWIST_HAND_ROT_STIFFNESS
+
     for d in dataset["slide_peg"]:
         st = {s["name"]: s for s in d.meta["teacher"]["stages"]}
-        assert math.isclose(np.linalg.eigvalsh(np.array(st["twist"]["K_rot"]))[0], 2.0)
+        # loose about the tool axis (vertical) while twisting, upright about x, y
+        assert math.isclose(np.linalg.eigvalsh(np.array(st["twist"]["K_rot"]))[0],
+                            TWIST_HAND_ROT_STIFFNESS)
+        assert np.array(st["twist"]["K_rot"])[2, 2] == pytest.approx(TWIST_HAND_ROT_STIFFNESS)
+
+
+@needs_data
+def test_slide_peg_twist_comes_from_the_chamfers(dataset):
+    """The teacher's hand never turns (its set-point keeps the start's yaw); the recorded peg
+    turns by the amount the trial's teeth needed (the chamfers did it), and the teeth end up
+    aligned."""
+    from lfd.manifolds import quat_to_matrix
+    from lfd.sim.tasks import params as P
+
+    def yaw(q):
+        R = quat_to_matrix(q)
+        return math.atan2(R[1, 0], R[0, 0])
+
+    for d in dataset["slide_peg"]:
+        hand = d.extras["hand_pose"]
+        hand_turn = max(abs(math.remainder(yaw(q) - yaw(hand[0, 3:]), 2 * math.pi))
+                        for q in hand[:, 3:])
+        assert hand_turn < math.radians(1.0)
+        turn = abs(math.remainder(yaw(d.pose[-1, 3:]) - yaw(d.pose[0, 3:]), 2 * math.pi))
+        assert turn > math.radians(3.0)
+        assert d.meta["check"]["success"]
+        assert abs(d.meta["check"]["metrics"]["teeth_angle_error_deg"]) < math.degrees(
+            P.PEG_TEETH_TOL)

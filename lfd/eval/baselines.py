@@ -166,8 +166,8 @@ def _k(trans: float | Sequence[float], rot: float | Sequence[float]) -> np.ndarr
 #: (translation x, y, z [N/m], rotation about x, y, z [Nm/rad]). Free-space moves are firm for
 #: accurate positioning; insertion is compliant laterally (the chamfer and the hole guide the
 #: part) and firm along the axis; the shaft's click gets a stiff push. The peg's twist and push
-#: are free to turn about the axis (0.1 Nm/rad: the chamfers' torque under the 10 N push is
-#: ~0.05 Nm and must turn the peg up to 45 deg), upright about x, y.
+#: are free to turn about the axis (0.02 Nm/rad: the chamfers' torque under the 10 N push is
+#: ~0.02 Nm and must turn the peg up to ~35 deg), upright about x, y.
 MANUAL_STIFFNESS: dict[str, dict[str, np.ndarray]] = {
     "insert_shaft": {
         "approach": _k(1000.0, 60.0),
@@ -179,8 +179,8 @@ MANUAL_STIFFNESS: dict[str, dict[str, np.ndarray]] = {
         "approach": _k(1000.0, 60.0),
         "attach": _k([300.0, 300.0, 600.0], 40.0),
         "slide": _k([300.0, 300.0, 600.0], 40.0),
-        "twist": _k([300.0, 300.0, 1000.0], [40.0, 40.0, 0.1]),
-        "push": _k([300.0, 300.0, 800.0], [40.0, 40.0, 0.1]),
+        "twist": _k([300.0, 300.0, 1000.0], [40.0, 40.0, 0.02]),
+        "push": _k([300.0, 300.0, 800.0], [40.0, 40.0, 0.02]),
     },
 }
 

@@ -152,9 +152,12 @@ STAGE_NAMES: dict[str, tuple[str, ...]] = {
     "press_pcb": ("approach", "press", "release", "transition", "press", "retreat"),
 }
 
-#: The teacher's rotational stiffness about the tool axis while twisting slide_peg's peg
-#: [Nm/rad]: a loose pinch (see HAND_STIFFNESS["slide_peg"]).
-TWIST_HAND_ROT_STIFFNESS = 0.1
+#: The teacher's rotational stiffness about the tool axis while twisting and pushing slide_peg's
+#: peg [Nm/rad]: the teacher lets the handle turn in a loose grip (next to nothing; a relaxed
+#: wrist, 2-5 Nm/rad, would hold the keys on the chamfers). The chamfers' torque under the
+#: 10 N push is only ~0.02 Nm at the keys' 9.5 mm radius (45 deg flanks with friction up to
+#: 0.65 pass ~0.2 F tangentially), and it must turn the peg up to ~35 deg (0.6 rad).
+TWIST_HAND_ROT_STIFFNESS = 0.02
 
 #: The hand's stiffness per skill and stage, in the task frame (fixture/part, z up).
 #: Translational N/m, rotational Nm/rad. Human arm endpoint stiffness is ~200-500 N/m relaxed
@@ -180,10 +183,7 @@ HAND_STIFFNESS: dict[str, dict[str, StageImpedance]] = {
         "push": _S((600, 600, 2500), 15),
     },
     # slide_peg: precise attach, slide down, then a light push with the handle held loosely
-    # about the tool axis (z): the chamfers' torque under a 10 N push is ~0.05 Nm (0.5 F at
-    # the keys' 9.5 mm radius), so the hand yields at ~0.1 Nm/rad, the stiffness of a loose
-    # pinch that lets a knob turn between the fingertips (a relaxed wrist, 2-5 Nm/rad, would
-    # hold the keys on the flanks); upright about x, y as before
+    # about the tool axis (z), see TWIST_HAND_ROT_STIFFNESS; upright about x, y as before
     "slide_peg": {
         "approach": _S(300, 5),
         "attach": _S((800, 800, 500), 8),
