@@ -110,6 +110,67 @@ def test_peg_teeth_must_be_aligned():
     assert task.check()[1] == "teeth_not_aligned"
 
 
+def test_peg_object_frame_does_not_carry_the_teeth_angle():
+    """Two scenes whose teeth differ: the object frame, seen from the fixture, is the same (the
+    shaft's top with the fixture's orientation); only the scene's truth (teeth_pose) differs."""
+    from lfd.manifolds import pose_inv, pose_mul
+
+    a, b = make("slide_peg", 0), make("slide_peg", 1)
+    assert abs(a.teeth_angle - b.teeth_angle) > np.deg2rad(10.0)
+    rel = [pose_mul(pose_inv(t.fixture_pose), t.frames()["object"]) for t in (a, b)]
+    np.testing.assert_allclose(rel[0], rel[1], atol=1e-12)
+    np.testing.assert_allclose(rel[0][3:], [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+    # same fixture pose, other teeth: the frame is unchanged (the rebuilt scene of seed 1 with
+    # seed 0's fixture pose and teeth moved by 20 deg)
+    b.fixture_pose = a.fixture_pose.copy()
+    before = b.frames()["object"]
+    b.teeth_angle = a.teeth_angle + np.deg2rad(20.0)
+    np.testing.assert_array_equal(b.frames()["object"], before)
+    np.testing.assert_array_equal(before, a.frames()["object"])
+    assert not np.allclose(b.teeth_pose(), a.teeth_pose())
+
+
+def _peg_push(task, k_rot_z: float):
+    """Slide the peg down to just above the ribs at its start angle, then push lightly (10 N
+    at the rib flanks) with the rotational stiffness ``k_rot_z`` about the vertical."""
+    from lfd.manifolds import tangent_diagonal
+    from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP
+
+    yaw0 = task.peg_local_yaw()
+    pt = lambda z: task.tcp_for_peg(task.peg_target(z, yaw0))  # noqa: E731
+    K = tangent_diagonal([300, 300, 600], 40)
+    Kp = np.array([300, 300, 1000, 40, 40, k_rot_z])
+    flank = RIB_TOP - 0.5 * (P.PEG_RIB_ROOF + P.PEG_KEY_ROOF)
+    oracle.execute(task, [
+        oracle.Segment(0.9, pt(SHAFT_TOP + 0.006), oracle.FREE, "approach"),
+        oracle.Segment(0.6, pt(SHAFT_TOP - 0.006), K, "attach"),
+        oracle.Segment(0.9, pt(RIB_TOP + 0.002), K, "slide"),
+        oracle.Segment(1.0, pt(flank - 10.0 / Kp[2]), Kp, "push"),
+        oracle.Segment(0.8, pt(flank - 10.0 / Kp[2]), Kp, "push"),
+    ])
+    pos, ang = task.peg_local()
+    return pos[2], ang  # the peg's bottom (key tips) in the fixture frame, its angle to a gap
+
+
+def test_peg_chamfers_turn_a_compliant_peg_into_the_gap():
+    """The chamfered rib tops and key bottoms turn a peg that is free to rotate into the nearest
+    gap under a light push; at the default 40 Nm/rad it stands on the flanks."""
+    from lfd.sim.tasks.slide_peg import RIB_TOP
+
+    soft = make("slide_peg", 1)
+    _, ang0 = soft.peg_local()
+    assert abs(ang0) > 2 * P.PEG_TEETH_TOL  # starts well off the gaps
+    z, ang = _peg_push(soft, 0.02)
+    assert abs(ang) < P.PEG_TEETH_TOL
+    assert z < RIB_TOP - P.PEG_ENGAGED_BELOW  # the keys went past the roofs, between the ribs
+    stiff = make("slide_peg", 1)
+    z, ang = _peg_push(stiff, 40.0)
+    assert abs(ang - ang0) < np.deg2rad(3.0)  # held at the commanded angle
+    assert z > RIB_TOP - P.PEG_ENGAGED_BELOW
+    stiff.run()
+    assert stiff.check()[1] == "teeth_not_aligned"
+
+
 def test_gear_needs_a_push():
     task = make("mount_gear", 0)
     oracle.run_oracle(task, force=0.5)

@@ -256,12 +256,15 @@ def _manual_slide_peg(task) -> ManualProgram:
     kz_twist = MANUAL_STIFFNESS["slide_peg"]["twist"][2]
     kz_push = MANUAL_STIFFNESS["slide_peg"]["push"][2]
     z_push = washer - P.PEG_LATCH_TRAVEL - f_push / kz_push  # beyond the washer's contact
+    # the light push onto the chamfers is held while they turn the peg (slowly: the torque is
+    # ~0.02 Nm), then the push down the ribs to the washer
     wps = [
-        Waypoint(tcp_for_peg(0.006), 0.9, K["approach"], "approach"),
-        Waypoint(tcp_for_peg(-0.006), 0.6, K["attach"], "attach"),
-        Waypoint(tcp_for_peg(rib + 0.002), 0.9, K["slide"], "slide"),
-        Waypoint(tcp_for_peg(flank - f_push / kz_twist), 0.9, K["twist"], "twist"),
-        Waypoint(tcp_for_peg(z_push), 1.4, K["push"], "push"),
+        Waypoint(tcp_for_peg(0.006), 0.7, K["approach"], "approach"),
+        Waypoint(tcp_for_peg(-0.006), 0.5, K["attach"], "attach"),
+        Waypoint(tcp_for_peg(rib + 0.002), 0.7, K["slide"], "slide"),
+        Waypoint(tcp_for_peg(flank - f_push / kz_twist), 0.4, K["twist"], "twist"),
+        Waypoint(tcp_for_peg(flank - f_push / kz_twist), 1.8, K["twist"], "twist"),
+        Waypoint(tcp_for_peg(z_push), 1.2, K["push"], "push"),
     ]
     return ManualProgram("slide_peg", wps, {
         "frame": "object", "push_force_n": f_push, "push_stiffness_n_per_m": kz_push,

@@ -364,14 +364,18 @@ def _script_slide_peg(task) -> list[HandSegment]:
     pt = lambda z: task.tcp_for_peg(task.peg_target(z, yaw0))  # noqa: E731
     flank = RIB_TOP - 0.5 * (P.PEG_RIB_ROOF + P.PEG_KEY_ROOF)  # key tip on a rib's flank
     push = pt(WASHER_TOP - P.PEG_LATCH_TRAVEL - F / kz)
+    # the twist takes its time: the chamfers' ~0.02 Nm turn the peg against the arm's own
+    # joint damping (0.1 Nm s/rad at the wrist) at ~0.2 rad/s, i.e. up to ~3 s for 35 deg;
+    # the teacher keeps the light push that long rather than pushing harder
     return [
-        HandSegment("approach", 0.9, pt(SHAFT_TOP + 0.006), free=True, aim=False),
-        HandSegment("attach", 0.6, pt(SHAFT_TOP - 0.006)),
-        HandSegment("slide", 0.9, pt(RIB_TOP + 0.002)),
-        HandSegment("twist", 1.0, pt(flank - F / kz)),  # a light push onto the chamfers
-        HandSegment("push", 0.8, pt(WASHER_TOP + 0.002)),  # down the ribs, slowing
-        HandSegment("push", 0.6, push),
-        HandSegment("push", 0.5, push),
+        HandSegment("approach", 0.7, pt(SHAFT_TOP + 0.006), free=True, aim=False),
+        HandSegment("attach", 0.5, pt(SHAFT_TOP - 0.006)),
+        HandSegment("slide", 0.7, pt(RIB_TOP + 0.002)),
+        HandSegment("twist", 0.3, pt(flank - F / kz)),  # a light push onto the chamfers
+        HandSegment("twist", 1.9, pt(flank - F / kz)),  # ... held while the peg turns
+        HandSegment("push", 0.5, pt(WASHER_TOP + 0.002)),  # down the ribs, slowing
+        HandSegment("push", 0.4, push),
+        HandSegment("push", 0.3, push),
     ]
 
 
