@@ -140,13 +140,15 @@ def _peg_push(task, k_rot_z: float):
     pt = lambda z: task.tcp_for_peg(task.peg_target(z, yaw0))  # noqa: E731
     K = tangent_diagonal([300, 300, 600], 40)
     Kp = np.array([300, 300, 1000, 40, 40, k_rot_z])
+    Dp = 2 * np.sqrt(Kp)
+    Dp[5] = min(Dp[5], 0.01)  # about the axis only the wrist's own joint damping slows it
     flank = RIB_TOP - 0.5 * (P.PEG_RIB_ROOF + P.PEG_KEY_ROOF)
     oracle.execute(task, [
         oracle.Segment(0.9, pt(SHAFT_TOP + 0.006), oracle.FREE, "approach"),
         oracle.Segment(0.6, pt(SHAFT_TOP - 0.006), K, "attach"),
         oracle.Segment(0.9, pt(RIB_TOP + 0.002), K, "slide"),
-        oracle.Segment(1.0, pt(flank - 10.0 / Kp[2]), Kp, "push"),
-        oracle.Segment(0.8, pt(flank - 10.0 / Kp[2]), Kp, "push"),
+        oracle.Segment(0.3, pt(flank - 10.0 / Kp[2]), Kp, "push", D=Dp),
+        oracle.Segment(2.2, pt(flank - 10.0 / Kp[2]), Kp, "push", D=Dp),
     ])
     pos, ang = task.peg_local()
     return pos[2], ang  # the peg's bottom (key tips) in the fixture frame, its angle to a gap

@@ -365,7 +365,12 @@ def test_light_pushes_exceed_their_latches(dataset):
 def test_tremor_is_visible_in_every_long_demonstration(dataset):
     for skill in ("mount_gear", "insert_shaft", "slide_peg", "press_pcb"):
         for d in dataset[skill]:
-            _, hi, lo = _band(d.twist[:, :3])
+            v = d.twist[:, :3]
+            if skill == "slide_peg":
+                # the peg's drop off the chamfers into the tooth gaps is a contact event whose
+                # broadband velocity swamps the spectrum: the tremor is measured before it
+                v = v[:_stage_rows(d, "twist").nonzero()[0][0]]
+            _, hi, lo = _band(v)
             f0 = d.meta["teacher"]["tremor"]["f0_hz"]
             assert 8.0 <= f0 <= 12.0
             assert hi > 10.0, (skill, hi)

@@ -22,7 +22,11 @@ step (1 kHz) the hand applies
           + F_{tremor}(t)
 
 - ``x_h(t)``: the hand's set-point, a task-aware path through stage waypoints placed relative
-  to the TRUE part poses of the trial (the teacher sees the parts): minimum-jerk segments
+  to the TRUE part poses of the trial (the teacher sees the parts), but only what a person
+  sees: slide_peg's teeth angle (hidden by the peg) is not used; the teacher pushes the peg
+  lightly onto the chamfered teeth with the handle loose about the tool axis
+  (:data:`TWIST_HAND_ROT_STIFFNESS`), waits while the chamfers turn it into a gap, and the
+  recorded pose shows the twist they produced: minimum-jerk segments
   (``10 s^3 - 15 s^4 + 6 s^5``, orientation along the geodesic), an optional lateral *bow* of
   free-space motions, an optional *wiggle* circle (insertion), and an *aim error* (the teacher's
   visual estimate of where the parts are is off by a fraction of a millimetre).
@@ -31,7 +35,7 @@ step (1 kHz) the hand applies
 - ``K_h(s)``: the hand's stiffness in stage ``s`` (table :data:`HAND_STIFFNESS`): diagonal in the
   skill's task frame (the fixture or part frame, z up), rotated to the world,
   ``K = R diag(k) R^T``. Compliant in free space, stiff while pushing, compliant in rotation
-  while twisting. At a stage change it ramps linearly to the new value within
+  while twisting (slide_peg: next to nothing about the tool axis). At a stage change it ramps linearly to the new value within
   ``stiffness_ramp`` (co-contraction takes ~0.1 s).
 - ``D_h(s)``: damping ``2 zeta sqrt(k_i m_i)`` per task axis, ``zeta = damping_ratio`` relative to
   the robot's apparent inertia ``m_i`` along that axis.

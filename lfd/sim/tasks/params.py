@@ -15,7 +15,8 @@ Per skill: success (physical check at the end of the trial) -> failure reasons
   past ``MOUNT_LATCH_CLICK`` -> ``off_tunnel``, ``jammed``, ``not_seated``.
 * insert_shaft: shaft tip in the hole down to the plunger (``SHAFT_DEPTH_TOL``), click plunger
   pushed past ``SHAFT_CLICK_DONE`` -> ``not_inserted``, ``no_click``.
-* slide_peg: peg around the shaft (``PEG_ATTACH_TOL``), keys past the rib tops (teeth engaged),
+* slide_peg: peg around the shaft (``PEG_ATTACH_TOL``), keys past the chamfered rib tops
+  (``PEG_ENGAGED_BELOW``: teeth engaged),
   washer pushed past ``PEG_LATCH_CLICK`` -> ``not_attached``, ``teeth_not_aligned``,
   ``not_pushed_down``.
 * press_pcb: press force at the board (``PCB_FORCE_WINDOW`` moving average) never above
@@ -38,7 +39,7 @@ Randomisation of a trial (``np.random.default_rng(seed)``; values recorded in ``
 * loading-area part pose: x, y ~ U(+-``JITTER_PART_XY``), yaw ~ U(+-``JITTER_PART_YAW``)
 * part in the hand (forceful skills): x, y ~ U(+-``JITTER_GRASP_XY``),
   yaw ~ U(+-``JITTER_GRASP_YAW``)
-* shaft teeth angle (slide_peg): U(+-``PEG_TEETH_ANGLE_RANGE``)
+* shaft teeth angle (slide_peg): U(+-``PEG_TEETH_ANGLE_RANGE``); in no task frame (unseen)
 * sliding friction of parts and fixtures: U(``FRICTION_RANGE``)
 * breakaway forces (pins, click, latches): nominal x U(1 +- ``BREAKAWAY_SPREAD``)
 * wrist F/T sensor noise std: U(``FT_NOISE_FORCE``) N, U(``FT_NOISE_TORQUE``) Nm

@@ -10,12 +10,27 @@ push).
 Physics: the peg is a child of the TCP (rigid grasp, downstream of the F/T sensor, known load).
 Its keys hug the shaft core with 0.4 mm of radial play (attach within 1 mm) and pass the ribs
 only when the peg's angle matches the ribs' gaps within ``PEG_TEETH_TOL`` (+-5 deg, from the
-key/rib geometry): otherwise they stand on the rib tops. The washer is a slide joint with
-frictionloss ``PEG_LATCH_FORCE`` (5 N +-10 %, a small push) and ``PEG_LATCH_TRAVEL``.
+key/rib geometry). The rib tops and the key bottoms are chamfered (``PEG_RIB_ROOF``,
+``PEG_KEY_ROOF``: pointed 45 deg roofs, as spline ends are chamfered to ease assembly; MuJoCo
+has no wedge, so each roof is a square bar turned 45 deg about the radial axis, half of it
+inside the straight rib or key). A key that lands on a rib meets it flank on flank: pushed down
+lightly, a peg that is free to turn about its axis slides into the nearest gap (any start
+within +-45 deg of a gap), while a peg held at its angle by a rotationally stiff command stands
+on the flanks. The chamfers' torque under a 10 N push is small (~0.02 Nm: friction up to 0.65
+leaves ~0.2 of the push tangential on 45 deg flanks, at the keys' 9.5 mm radius), so only a
+rotational stiffness of ~0.1 Nm/rad or less about the axis lets them turn the peg by tens of
+degrees. The washer is a slide joint with frictionloss ``PEG_LATCH_FORCE`` (5 N +-10 %, a
+small push) and ``PEG_LATCH_TRAVEL``.
+
+Frames: the ``object`` frame is the shaft's top with the fixture's orientation
+(:meth:`SlidePeg.shaft_top_pose`): what a camera measures of a round shaft. The teeth angle is
+in no frame (the teeth are small and hidden by the peg itself), so no method is told it; the
+scene's truth (:meth:`SlidePeg.teeth_pose`, ``teeth_angle``) is for the oracle and the check.
 
 Check: ``not_attached`` unless the peg's bottom is around the shaft (axis within
 ``PEG_ATTACH_TOL``, below the shaft top); ``teeth_not_aligned`` unless the keys went past the
-rib tops; ``not_pushed_down`` unless the washer moved ``PEG_LATCH_CLICK``.
+rib tops (key tips ``PEG_ENGAGED_BELOW`` below the ridges: past both roofs, between the ribs);
+``not_pushed_down`` unless the washer moved ``PEG_LATCH_CLICK``.
 """
 
 from __future__ import annotations
