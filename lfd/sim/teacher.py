@@ -35,8 +35,8 @@ step (1 kHz) the hand applies
 - ``K_h(s)``: the hand's stiffness in stage ``s`` (table :data:`HAND_STIFFNESS`): diagonal in the
   skill's task frame (the fixture or part frame, z up), rotated to the world,
   ``K = R diag(k) R^T``. Compliant in free space, stiff while pushing, compliant in rotation
-  while twisting (slide_peg: next to nothing about the tool axis). At a stage change it ramps linearly to the new value within
-  ``stiffness_ramp`` (co-contraction takes ~0.1 s).
+  while twisting (slide_peg: next to nothing about the tool axis). At a stage change it ramps
+  linearly to the new value within ``stiffness_ramp`` (co-contraction takes ~0.1 s).
 - ``D_h(s)``: damping ``2 zeta sqrt(k_i m_i)`` per task axis, ``zeta = damping_ratio`` relative to
   the robot's apparent inertia ``m_i`` along that axis.
 - ``c_ff \\hat M \\ddot x_h``: the anticipatory (feed-forward) force of the teacher's internal
