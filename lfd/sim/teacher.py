@@ -22,7 +22,11 @@ step (1 kHz) the hand applies
           + F_{tremor}(t)
 
 - ``x_h(t)``: the hand's set-point, a task-aware path through stage waypoints placed relative
-  to the TRUE part poses of the trial (the teacher sees the parts): minimum-jerk segments
+  to the TRUE part poses of the trial (the teacher sees the parts), but only what a person
+  sees: slide_peg's teeth angle (hidden by the peg) is not used; the teacher pushes the peg
+  lightly onto the chamfered teeth with the handle loose about the tool axis
+  (:data:`TWIST_HAND_ROT_STIFFNESS`), waits while the chamfers turn it into a gap, and the
+  recorded pose shows the twist they produced: minimum-jerk segments
   (``10 s^3 - 15 s^4 + 6 s^5``, orientation along the geodesic), an optional lateral *bow* of
   free-space motions, an optional *wiggle* circle (insertion), and an *aim error* (the teacher's
   visual estimate of where the parts are is off by a fraction of a millimetre).
@@ -31,8 +35,8 @@ step (1 kHz) the hand applies
 - ``K_h(s)``: the hand's stiffness in stage ``s`` (table :data:`HAND_STIFFNESS`): diagonal in the
   skill's task frame (the fixture or part frame, z up), rotated to the world,
   ``K = R diag(k) R^T``. Compliant in free space, stiff while pushing, compliant in rotation
-  while twisting. At a stage change it ramps linearly to the new value within
-  ``stiffness_ramp`` (co-contraction takes ~0.1 s).
+  while twisting (slide_peg: next to nothing about the tool axis). At a stage change it ramps
+  linearly to the new value within ``stiffness_ramp`` (co-contraction takes ~0.1 s).
 - ``D_h(s)``: damping ``2 zeta sqrt(k_i m_i)`` per task axis, ``zeta = damping_ratio`` relative to
   the robot's apparent inertia ``m_i`` along that axis.
 - ``c_ff \\hat M \\ddot x_h``: the anticipatory (feed-forward) force of the teacher's internal
@@ -152,6 +156,13 @@ STAGE_NAMES: dict[str, tuple[str, ...]] = {
     "press_pcb": ("approach", "press", "release", "transition", "press", "retreat"),
 }
 
+#: The teacher's rotational stiffness about the tool axis while twisting and pushing slide_peg's
+#: peg [Nm/rad]: the teacher lets the handle turn in a loose grip (next to nothing; a relaxed
+#: wrist, 2-5 Nm/rad, would hold the keys on the chamfers). The chamfers' torque under the
+#: 10 N push is only ~0.02 Nm at the keys' 9.5 mm radius (45 deg flanks with friction up to
+#: 0.65 pass ~0.2 F tangentially), and it must turn the peg up to ~35 deg (0.6 rad).
+TWIST_HAND_ROT_STIFFNESS = 0.02
+
 #: The hand's stiffness per skill and stage, in the task frame (fixture/part, z up).
 #: Translational N/m, rotational Nm/rad. Human arm endpoint stiffness is ~200-500 N/m relaxed
 #: and rises to ~1-3 kN/m with co-contraction (Mussa-Ivaldi 1985, Burdet 2001); the wrist is
@@ -175,14 +186,14 @@ HAND_STIFFNESS: dict[str, dict[str, StageImpedance]] = {
         "wiggle": _S((300, 300, 600), 10),
         "push": _S((600, 600, 2500), 15),
     },
-    # slide_peg: precise attach, slide down, twist compliantly about the axis (z) to find the
-    # teeth, small push
+    # slide_peg: precise attach, slide down, then a light push with the handle held loosely
+    # about the tool axis (z), see TWIST_HAND_ROT_STIFFNESS; upright about x, y as before
     "slide_peg": {
         "approach": _S(300, 5),
         "attach": _S((800, 800, 500), 8),
         "slide": _S((500, 500, 500), 8),
-        "twist": _S((500, 500, 500), (8, 8, 2)),
-        "push": _S((500, 500, 1500), (8, 8, 4)),
+        "twist": _S((500, 500, 1500), (8, 8, TWIST_HAND_ROT_STIFFNESS)),
+        "push": _S((500, 500, 1500), (8, 8, TWIST_HAND_ROT_STIFFNESS)),
     },
     # press_pcb: stiff presses, an accurate transition (< 2 mm), relaxed approach and retreat
     "press_pcb": {
@@ -346,21 +357,29 @@ def _script_insert_shaft(task) -> list[HandSegment]:
 
 
 def _script_slide_peg(task) -> list[HandSegment]:
-    _, ang = task.peg_local()  # the teacher sees how far the keys are from the tooth gaps
+    # The teacher does not know the teeth angle (hidden inside the peg): it keeps the peg's
+    # orientation (``yaw0``, where the hand holds it now) and, in "twist" and "push", holds the
+    # handle loosely about the tool axis (HAND_STIFFNESS) while pushing lightly: the chamfered
+    # rib tops and key bottoms turn the peg into the nearest gap, and the recorded pose shows
+    # the twist they produced.
     yaw0 = task.peg_local_yaw()
-    yaw1 = yaw0 - ang
     F = PUSH_FORCE["slide_peg"]
     kz = HAND_STIFFNESS["slide_peg"]["push"].k_trans[2]
-    pt = lambda z, yaw: task.tcp_for_peg(task.peg_target(z, yaw))  # noqa: E731
-    push = pt(WASHER_TOP - P.PEG_LATCH_TRAVEL - F / kz, yaw1)
+    pt = lambda z: task.tcp_for_peg(task.peg_target(z, yaw0))  # noqa: E731
+    flank = RIB_TOP - 0.5 * (P.PEG_RIB_ROOF + P.PEG_KEY_ROOF)  # key tip on a rib's flank
+    push = pt(WASHER_TOP - P.PEG_LATCH_TRAVEL - F / kz)
+    # the twist takes its time: the chamfers' ~0.02 Nm turn the peg against the arm's own
+    # joint damping (0.1 Nm s/rad at the wrist) at ~0.2 rad/s, i.e. up to ~3 s for 35 deg;
+    # the teacher keeps the light push that long rather than pushing harder
     return [
-        HandSegment("approach", 0.9, pt(SHAFT_TOP + 0.006, yaw0), free=True, aim=False),
-        HandSegment("attach", 0.6, pt(SHAFT_TOP - 0.006, yaw0)),
-        HandSegment("slide", 0.9, pt(RIB_TOP + 0.002, yaw0)),
-        HandSegment("twist", 0.9, pt(RIB_TOP - 0.004, yaw1)),
-        HandSegment("push", 0.8, pt(WASHER_TOP + 0.002, yaw1)),  # down the ribs, slowing
-        HandSegment("push", 0.6, push),
-        HandSegment("push", 0.5, push),
+        HandSegment("approach", 0.7, pt(SHAFT_TOP + 0.006), free=True, aim=False),
+        HandSegment("attach", 0.5, pt(SHAFT_TOP - 0.006)),
+        HandSegment("slide", 0.7, pt(RIB_TOP + 0.002)),
+        HandSegment("twist", 0.3, pt(flank - F / kz)),  # a light push onto the chamfers
+        HandSegment("twist", 1.9, pt(flank - F / kz)),  # ... held while the peg turns
+        HandSegment("push", 0.5, pt(WASHER_TOP + 0.002)),  # down the ribs, slowing
+        HandSegment("push", 0.4, push),
+        HandSegment("push", 0.3, push),
     ]
 
 

@@ -15,7 +15,8 @@ Per skill: success (physical check at the end of the trial) -> failure reasons
   past ``MOUNT_LATCH_CLICK`` -> ``off_tunnel``, ``jammed``, ``not_seated``.
 * insert_shaft: shaft tip in the hole down to the plunger (``SHAFT_DEPTH_TOL``), click plunger
   pushed past ``SHAFT_CLICK_DONE`` -> ``not_inserted``, ``no_click``.
-* slide_peg: peg around the shaft (``PEG_ATTACH_TOL``), keys past the rib tops (teeth engaged),
+* slide_peg: peg around the shaft (``PEG_ATTACH_TOL``), keys past the chamfered rib tops
+  (``PEG_ENGAGED_BELOW``: teeth engaged),
   washer pushed past ``PEG_LATCH_CLICK`` -> ``not_attached``, ``teeth_not_aligned``,
   ``not_pushed_down``.
 * press_pcb: press force at the board (``PCB_FORCE_WINDOW`` moving average) never above
@@ -38,7 +39,7 @@ Randomisation of a trial (``np.random.default_rng(seed)``; values recorded in ``
 * loading-area part pose: x, y ~ U(+-``JITTER_PART_XY``), yaw ~ U(+-``JITTER_PART_YAW``)
 * part in the hand (forceful skills): x, y ~ U(+-``JITTER_GRASP_XY``),
   yaw ~ U(+-``JITTER_GRASP_YAW``)
-* shaft teeth angle (slide_peg): U(+-``PEG_TEETH_ANGLE_RANGE``)
+* shaft teeth angle (slide_peg): U(+-``PEG_TEETH_ANGLE_RANGE``); in no task frame (unseen)
 * sliding friction of parts and fixtures: U(``FRICTION_RANGE``)
 * breakaway forces (pins, click, latches): nominal x U(1 +- ``BREAKAWAY_SPREAD``)
 * wrist F/T sensor noise std: U(``FT_NOISE_FORCE``) N, U(``FT_NOISE_TORQUE``) Nm
@@ -148,6 +149,11 @@ PEG_RIB_OUTER = 0.0095  #: ribs reach 9.5 mm (corners 9.96 mm): 1.1 mm of radial
 PEG_RIB_TOP = 0.060  #: rib tops above the casing top (the slide section is above them).
 PEG_TEETH_TOL = np.deg2rad(5.0)  #: angular play of the teeth (from the geometry above).
 PEG_TEETH_ANGLE_RANGE = np.deg2rad(30.0)  #: the shaft's teeth angle varies per trial.
+# Chamfered teeth ends (ISO 4156 / DIN 5480 splines are chamfered to ease assembly): pointed
+# 45 deg roofs, one box turned 45 deg about the radial axis on each rib top and key bottom.
+PEG_RIB_ROOF = PEG_RIB_HALF_WIDTH  #: 45 deg roof over the rib's full width: ridge height [m].
+PEG_KEY_ROOF = PEG_KEY_HALF_WIDTH  #: key bottoms pointed alike: a key on a flank slides to a gap.
+PEG_ENGAGED_BELOW = PEG_RIB_ROOF + PEG_KEY_ROOF + 0.002  #: key tips past both roofs (+2 mm).
 PEG_LATCH_FORCE = 5.0  #: N; breakaway of the retaining washer ("small force").
 PEG_LATCH_TRAVEL = 0.002  #: washer travel.
 PEG_LATCH_CLICK = 0.0016  #: washer displacement counted as pushed down.

@@ -10,12 +10,27 @@ push).
 Physics: the peg is a child of the TCP (rigid grasp, downstream of the F/T sensor, known load).
 Its keys hug the shaft core with 0.4 mm of radial play (attach within 1 mm) and pass the ribs
 only when the peg's angle matches the ribs' gaps within ``PEG_TEETH_TOL`` (+-5 deg, from the
-key/rib geometry): otherwise they stand on the rib tops. The washer is a slide joint with
-frictionloss ``PEG_LATCH_FORCE`` (5 N +-10 %, a small push) and ``PEG_LATCH_TRAVEL``.
+key/rib geometry). The rib tops and the key bottoms are chamfered (``PEG_RIB_ROOF``,
+``PEG_KEY_ROOF``: pointed 45 deg roofs, as spline ends are chamfered to ease assembly; MuJoCo
+has no wedge, so each roof is a square bar turned 45 deg about the radial axis, half of it
+inside the straight rib or key). A key that lands on a rib meets it flank on flank: pushed down
+lightly, a peg that is free to turn about its axis slides into the nearest gap (any start
+within +-45 deg of a gap), while a peg held at its angle by a rotationally stiff command stands
+on the flanks. The chamfers' torque under a 10 N push is small (~0.02 Nm: friction up to 0.65
+leaves ~0.2 of the push tangential on 45 deg flanks, at the keys' 9.5 mm radius), so only a
+rotational stiffness of ~0.1 Nm/rad or less about the axis lets them turn the peg by tens of
+degrees. The washer is a slide joint with frictionloss ``PEG_LATCH_FORCE`` (5 N +-10 %, a
+small push) and ``PEG_LATCH_TRAVEL``.
+
+Frames: the ``object`` frame is the shaft's top with the fixture's orientation
+(:meth:`SlidePeg.shaft_top_pose`): what a camera measures of a round shaft. The teeth angle is
+in no frame (the teeth are small and hidden by the peg itself), so no method is told it; the
+scene's truth (:meth:`SlidePeg.teeth_pose`, ``teeth_angle``) is for the oracle and the check.
 
 Check: ``not_attached`` unless the peg's bottom is around the shaft (axis within
 ``PEG_ATTACH_TOL``, below the shaft top); ``teeth_not_aligned`` unless the keys went past the
-rib tops; ``not_pushed_down`` unless the washer moved ``PEG_LATCH_CLICK``.
+rib tops (key tips ``PEG_ENGAGED_BELOW`` below the ridges: past both roofs, between the ribs);
+``not_pushed_down`` unless the washer moved ``PEG_LATCH_CLICK``.
 """
 
 from __future__ import annotations
@@ -32,6 +47,7 @@ from lfd.sim.tasks.common import (
     STEEL,
     Task,
     add_box,
+    add_chamfered_rib,
     add_ring,
     add_slider,
     build_casing_block,
@@ -75,14 +91,9 @@ class SlidePeg(Task):
         add_box(fx, "shaft_geom", (rs, 0.5 * P.SHAFT_LENGTH - rs),
                 (0, 0, SHAFT_TIP + 0.5 * P.SHAFT_LENGTH), geomtype=mujoco.mjtGeom.mjGEOM_CAPSULE,
                 rgba=STEEL, friction=mu)
-        r0, r1 = 0.006, P.PEG_RIB_OUTER
-        z0, z1 = WASHER_TOP + 0.001, RIB_TOP
         for k in range(P.PEG_N_KEYS):
             a = self.teeth_angle + math.pi / 4 + k * math.pi / 2
-            rc = 0.5 * (r0 + r1)
-            add_box(fx, f"shaft_rib{k}", (0.5 * (r1 - r0), P.PEG_RIB_HALF_WIDTH, 0.5 * (z1 - z0)),
-                    (rc * math.cos(a), rc * math.sin(a), 0.5 * (z0 + z1)), quat=quat_yaw(a),
-                    rgba=STEEL, friction=mu)
+            add_chamfered_rib(fx, f"shaft_rib{k}", a, WASHER_TOP + 0.001, RIB_TOP, mu)
         wb, _ = add_slider(fx, "washer", (0, 0, WASHER_TOP - 0.001), travel=P.PEG_LATCH_TRAVEL,
                            frictionloss=self.latch_force, mass=P.PEG_LATCH_MASS)
         add_ring(wb, "washer_geom", 0.0086, 0.0124, -0.001, 0.001, 8, rgba=BRASS, friction=mu)
@@ -97,7 +108,16 @@ class SlidePeg(Task):
         return float(np.arctan2(R[1, 0], R[0, 0]))
 
     def shaft_top_pose(self) -> np.ndarray:
-        """Pose of the shaft's top with x along the middle of a tooth gap (the object frame)."""
+        """Pose of the shaft's top with the fixture's orientation (the object frame).
+
+        What a camera measures of a round shaft: its axis and top. The ribs' angle is not in
+        it (a 1.6 cm shaft's teeth seen from above the peg are hidden by the peg itself, and
+        the skill does not need it: the chamfers and a compliant twist find the gaps)."""
+        return pose_mul(self.fixture_pose, pose_from([0, 0, SHAFT_TOP]))
+
+    def teeth_pose(self) -> np.ndarray:
+        """The shaft's top with x along the middle of a tooth gap: the scene's truth, for the
+        oracle and the check only (no method is given it)."""
         return pose_mul(self.fixture_pose, pose_from([0, 0, SHAFT_TOP],
                                                      quat=quat_yaw(self.teeth_angle)))
 
@@ -153,7 +173,7 @@ class SlidePeg(Task):
                    "washer_travel_mm": round(1e3 * travel, 3)}
         if radial > P.PEG_ATTACH_TOL or pos[2] > SHAFT_TOP:
             return False, "not_attached", metrics
-        if pos[2] > RIB_TOP - 0.002:
+        if pos[2] > RIB_TOP - P.PEG_ENGAGED_BELOW:
             return False, "teeth_not_aligned", metrics
         if travel < P.PEG_LATCH_CLICK:
             return False, "not_pushed_down", metrics
