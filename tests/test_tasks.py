@@ -117,16 +117,16 @@ def test_peg_object_frame_does_not_carry_the_teeth_angle():
 
     a, b = make("slide_peg", 0), make("slide_peg", 1)
     assert abs(a.teeth_angle - b.teeth_angle) > np.deg2rad(10.0)
-    rel = [pose_mul(pose_inv(t.fixture_pose), t.frames()["object"]) for t in (a, b)]
+    rel = [pose_mul(pose_inv(t.fixture_pose), t.true_frames()["object"]) for t in (a, b)]
     np.testing.assert_allclose(rel[0], rel[1], atol=1e-12)
     np.testing.assert_allclose(rel[0][3:], [1.0, 0.0, 0.0, 0.0], atol=1e-12)
     # same fixture pose, other teeth: the frame is unchanged (the rebuilt scene of seed 1 with
     # seed 0's fixture pose and teeth moved by 20 deg)
     b.fixture_pose = a.fixture_pose.copy()
-    before = b.frames()["object"]
+    before = b.true_frames()["object"]
     b.teeth_angle = a.teeth_angle + np.deg2rad(20.0)
-    np.testing.assert_array_equal(b.frames()["object"], before)
-    np.testing.assert_array_equal(before, a.frames()["object"])
+    np.testing.assert_array_equal(b.true_frames()["object"], before)
+    np.testing.assert_array_equal(before, a.true_frames()["object"])
     assert not np.allclose(b.teeth_pose(), a.teeth_pose())
 
 
