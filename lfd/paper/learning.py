@@ -1294,6 +1294,14 @@ def fig5_prior_values(pattern: Mapping, pattern0: Mapping) -> dict:
                 "twist_ratio"):
         v[f"pr_{key}"] = pattern[key]
         v[f"pr0_{key}"] = pattern0[key]
+    push, twist = pattern["push_ratio"] > 1.0, pattern["twist_ratio"] > 1.0
+    v["pr_pattern"] = Md(
+        "the paper's Fig. 5 pattern, in both halves" if push and twist else
+        "the paper's pattern in translation only: the twist is *not* the stiffest stage in "
+        "rotation here (the teacher's grip is loose about the peg's axis, so that the "
+        "chamfers of the teeth can turn it)" if push else
+        "the paper's pattern in rotation only" if twist else
+        "not the paper's Fig. 5 pattern in either half")
     return v
 
 
