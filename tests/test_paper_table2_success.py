@@ -41,7 +41,7 @@ def run_of(successes: dict, reason: str = "not_seated", n: int = 10,
     trials = pd.DataFrame(rows)
     return table2.SuccessResults(trials, summarize(trials),
                                  meta or {"trials": n, "seed": table2.TABLE2_SEED,
-                                          "seed_drawn": table2.TABLE2_SEED_DRAWN,
+                                          "seed_drawn": "2026-12-22",
                                           "wall_s": 100.0})
 
 

@@ -71,7 +71,7 @@ from lfd.sim.tasks.params import DEFAULT_PERCEPTION
 __all__ = [
     "TABLE2_SKILLS", "TABLE2_METHODS", "SENSITIVITY_METHODS", "SKILL_LABELS", "METHOD_LABELS",
     "METHOD_COLORS", "PAPER_TABLE2", "PAPER_ROWS", "PAPER_TRIALS", "TABLE2_SEED",
-    "TABLE2_SEED_DRAWN", "TRIALS_ENV", "SWEEP_NAME", "SWEEP_TRIALS", "SWEEP_METHODS",
+    "TABLE2_SEED_DRAWN", "REPORT_SEED", "TRIALS_ENV", "SWEEP_NAME", "SWEEP_TRIALS", "SWEEP_METHODS",
     "SWEEP_SEED", "SWEEP_SEED_DRAWN", "SWEEP_ENV", "ABLATIONS_NAME", "KEY_METRICS",
     "FORCE_BLIND", "FORCE_AWARE", "SuccessResults", "records_frame", "page_trials", "run_table2",
     "build_note", "sweep_command", "resolve_sweep", "load_table2_100", "check_cells",
@@ -119,10 +119,14 @@ PAPER_TABLE2: dict[str, dict[str, int | None]] = {
 #: beside it. A method without an entry (``pose-stiff``) has no number in the paper.
 PAPER_ROWS: dict[str, str] = {"pose": "pose", "replay": "replay", "paper": "ours",
                               "ours": "ours", "manual": "manual"}
-#: Base seed of the book's Table II run, drawn by the lead with ``secrets.randbelow`` on
-#: :data:`TABLE2_SEED_DRAWN`, after lfd's defaults were frozen.
-TABLE2_SEED = 1718548738
-TABLE2_SEED_DRAWN = "2026-12-22"
+#: Base seed of the book's Table II run, and the date it was drawn (None: a tuning seed). Until
+#: lfd's defaults are frozen (issue 12: ours misses press_pcb and slide_peg at calibrated
+#: perception) the page runs on the tuning seed 2021 and says so; the seed drawn for the report
+#: (:data:`REPORT_SEED`, drawn 2026-12-22 with ``secrets.randbelow`` and never run) replaces it
+#: once they are, or a new draw if the code changed after that date.
+TABLE2_SEED = 2021
+TABLE2_SEED_DRAWN: str | None = None
+REPORT_SEED = 1718548738
 #: Environment variable that sets the trials per cell of the Table II page (:func:`page_trials`;
 #: default :data:`PAPER_TRIALS`), e.g. 1 to try the page quickly.
 TRIALS_ENV = "LFD_TABLE2_TRIALS"
