@@ -162,6 +162,7 @@ from lfd.viterbi import default_max_duration, log_duration_probs
 
 __all__ = [
     "ExecutionConfig",
+    "feedforward_gains",
     "ExecutionTrace",
     "OnlineViterbi",
     "Reference",
@@ -464,7 +465,9 @@ class ExecutionConfig:
     feedforward : ``"free-motion"`` (default), ``"always"`` (eq. 8 as printed) or ``"never"``:
         where the reference's velocity and acceleration are fed forward; ``free_motion_ratio``:
         a component moves freely when eq. 5's motion term exceeds this times the wrench term
-        (:attr:`lfd.skill.ForcefulSkill.motion_term`, ``force_term``).
+        (:attr:`lfd.skill.ForcefulSkill.motion_term`, ``force_term``); ``free_motion_band``
+        (>= 1): the gain ramps from 0 to 1 in log ratio over ``[ratio / band, ratio * band]``
+        (:func:`feedforward_gains`; 1: the hard threshold).
     stiffness_blend, blend_max : force-continuous stiffness switching, at most ``blend_max`` [s].
     force_blend : blend the components' **spring forces** ``K_k (mu_k - x)`` instead of the
         compliance (the stiffness-weighted attractor, before and after a switch; see the module
@@ -499,6 +502,7 @@ class ExecutionConfig:
     lqt_r: float | None = 1.0
     feedforward: str = "free-motion"
     free_motion_ratio: float = FREE_MOTION_RATIO
+    free_motion_band: float = 2.0
     stiffness_blend: bool = True
     blend_max: float = 0.5
     force_blend: bool = True
@@ -520,6 +524,9 @@ class ExecutionConfig:
                              f"got {self.observation!r}")
         if not (np.isfinite(self.replan_hz) and self.replan_hz >= 0):
             raise ValueError(f"replan_hz must be >= 0, got {self.replan_hz!r}")
+        if not (np.isfinite(self.free_motion_band) and self.free_motion_band >= 1.0):
+            raise ValueError(f"free_motion_band must be a finite number >= 1, "
+                             f"got {self.free_motion_band!r}")
         for name in ("transition_steps_per_m", "rotation_length", "transition_gate",
                      "max_transition", "outlier_sigma", "transition_persistence", "blend_max",
                      "free_motion_ratio", "grasp_margin", "grasp_force", "move_force",
@@ -527,6 +534,38 @@ class ExecutionConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+
+
+def feedforward_gains(motion_term, force_term, ratio: float = FREE_MOTION_RATIO,
+                      band: float = 2.0) -> np.ndarray:
+    """The feed-forward gain ``g_k`` of each component for ``feedforward="free-motion"``.
+
+    ``rho_k = motion_term_k / force_term_k`` (eq. 5's motion term against the wrench term,
+    :attr:`lfd.skill.ForcefulSkill.motion_term`); ``g_k = clip(1/2 + log(rho_k / ratio) /
+    (2 log band), 0, 1)``: 0 (the attractor as a spring anchor) for ``rho <= ratio / band``,
+    1 (tracking) for ``rho >= ratio * band``, and a linear ramp in ``log rho`` between.
+    ``band = 1`` is the hard threshold ``g = [rho > ratio]``.
+
+    Why a ramp: a component that ends a free motion on a contact (press_pcb's last centimetre
+    down onto the board) has ``rho`` near the threshold, and a sub-millimetre difference in the
+    demonstrations (e.g. their frames' registration error, which changes the segmentation a
+    little) flips a hard threshold. The flip changes how the tool lands (with or without the
+    reference's velocity fed forward) and, through the friction that then holds the tool,
+    where it presses: the executed skill would not be a continuous function of its
+    demonstrations. With the ramp such a component is executed between the two (a small change
+    of ``rho`` changes ``g`` a little), and components that clearly move or push (``rho``
+    outside the band) are executed as before.
+    """
+    m = np.asarray(motion_term, dtype=float)
+    f = np.asarray(force_term, dtype=float)
+    if band < 1.0 or not np.isfinite(band):
+        raise ValueError(f"band must be a finite number >= 1, got {band!r}")
+    if band == 1.0:
+        return (m > ratio * f).astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lr = np.log(m) - np.log(ratio * f)  # +inf without force, -inf without motion
+    lr = np.where(np.isnan(lr), -np.inf, lr)
+    return np.clip(0.5 + lr / (2.0 * np.log(band)), 0.0, 1.0)
 
 
 def critical_damping_inertia(K: np.ndarray, Lam: np.ndarray, zeta: float = 1.0) -> np.ndarray:
@@ -1506,9 +1545,9 @@ class SkillExecutor:
         K_model = [np.ascontiguousarray(0.5 * (K + K.T)) for K in np.linalg.inv(np.array(S_model))]
         ff = cfg.feedforward
         N = skill.n_components
-        free = skill.motion_term > cfg.free_motion_ratio * skill.force_term
         ff_model = (np.ones(N) if ff == "always" else np.zeros(N) if ff == "never"
-                    else free.astype(float))
+                    else feedforward_gains(skill.motion_term, skill.force_term,
+                                           cfg.free_motion_ratio, cfg.free_motion_band))
         k0 = int(skill.initial_component[0])
         self.state = st = RunState(
             trace=trace, start_pose=start_pose, model=ComponentGains(S_model, K_model, ff_model),
