@@ -112,7 +112,10 @@ The control law (eq. 8) and its deviations from the paper
   sqrt(Lambda/K)``: the gripper would close above the grasp). So ``g = 1`` in components the
   skill marks as free motion (:attr:`lfd.skill.ForcefulSkill.free_motion`: eq. 5's motion term
   outweighs the wrench) and ``g = 0`` in contact components (``"free-motion"``, default;
-  ``"always"``: eq. 8 as printed; ``"never"``).
+  ``"always"``: eq. 8 as printed; ``"never"``). Between the two, near the threshold, ``g``
+  ramps in the log of the ratio (:func:`feedforward_gains`): a component that ends a free
+  motion on a contact sits near it, and a hard switch made the landing point jump with
+  sub-millimetre changes of the demonstrations.
 * **Stiffness switching.** ``K_{s*_t}`` jumps at component boundaries while ``y* - x`` may be
   centimetres (a push): the force would jump by the ratio of the stiffnesses. At a switch the
   compliance (and ``g``) is blended from its value at the switch to the new component's by the

@@ -16,6 +16,7 @@ from lfd.execution import (
     OnlineViterbi,
     SkillExecutor,
     critical_damping_inertia,
+    feedforward_gains,
 )
 from lfd.manifolds import R3S3
 from lfd.skill import DT, ForcefulSkill
@@ -313,6 +314,50 @@ def test_config_checks():
         ExecutionConfig(feedforward="sometimes")
     with pytest.raises(ValueError, match="replan_hz"):
         ExecutionConfig(replan_hz=-1)
+    with pytest.raises(ValueError, match="free_motion_band"):
+        ExecutionConfig(free_motion_band=0.5)
+
+
+def test_feedforward_gains_ramp_in_log_ratio():
+    ratio, band = 2.0, 2.0
+    force = np.ones(7)
+    motion = np.array([0.5, 1.0, np.sqrt(2.0), 2.0, 2 * np.sqrt(2.0), 4.0, 8.0])
+    g = feedforward_gains(motion, force, ratio, band)
+    # 0 below ratio / band, 1 above ratio * band, linear in log(rho) between
+    np.testing.assert_allclose(g, [0.0, 0.0, 0.25, 0.5, 0.75, 1.0, 1.0], atol=1e-12)
+    # no wrench: free motion; no motion: contact (also both zero)
+    np.testing.assert_array_equal(
+        feedforward_gains([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], ratio, band), [1.0, 0.0, 0.0])
+    # band 1: the hard threshold [rho > ratio]
+    np.testing.assert_array_equal(feedforward_gains(motion, force, ratio, 1.0),
+                                  (motion > ratio * force).astype(float))
+    with pytest.raises(ValueError, match="band"):
+        feedforward_gains(motion, force, ratio, 0.9)
+
+
+def test_feedforward_gain_is_continuous_at_the_threshold():
+    """A component at the threshold (press_pcb's last descent onto the board): a few per cent
+    of change in its motion/wrench ratio changes the gain by a few per cent, where the hard
+    threshold jumps from 0 to 1."""
+    below, above = feedforward_gains([1.93, 2.22], [1.0, 1.0])
+    assert 0.0 < below < above < 1.0
+    assert above - below < 0.15
+    hard = feedforward_gains([1.93, 2.22], [1.0, 1.0], band=1.0)
+    np.testing.assert_array_equal(hard, [0.0, 1.0])
+
+
+def test_executor_uses_the_ramped_gains(stub_skill):
+    """The executor's per-component feed-forward gains are :func:`feedforward_gains` of the
+    skill's motion and wrench terms (``"free-motion"``), 1 (``"always"``), 0 (``"never"``)."""
+    demo = synthetic_demos(M=1, seed=15)[0]
+    for ff, expect in (("free-motion", feedforward_gains(stub_skill.motion_term,
+                                                         stub_skill.force_term)),
+                       ("always", np.ones(stub_skill.n_components)),
+                       ("never", np.zeros(stub_skill.n_components))):
+        ex = SkillExecutor(stub_skill, StubWorld(demo.parts["robot"][0]), _perceive(demo), 0.05,
+                           ExecutionConfig(feedforward=ff), inertia=None)
+        ex.run()
+        np.testing.assert_array_equal(ex.state.model.ff, expect)
 
 
 def test_replan_rate_must_divide_the_control_rate(stub_skill):
@@ -386,7 +431,12 @@ def test_fig7_disturbances_are_recovered(insert_skill, kind):
         # in the free directions, measured 1.8 mm 0.1 s after the release, 0.22 mm 0.5 s after)
         # to within 0.5 mm and to a fifth of the displacement before the shaft meets the gear
         ea = e[after]
-        assert np.all(np.diff(ea) < 1e-5), "the deviation grows again after the push"
+        # it may grow again only up to the tracking error the approach had before the push
+        # (+0.1 mm): where the approach's feed-forward gain is ramped below 1
+        # (lfd.execution.feedforward_gains) the tool lags its moving reference a little
+        grows = np.diff(ea) >= 1e-5
+        assert np.all(ea[1:][grows] < e[before].max() + 1e-4), \
+            "the deviation grows again after the push beyond the approach's tracking error"
         assert e[late].max() < min(5e-4, 0.2 * e[during].max())
     else:
         def make_lift(task):

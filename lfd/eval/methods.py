@@ -183,9 +183,12 @@ DEVIATIONS: tuple[Deviation, ...] = (
               None),
     Deviation("ExecutionConfig(feedforward)",
               "eq. 8 feeds y*' and y*'' forward everywhere (\"always\")",
-              "\"free-motion\": only in components the demonstrations moved freely",
+              "\"free-motion\": only in components the demonstrations moved freely (gain "
+              "ramped in log(motion/wrench) from 0 at ratio 1 to 1 at ratio 4)",
               "in contact the attractor sweeps into the surface at f'/K while the tool cannot "
-              "move: feeding its velocity forward adds D y*' of force",
+              "move: feeding its velocity forward adds D y*' of force; the ramp keeps a "
+              "component at the threshold (press_pcb's descent onto the board) from flipping "
+              "with sub-millimetre registration error of the demonstrations' frames",
               None),
 )
 
