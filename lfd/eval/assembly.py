@@ -118,6 +118,7 @@ from lfd.sim.tasks.common import (
     gear_looks,
     hand_pose_in_tcp,
     jittered_start,
+    perception_errors,
     pose_from,
     slider_excludes,
 )
@@ -330,6 +331,12 @@ def _view(skill: str, seed: int) -> Task:
     v.mu = v.rand.uniform("friction", *P.FRICTION_RANGE)
     v.part_offset = None
     v.monitor_state = {}
+    # what the chain's methods are told: the skill's frames at the default perception level,
+    # with the registration error of the view's seed (as Task.__init__ draws it)
+    v.perception = P.perception_level(P.DEFAULT_PERCEPTION)
+    v.perception_error = perception_errors(v.seed, v.perception)
+    v.info["perception"] = v.perception.name
+    v.info["perception_error"] = {f: [float(x) for x in e] for f, e in v.perception_error.items()}
     return v
 
 
