@@ -56,6 +56,21 @@ sample rate), and finite-difference velocities and accelerations add to it. The 
 ``K_d = 40`` also makes the virtual system overdamped for soft components (time constant
 ``K_d / K``: 0.5 s at 80 Nm/rad), so short contacts barely deflect it and excite ``K`` little.
 
+What the residual cannot see (a known limitation, not a remedy). Eq. 6 is a *pose* residual
+regressed on the input ``u``: the compliance is the slope of the poses on the inputs. Where the
+pose varies while the input does not, e.g. a part that the environment turns about an axis the
+demonstrator holds loosely, under a near-zero torque, no compliance explains the variation
+(``S (u_t - ubar)`` stays zero for every ``S``), so that direction is left to the prior or
+the bounds; the evidence of softness lies only in the converse reading, that a stiffness
+``K`` would have shown a wrench ``K Log_x(mu)`` for the deflection seen, i.e. in the
+equation-error (wrench) residual ``K Log_{x_t}(mu) - u_t``, and, with self-consistent means
+(:mod:`lfd.skill`), the spread *between* the demonstrations about a common mean is removed
+before the regression. Moreover ``u`` carries the motion terms of eq. 5's virtual system, a
+unit inertia (1 kg m^2) with ``K_d = 40`` Nms/rad: an environment-driven turn at ``omega``
+"needs" ``K_d omega + omega'`` there, orders of magnitude more than a wrist's real inertia and
+damping need, so about such an axis the fitted slope relates the pose to these terms and not
+to the measured torque.
+
 The paper computes the attractor model with the initial gains and optimises the stiffness once,
 without iterating; so does this module. Re-estimation (attractors recomputed with the learned
 compliance, then the stiffness again, until a fixed number of iterations) is the caller's:
