@@ -61,6 +61,7 @@ from lfd.eval.baselines import DEFAULT_K, record_trace
 from lfd.eval.methods import DEVIATIONS, EXECUTION_STIFFNESS, SHARED_DEVIATIONS, Deviation
 from lfd.eval.sweeps import perception_fields, wilson_interval
 from lfd.eval.trials import run_trials
+from lfd.paper import classroom
 from lfd.paper.glue import Md
 from lfd.paper.provenance import provenance_note, recorded
 from lfd.paper.tables import load_sweep, summarize
@@ -130,6 +131,8 @@ REPORT_SEED = 1718548738
 #: Environment variable that sets the trials per cell of the Table II page (:func:`page_trials`;
 #: default :data:`PAPER_TRIALS`), e.g. 1 to try the page quickly.
 TRIALS_ENV = "LFD_TABLE2_TRIALS"
+#: Trials per cell of the Table II page in classroom mode (:func:`page_trials`).
+CLASSROOM_TRIALS = 1
 #: Name, trials per cell, methods and base seed of the precomputed sweep
 #: (``data/results/<name>.*``); its base seed differs from :data:`TABLE2_SEED`, so its scenes are
 #: new ones. Its methods are Table II's and the sensitivity runs.
@@ -211,11 +214,12 @@ def _versions() -> dict:
 
 def page_trials(default: int = PAPER_TRIALS) -> int:
     """Trials per cell of the Table II page: ``$LFD_TABLE2_TRIALS`` (:data:`TRIALS_ENV`) if set,
-    else ``default`` (the paper's 10). A smaller number builds the page quickly; its text is
-    computed from whatever ran."""
+    else ``default`` (the paper's 10), or :data:`CLASSROOM_TRIALS` in classroom mode
+    (:mod:`lfd.paper.classroom`). A smaller number builds the page quickly; its text is computed
+    from whatever ran."""
     raw = os.environ.get(TRIALS_ENV, "").strip()
     if not raw:
-        return int(default)
+        return int(classroom.trials(default, CLASSROOM_TRIALS))
     try:
         n = int(raw)
     except ValueError:
