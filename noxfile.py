@@ -1,5 +1,5 @@
-"""Sessions: tests, tests_slow, results_fresh, book, figures, data, sweeps, screenshots, bench,
-lint, lock.
+"""Sessions: tests, tests_slow, results_fresh, book, book_classroom, lab, figures, data, sweeps,
+screenshots, bench, lint, lock.
 
 Every session installs the exact, hashed pins of ``environment.lock`` (``uv pip sync
 --require-hashes``) and then ``lfd`` itself without dependencies, so a run is reproducible.
@@ -60,13 +60,55 @@ def results_fresh(session: nox.Session) -> None:
                 *session.posargs, env=_env())
 
 
+#: Where each build of the book goes: the reference one (``nox -s book``) and classroom mode
+#: (``nox -s book_classroom``, ``LFD_CLASSROOM=1``) into its own folder, so that the two
+#: execution caches never mix (a notebook's cache key is its code, not its environment).
+BUILD_DIRS = {"normal": "book", "classroom": "book/_build/classroom"}
+
+
+def _build_book(session: nox.Session, mode: str) -> None:
+    """Build the book in ``mode``, record each page's execution time (book/_times/<mode>.json,
+    read by the intro page), then re-read the intro page so that it shows the new times."""
+    env = {**_env(), "LFD_CLASSROOM": "1" if mode == "classroom" else "0"}
+    out = BUILD_DIRS[mode]
+    build = ["jupyter-book", "build", "book", "-W", "-n", "--keep-going", "--path-output", out]
+    session.run(*build, *session.posargs, env=env)
+    session.run("python", "-m", "lfd.cli.book_times", mode, f"{out}/_build/.jupyter_cache",
+                env=env)
+    os.utime("book/intro.md")  # intro executes on every read (mystnb execution_mode: force)
+    session.run(*build, *session.posargs, env=env)
+
+
 @nox.session(python=PYTHON)
 def book(session: nox.Session) -> None:
-    """Execute every notebook and build the HTML book; fails on any cell error or warning."""
+    """Execute every notebook and build the HTML book; fails on any cell error or warning.
+    Records the pages' run times in book/_times/normal.json."""
     _install(session)
-    session.run(
-        "jupyter-book", "build", "book", "-W", "-n", "--keep-going", *session.posargs, env=_env()
-    )
+    _build_book(session, "normal")
+
+
+@nox.session(python=PYTHON)
+def book_classroom(session: nox.Session) -> None:
+    """The book in classroom mode (``LFD_CLASSROOM=1``: fewer trials, shorter horizons, a banner
+    on every page) into book/_build/classroom/_build/html; records the pages' run times in
+    book/_times/classroom.json."""
+    _install(session)
+    _build_book(session, "classroom")
+
+
+@nox.session(python=PYTHON)
+def lab(session: nox.Session) -> None:
+    """JupyterLab from the locked environment, started in book/ so that every page opens as a
+    notebook (jupytext; book/_jupyter sets the default viewer of .md files) and runs as in the
+    build. Options after ``--`` go to JupyterLab, e.g. ``nox -s lab -- --port 8899
+    --no-browser``; ``LFD_CLASSROOM=1 nox -s lab`` runs the pages in classroom mode."""
+    _install(session)
+    config = os.path.abspath("book/_jupyter")
+    path = os.pathsep.join(p for p in (config, os.environ.get("JUPYTER_CONFIG_PATH")) if p)
+    root = ["--allow-root"] if os.name == "posix" and os.geteuid() == 0 else []  # e.g. in CI
+    with session.chdir("book"):
+        session.run("jupyter", "lab", *root, *session.posargs,
+                    env={**_env(), "JUPYTER_CONFIG_PATH": path})
 
 
 @nox.session(python=PYTHON)
