@@ -21,6 +21,7 @@ parse:
 sphinx:
   extra_extensions:
     - sphinx-mathjax-offline   # MathJax bundled: pages render math offline
+    - sphinx_exercise          # exercises and solutions (What to try)
   config:
     nb_execution_show_tb: true
     nb_merge_streams: true
