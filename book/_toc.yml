@@ -27,3 +27,4 @@ parts:
   - caption: Appendix
     chapters:
       - file: implementation_notes
+      - file: course

@@ -37,6 +37,7 @@ def test_banner_only_in_classroom_mode(monkeypatch):
     assert "1 trial per cell." in repr(b)
     html = b._repr_html_()
     assert 'class="admonition warning"' in html and "Classroom mode" in html
+    assert "reduced" in repr(b) and "reduced" not in repr(classroom.Banner())
 
 
 def test_banner_escapes_html():

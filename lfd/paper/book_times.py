@@ -21,13 +21,13 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["MODES", "TIMES_DIR", "toc_pages", "page_times", "record", "load", "times_table"]
+__all__ = ["MODES", "TIMES_DIR", "toc_pages", "page_times", "record", "load", "times_table",
+           "times_note"]
 
-#: The two builds: the reference one (``nox -s book``) and classroom mode (``nox -s book_classroom``).
+#: The two builds: the reference one (``nox -s book``), classroom mode (``nox -s book_classroom``).
 MODES = ("normal", "classroom")
-#: Where the JSON of each mode lives (relative to the repository root; the book reads it from
-#: ``book/``).
-TIMES_DIR = Path("book") / "_times"
+#: Where the JSON of each mode lives, relative to the book's folder (``book/_times``).
+TIMES_DIR = "_times"
 
 
 def toc_pages(toc: str | Path = "_toc.yml") -> list[str]:
@@ -68,7 +68,7 @@ def record(mode: str, cache_dir: str | Path, book_dir: str | Path = "book",
     times = page_times(cache_dir, book_dir)
     if not times:
         raise FileNotFoundError(f"no executed page of {book_dir} in the cache {cache_dir}")
-    path = Path(out) if out is not None else Path(book_dir) / "_times" / f"{mode}.json"
+    path = Path(out) if out is not None else Path(book_dir) / TIMES_DIR / f"{mode}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {"mode": mode, "cpu_count": os.cpu_count(), "processor": platform.processor()
            or platform.machine(), "pages": dict(sorted(times.items()))}
@@ -76,13 +76,13 @@ def record(mode: str, cache_dir: str | Path, book_dir: str | Path = "book",
     return path
 
 
-def load(mode: str, times_dir: str | Path = "_times") -> dict | None:
+def load(mode: str, times_dir: str | Path = TIMES_DIR) -> dict | None:
     """The recorded times of ``mode`` (:func:`record`), or ``None`` if that build never ran."""
     path = Path(times_dir) / f"{mode}.json"
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def times_table(pages: list[str], times_dir: str | Path = "_times") -> pd.DataFrame:
+def times_table(pages: list[str], times_dir: str | Path = TIMES_DIR) -> pd.DataFrame:
     """Seconds of each page in both modes (NaN: not recorded), in the book's order ``pages``,
     with a total row; ``attrs["recorded"]`` says when each mode's latest page ran."""
     cols, recorded = {}, {}
@@ -95,3 +95,16 @@ def times_table(pages: list[str], times_dir: str | Path = "_times") -> pd.DataFr
     df.loc["total"] = df.sum(min_count=1)
     df.attrs["recorded"] = recorded
     return df
+
+
+def times_note(table: pd.DataFrame) -> str:
+    """One sentence for the intro page: when each mode was recorded and its total."""
+    parts = []
+    for mode in MODES:
+        when, total = table.attrs["recorded"].get(mode), table.loc["total", f"{mode} [s]"]
+        if when is None:
+            parts.append(f"the {mode} build has not been recorded yet")
+        else:
+            parts.append(f"the {mode} build ran its pages in {total / 60:.1f} min of execution "
+                         f"(latest page executed {when} UTC)")
+    return "Here " + "; ".join(parts) + "."

@@ -56,10 +56,12 @@ class Banner:
         self.what = what
 
     def text(self) -> str:
-        more = f" {self.what}" if self.what else ""
-        return (f"Classroom mode (${ENV}=1): this page ran a reduced version of its computation."
-                f"{more} Its numbers and verdicts are computed from that run; the reference "
-                "build (without the variable) is the one the text is written about.")
+        if self.what:
+            return (f"Classroom mode (${ENV}=1): this page ran a reduced computation: {self.what} "
+                    "Its numbers and verdicts come from that run; the text around them was "
+                    "written about the reference build (without the variable).")
+        return (f"Classroom mode (${ENV}=1): the slow pages of this build run fewer trials and "
+                "shorter horizons; this page is fast already and runs as in the reference build.")
 
     def __repr__(self) -> str:
         return self.text()
@@ -71,8 +73,9 @@ class Banner:
 
 
 def banner(what: str = "") -> None:
-    """Display the classroom-mode admonition (``what`` says what was reduced, e.g. ``"1 trial
-    per cell instead of 10."``); in the reference mode display nothing. Call it from a page's
+    """Display the classroom-mode admonition (``what`` says what this page reduced, e.g. ``"1
+    trial per cell instead of 10."``; empty for a page that runs unchanged); in the reference
+    mode display nothing. Call it from a page's
     first cell. It returns ``None``, so a cell may end with it without showing it twice."""
     if not enabled():
         return
