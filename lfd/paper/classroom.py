@@ -55,19 +55,22 @@ class Banner:
     def __init__(self, what: str = ""):
         self.what = what
 
-    def text(self) -> str:
+    def body(self) -> str:
         if self.what:
-            return (f"Classroom mode (${ENV}=1): this page ran a reduced computation: {self.what} "
-                    "Its numbers and verdicts come from that run; the text around them was "
-                    "written about the reference build (without the variable).")
-        return (f"Classroom mode (${ENV}=1): the slow pages of this build run fewer trials and "
-                "shorter horizons; this page is fast already and runs as in the reference build.")
+            return (f"with {ENV}=1 this page ran a reduced computation: {self.what} Its numbers "
+                    "and verdicts come from that run; the text around them was written about "
+                    "the reference build (without the variable).")
+        return (f"with {ENV}=1 the slow pages of this build run fewer trials and scenes; this "
+                "page is fast already and runs as in the reference build.")
+
+    def text(self) -> str:
+        return f"Classroom mode: {self.body()}"
 
     def __repr__(self) -> str:
         return self.text()
 
     def _repr_html_(self) -> str:
-        body = html.escape(self.text()[len("Classroom mode "):])
+        body = html.escape(self.body()[0].upper() + self.body()[1:])
         return ('<div class="admonition warning"><p class="admonition-title">Classroom mode</p>'
                 f"<p>{body}</p></div>")
 
@@ -75,8 +78,7 @@ class Banner:
 def banner(what: str = "") -> None:
     """Display the classroom-mode admonition (``what`` says what this page reduced, e.g. ``"1
     trial per cell instead of 10."``; empty for a page that runs unchanged); in the reference
-    mode display nothing. Call it from a page's
-    first cell. It returns ``None``, so a cell may end with it without showing it twice."""
+    mode display nothing. Call it near a page's top. It returns ``None``, so a cell may end with it without showing it twice."""
     if not enabled():
         return
     from IPython.display import display  # the notebook front end; pages always have it
