@@ -78,7 +78,8 @@ class Banner:
 def banner(what: str = "") -> None:
     """Display the classroom-mode admonition (``what`` says what this page reduced, e.g. ``"1
     trial per cell instead of 10."``; empty for a page that runs unchanged); in the reference
-    mode display nothing. Call it near a page's top. It returns ``None``, so a cell may end with it without showing it twice."""
+    mode display nothing. Call it near a page's top. It returns ``None``, so a cell may end
+    with it without showing it twice."""
     if not enabled():
         return
     from IPython.display import display  # the notebook front end; pages always have it
