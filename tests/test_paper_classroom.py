@@ -28,7 +28,7 @@ def test_a_typo_is_an_error(monkeypatch):
 
 def test_banner_only_in_classroom_mode(monkeypatch):
     shown = []
-    monkeypatch.setattr("IPython.display.display", lambda obj: shown.append(obj))
+    monkeypatch.setattr(classroom, "display", lambda obj: shown.append(obj))
     monkeypatch.delenv(classroom.ENV, raising=False)
     assert classroom.banner("1 trial per cell.") is None and shown == []
     monkeypatch.setenv(classroom.ENV, "1")

@@ -20,6 +20,8 @@ import platform
 from pathlib import Path
 
 import pandas as pd
+import yaml
+from jupyter_cache import get_cache
 
 __all__ = ["MODES", "TIMES_DIR", "toc_pages", "page_times", "record", "load", "times_table",
            "times_note"]
@@ -32,8 +34,6 @@ TIMES_DIR = "_times"
 
 def toc_pages(toc: str | Path = "_toc.yml") -> list[str]:
     """The pages of the book's table of contents (``_toc.yml``), in reading order."""
-    import yaml
-
     doc = yaml.safe_load(Path(toc).read_text())
     pages = [doc["root"]]
     for part in doc.get("parts", []):
@@ -44,8 +44,6 @@ def toc_pages(toc: str | Path = "_toc.yml") -> list[str]:
 def page_times(cache_dir: str | Path, book_dir: str | Path) -> dict[str, dict]:
     """``{page: {"seconds": s, "executed": ISO time}}`` of every page of ``book_dir`` found in the
     jupyter-cache at ``cache_dir``: its latest record, the execution the build used."""
-    from jupyter_cache import get_cache
-
     book = Path(book_dir).resolve()
     pages = {p.resolve(): p.stem for p in book.glob("*.md")}
     out: dict[str, dict] = {}

@@ -16,6 +16,8 @@ import html
 import os
 from typing import TypeVar
 
+from IPython.display import display
+
 __all__ = ["ENV", "enabled", "trials", "banner", "Banner"]
 
 #: The environment variable of the switch: ``1``/``true``/``yes``/``on`` turn classroom mode on,
@@ -82,6 +84,4 @@ def banner(what: str = "") -> None:
     with it without showing it twice."""
     if not enabled():
         return
-    from IPython.display import display  # the notebook front end; pages always have it
-
     display(Banner(what))
