@@ -160,7 +160,7 @@ from lfd._qkernels import exp_pose, log_pose, modal_damping, pose_log, qlog
 from lfd.io import load_archive, save_archive
 from lfd.lqt import LQTConvergenceWarning, LQTGains, lqt_gains, lqt_pose
 from lfd.manifolds import R3S3
-from lfd.skill import DT, FREE_MOTION_RATIO, ForcefulSkill
+from lfd.skill import DT, FREE_MOTION_RATIO, ForcefulSkill, feedforward_gains
 from lfd.viterbi import default_max_duration, log_duration_probs
 
 __all__ = [
@@ -537,38 +537,6 @@ class ExecutionConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-
-
-def feedforward_gains(motion_term, force_term, ratio: float = FREE_MOTION_RATIO,
-                      band: float = 2.0) -> np.ndarray:
-    """The feed-forward gain ``g_k`` of each component for ``feedforward="free-motion"``.
-
-    ``rho_k = motion_term_k / force_term_k`` (eq. 5's motion term against the wrench term,
-    :attr:`lfd.skill.ForcefulSkill.motion_term`); ``g_k = clip(1/2 + log(rho_k / ratio) /
-    (2 log band), 0, 1)``: 0 (the attractor as a spring anchor) for ``rho <= ratio / band``,
-    1 (tracking) for ``rho >= ratio * band``, and a linear ramp in ``log rho`` between.
-    ``band = 1`` is the hard threshold ``g = [rho > ratio]``.
-
-    Why a ramp: a component that ends a free motion on a contact (press_pcb's last centimetre
-    down onto the board) has ``rho`` near the threshold, and a sub-millimetre difference in the
-    demonstrations (e.g. their frames' registration error, which changes the segmentation a
-    little) flips a hard threshold. The flip changes how the tool lands (with or without the
-    reference's velocity fed forward) and, through the friction that then holds the tool,
-    where it presses: the executed skill would not be a continuous function of its
-    demonstrations. With the ramp such a component is executed between the two (a small change
-    of ``rho`` changes ``g`` a little), and components that clearly move or push (``rho``
-    outside the band) are executed as before.
-    """
-    m = np.asarray(motion_term, dtype=float)
-    f = np.asarray(force_term, dtype=float)
-    if band < 1.0 or not np.isfinite(band):
-        raise ValueError(f"band must be a finite number >= 1, got {band!r}")
-    if band == 1.0:
-        return (m > ratio * f).astype(float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lr = np.log(m) - np.log(ratio * f)  # +inf without force, -inf without motion
-    lr = np.where(np.isnan(lr), -np.inf, lr)
-    return np.clip(0.5 + lr / (2.0 * np.log(band)), 0.0, 1.0)
 
 
 def critical_damping_inertia(K: np.ndarray, Lam: np.ndarray, zeta: float = 1.0) -> np.ndarray:

@@ -53,8 +53,9 @@ PACKAGE_DIR = Path(lfd.__file__).resolve().parent
 
 #: Base seeds looked at while the skills, scenes, baselines and defaults were tuned (DESIGN.md
 #: section 11, issue 12): no reported result may use them. 2021 was the seed of the book's page
-#: *Table II* while the defaults were still being changed (a fresh seed has replaced it).
-TUNING_SEEDS: tuple[int, ...] = (0, 1, 3, 7, 1000, 2000, 2021, 3000)
+#: *Table II* while the defaults were still being changed (a fresh seed has replaced it); 11-14
+#: tuned the rotation in contact (``lfd.skill``'s ``rotation_input``, ``residual_cap``, reg).
+TUNING_SEEDS: tuple[int, ...] = (0, 1, 3, 7, 11, 12, 13, 14, 1000, 2000, 2021, 3000)
 
 #: Subpackages of lfd whose every file can change a result: the simulation (scenes, teacher,
 #: controller) and the evaluation (methods, baselines, trials, sweeps).

@@ -73,6 +73,24 @@ robot's start pose, jittered in 3-D) looks as certain as the relevant one and pu
 by a large fraction of a new scene's offset (the book's Implementation notes, "Covariance
 shrinkage").
 
+Rotation in contact (``rotation_input``, ``residual_cap``)
+----------------------------------------------------------
+Eq. 6 regresses the pose on a wrench that, about a grasped part's axis, can be at the sensor's
+noise while the part turns by tens of degrees (slide_peg's chamfers turn the peg into the
+unseen teeth under a light push, against a teacher's loose grip). Two choices let the stiffness
+see that compliance. ``rotation_input="arm"`` (:func:`arm_rotation_inputs`): in contact, after
+the first stiffness solve, the rotational input is the arm's own inertia and critical damping
+instead of eq. 5's unit mass with ``K_d`` = 40, whose motion terms are tens of times the contact
+torques. ``residual_cap`` (:func:`residual_capped_stiffness`): in components where the
+demonstrations pushed, the rotational stiffness is capped by eq. 6's residuals, at the stiffest
+spring that could turn the torques the demonstrations show into the turn they show (the
+regression's slope on a noisy regressor is attenuated towards infinite stiffness, and the
+40 Nm/rad bound would win). Ablations ``ours-eq5rot`` and ``ours-nocap``; the book's
+Implementation notes.
+
+The TP-HSMM's regulariser (:data:`SKILL_REG`) is (0.1 mm)^2 in position: the generic (1 mm)^2
+is as large as the scatter with which the demonstrations place a precise stage in its frame.
+
 Free motion and contact (:attr:`ForcefulSkill.free_motion`)
 ------------------------------------------------------------
 Per component, whether the demonstrations moved freely (eq. 5's motion term ``|K_d x' + x''|``
@@ -132,6 +150,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd._qkernels import modal_damping
 from lfd.attractor import attractor, control_input, default_gains
 from lfd.demo import Demo, check_plausible
 from lfd.frames import Frame
@@ -155,7 +174,7 @@ from lfd.stiffness import (
     optimize_stiffness,
     reset_solvers,
 )
-from lfd.tphsmm import DEFAULT_REG, TPHSMM
+from lfd.tphsmm import TPHSMM
 
 __all__ = [
     "ForcefulSkill",
@@ -164,12 +183,20 @@ __all__ = [
     "SKILL_KIND",
     "SKILL_VERSION",
     "DT",
+    "CONTACT_FORCE",
     "DEFAULT_BOUNDS",
     "DEFAULT_PRIOR",
     "GRASP_THRESHOLD",
     "FREE_MOTION_RATIO",
     "POSE_BASELINE_STIFFNESS",
     "MANIFOLDS",
+    "NOMINAL_TASK_INERTIA",
+    "RESIDUAL_CAP",
+    "SKILL_REG",
+    "arm_rotation_inputs",
+    "feedforward_gains",
+    "motion_and_force_terms",
+    "residual_capped_stiffness",
     "resample_demo",
     "shrink_covariances",
     "stiffness_report",
@@ -187,6 +214,30 @@ GRASP_THRESHOLD = 0.002
 #: tunnel slide, a sliding contact, counts as free motion; the book's Implementation notes,
 #: "Feed-forward in free motion").
 FREE_MOTION_RATIO = 2.0
+#: Mean force [N] above which a component counts as a contact for :func:`residual_capped_stiffness`:
+#: many times the wrist sensor's noise (about 0.1-0.2 N), so that a slow free motion (whose
+#: motion term is as small as its force) does not count as one.
+CONTACT_FORCE = 1.0
+#: Default of ``ForcefulSkill(residual_cap=...)``: (torque noise [Nm], minimum spread [rad]). The
+#: noise is the wrist F/T sensor's (about 0.005-0.01 Nm per sample); the spread below which the
+#: regression is left alone is 1 deg, the order of the residuals that the piecewise-constant
+#: attractors and the frames' registration leave in every contact.
+RESIDUAL_CAP = (0.005, float(np.deg2rad(1.0)))
+#: Nominal task-space inertia of the arm at the workcell's configurations, diagonal in the world
+#: frame (kg x 3, kg m^2 x 3), for :func:`arm_rotation_inputs`: the Panda's apparent inertia
+#: varies with the posture (6-12 kg, 0.3-0.5 kg m^2 about horizontal axes and ~0.06 kg m^2 about
+#: the vertical tool axis at these postures; tests/test_skill.py checks it against the robot
+#: model), and the demonstrations do not record the joint angles to compute it per sample.
+NOMINAL_TASK_INERTIA = np.array([8.0, 8.0, 8.0, 0.4, 0.4, 0.057])
+NOMINAL_TASK_INERTIA.setflags(write=False)
+#: The TP-HSMM's covariance regulariser of a skill: (0.1 mm)^2 per translational and 1e-6 rad^2
+#: (0.06 deg)^2 per rotational tangent direction. The TP-HSMM's generic default (1e-6 in every
+#: unit) is (1 mm)^2 in position, as large as the scatter with which the demonstrations place a
+#: precise stage in its frame (slide_peg's attach: 0.3 mm, tolerance 1 mm): it made the relevant
+#: frame look as uncertain as the robot's start frame, so the product of Gaussians put the attach
+#: half a new start's offset away from the shaft.
+#: On R^7 (``manifold="euclidean"``) the quaternion's four coordinates take the rotational value.
+SKILL_REG: tuple[float, ...] = (1e-8,) * 3 + (1e-6,) * 3
 #: Execution stiffness of the pose-based baseline: the robot's default (400 N/m, 40 Nm/rad).
 POSE_BASELINE_STIFFNESS = np.diag(tangent_diagonal(400.0, 40.0))
 POSE_BASELINE_STIFFNESS.setflags(write=False)
@@ -356,6 +407,149 @@ def _consistent_stiffness(x_list, u_list, resp_list, objective, bounds,
                               bounds=bounds, prior=prior, centre_inputs=True)
 
 
+def feedforward_gains(motion_term, force_term, ratio: float = FREE_MOTION_RATIO,
+                      band: float = 2.0) -> np.ndarray:
+    """The feed-forward gain ``g_k`` of each component for ``feedforward="free-motion"``
+    (:mod:`lfd.execution`), also the weight of eq. 5's rotational input against the arm's
+    (:func:`arm_rotation_inputs`).
+
+    ``rho_k = motion_term_k / force_term_k`` (eq. 5's motion term against the wrench term,
+    :attr:`ForcefulSkill.motion_term`); ``g_k = clip(1/2 + log(rho_k / ratio) /
+    (2 log band), 0, 1)``: 0 (the attractor as a spring anchor) for ``rho <= ratio / band``,
+    1 (tracking) for ``rho >= ratio * band``, and a linear ramp in ``log rho`` between.
+    ``band = 1`` is the hard threshold ``g = [rho > ratio]``.
+
+    Why a ramp: a component that ends a free motion on a contact (press_pcb's last centimetre
+    down onto the board) has ``rho`` near the threshold, and a sub-millimetre difference in the
+    demonstrations (e.g. their frames' registration error, which changes the segmentation a
+    little) flips a hard threshold. The flip changes how the tool lands (with or without the
+    reference's velocity fed forward) and, through the friction that then holds the tool,
+    where it presses: the executed skill would not be a continuous function of its
+    demonstrations. With the ramp such a component is executed between the two (a small change
+    of ``rho`` changes ``g`` a little), and components that clearly move or push (``rho``
+    outside the band) are executed as before.
+    """
+    m = np.asarray(motion_term, dtype=float)
+    f = np.asarray(force_term, dtype=float)
+    if band < 1.0 or not np.isfinite(band):
+        raise ValueError(f"band must be a finite number >= 1, got {band!r}")
+    if band == 1.0:
+        return (m > ratio * f).astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lr = np.log(m) - np.log(ratio * f)  # +inf without force, -inf without motion
+    lr = np.where(np.isnan(lr), -np.inf, lr)
+    return np.clip(0.5 + lr / (2.0 * np.log(band)), 0.0, 1.0)
+
+
+def motion_and_force_terms(demos, resp_list, u_list) -> tuple[np.ndarray, np.ndarray]:
+    """Per component, the responsibility-weighted means of eq. 5's translational motion term
+    ``|u + f|`` (``u`` the inputs, whose translational part is eq. 5's) and of the force
+    ``|f|`` (:attr:`ForcefulSkill.motion_term`, :attr:`ForcefulSkill.force_term`)."""
+    num_m = sum(r.T @ np.linalg.norm(u[:, :3] + d.wrench[:, :3], axis=1)
+                for r, u, d in zip(resp_list, u_list, demos, strict=True))
+    num_f = sum(r.T @ np.linalg.norm(d.wrench[:, :3], axis=1)
+                for r, d in zip(resp_list, demos, strict=True))
+    den = np.maximum(sum(r.sum(axis=0) for r in resp_list), 1e-12)
+    return num_m / den, num_f / den
+
+
+def arm_rotation_inputs(demos, resp_list, u_eq5, S_steps,
+                        inertia=NOMINAL_TASK_INERTIA) -> list[np.ndarray]:
+    """Eq. 5's inputs with, in contact, the rotational part of the arm's own dynamics:
+    ``u_rot = Lambda_rot alpha + D(K_t, Lambda)_rot omega - tau`` (``rotation_input="arm"``).
+
+    Why: eq. 5 writes the input for a unit mass damped by ``K_d`` (40). For translation that
+    is the paper's choice and works, but about the wrist the arm's apparent inertia is 0.06-0.5
+    kg m^2 and the controller damps it critically w.r.t. that inertia (the one controller of
+    every method, :mod:`lfd.sim.impedance`): in contact, where the wrist turns slowly under
+    torques of hundredths of a Nm (slide_peg's chamfers), eq. 5's ``K_d omega + alpha`` of a
+    unit inertia are tens of times larger than the torque, so the stiffness regression reads
+    the wrist's motion instead of its compliance. Here the inertia is
+    :data:`NOMINAL_TASK_INERTIA` and ``D`` the modal critical damping of the stiffness
+    ``K_t = S_t^-1`` of the previous stiffness solve (``S_steps``), the executor's damping rule
+    (:func:`lfd._qkernels.modal_damping`). The two inputs are blended by
+    :func:`feedforward_gains` (1: eq. 5, in free motion, where eq. 5's input is the model of
+    the attractor leading the motion that the executor feeds forward; 0: the arm's, in
+    contact). Translation keeps eq. 5's input: with the arm's 6-12 kg there, press_pcb's
+    presses overshot the board in tuning.
+    """
+    g = feedforward_gains(*motion_and_force_terms(demos, resp_list, u_eq5))
+    Lam = np.diag(np.asarray(inertia, dtype=float))
+    D = np.zeros((6, 6))
+    out = []
+    for d, r, u, S in zip(demos, resp_list, u_eq5, S_steps, strict=True):
+        arm = np.empty((d.T, 3))
+        for t in range(d.T):
+            K = np.linalg.inv(S[t])
+            modal_damping(0.5 * (K + K.T), Lam, 1.0, D)
+            arm[t] = (Lam @ d.accel[t] + D @ d.twist[t])[3:]
+        gt = (r @ g)[:, None]
+        o = np.array(u, dtype=float)
+        o[:, 3:] = gt * u[:, 3:] + (1.0 - gt) * (arm - d.wrench[:, 3:])
+        out.append(o)
+    return out
+
+
+def residual_capped_stiffness(K, demos, resp_list, mus, u_list, torque_noise: float,
+                              min_spread: float) -> np.ndarray:
+    """Lower the rotational stiffness of contact components where the demonstrations turned
+    by more than any torque they show could explain (``residual_cap``, module docstring).
+
+    For each component ``k`` in contact (:data:`FREE_MOTION_RATIO`, and a mean force of at
+    least :data:`CONTACT_FORCE`), the residuals of eq. 6 over every sample of every
+    demonstration, ``d_t = Log_{xhat_t}(x_t)`` with ``xhat_t = Exp_{mu_{k,m}}(-K_k^-1 u_t)``
+    (``mus[m][k]``: the component's mean in demonstration ``m``'s frames), are taken in their
+    rotational part; along each principal direction ``v`` of their weighted covariance whose
+    spread ``s_v`` exceeds ``min_spread`` the stiffness is capped at ``(sd(tau_v) +
+    torque_noise) / s_v``, the stiffness whose spring would turn the torques the
+    demonstrations show (their standard deviation along ``v``, plus the sensor's noise) into
+    that spread. The cap raises the compliance along ``v`` (a rank-one update of ``K^-1``),
+    it never stiffens.
+
+    Why: eq. 6 regresses the pose on the wrench. Where the torque is at the sensor's noise
+    (slide_peg's teeth turning the peg under a light push), the regression's slope is
+    attenuated towards zero compliance (errors in the variables) and the bound (40 Nm/rad)
+    wins, so the learned skill holds the wrist at the demonstrations' mean angle, which the
+    unseen teeth of a new scene do not share. The residual says what the slope cannot: the
+    demonstrations turned by degrees without a torque to show for it. Only contact components
+    count (in free motion, however slow, the pose's spread is the motion); spreads below
+    ``min_spread`` are left to the regression (the piecewise-constant attractors and the
+    frames' registration leave residuals of that order everywhere).
+    """
+    K = np.array(K, dtype=float)
+    motion, force = motion_and_force_terms(demos, resp_list, u_list)
+    contact = ~(motion > FREE_MOTION_RATIO * force) & (force >= CONTACT_FORCE)
+    rot = slice(3, 6)
+    for k in np.flatnonzero(contact):
+        S = np.linalg.inv(K[k])
+        ds, ts, ws = [], [], []
+        for d, r, mu, u in zip(demos, resp_list, mus, u_list, strict=True):
+            sel = r[:, k] > 1e-3
+            if not sel.any():
+                continue
+            xhat = R3S3.exp(np.broadcast_to(mu[k], (int(sel.sum()), 7)), -(u[sel] @ S.T))
+            ds.append(R3S3.log(xhat, d.pose[sel])[:, rot])
+            ts.append(d.wrench[sel, rot])
+            ws.append(r[sel, k])
+        ds, ts, ws = np.concatenate(ds), np.concatenate(ts), np.concatenate(ws)
+        ws = ws / ws.sum()
+        Dc = ds - ws @ ds
+        Tc = ts - ws @ ts
+        lam, V = np.linalg.eigh((ws[:, None] * Dc).T @ Dc)
+        Ct = (ws[:, None] * Tc).T @ Tc
+        Sr = S[rot, rot]
+        for i in range(3):
+            v, spread = V[:, i], float(np.sqrt(max(lam[i], 0.0)))
+            if spread <= min_spread:
+                continue
+            cap = (float(np.sqrt(v @ Ct @ v)) + torque_noise) / spread
+            Sr = Sr + max(0.0, 1.0 / cap - float(v @ Sr @ v)) * np.outer(v, v)
+        S[rot, rot] = Sr
+        Kk = np.linalg.inv(0.5 * (S + S.T))
+        K[k] = 0.5 * (Kk + Kk.T)
+    return K
+
+
 # ---------------------------------------------------------------------------------------------
 class ForcefulSkill:
     """Attractor TP-HSMM + per-component stiffness + gripper channel (module docstring).
@@ -375,7 +569,8 @@ class ForcefulSkill:
         None, or ``"default"`` (:data:`DEFAULT_PRIOR` for the wls objective, none for
         ``"paper"``); module docstring.
     K_p, K_d : initial attractor gains of eq. 5 (default ``400 I``, ``40 I``, paper Sec. VI-B.1).
-    reg : the TP-HSMM's covariance regulariser (tangent units squared, :mod:`lfd.tphsmm`).
+    reg : the TP-HSMM's covariance regulariser (tangent units squared, :mod:`lfd.tphsmm`;
+        default None: :data:`SKILL_REG`, on R^7 with the rotational value for the quaternion).
     attractor_iterations : recomputations of the attractors with the learned compliance, each
         followed by a refit of ``Theta_y`` and the stiffness (default 2; 0: the paper's pass).
     stiffness_mean : ``"consistent"`` (default) or ``"model"`` (the paper's), the component mean
@@ -385,6 +580,11 @@ class ForcefulSkill:
     warm_start : start the EM of the second and later refits of ``Theta_y`` from the previous
         refit's parameters instead of the time-based initialisation (default False: it does
         not give the cold fit's model, see :meth:`fit`).
+    rotation_input : ``"arm"`` (default) or ``"eq5"`` (the paper's): the rotational input of
+        eq. 6 in contact after the first stiffness solve (:func:`arm_rotation_inputs`).
+    residual_cap : ``(torque_noise, min_spread)`` (default :data:`RESIDUAL_CAP`) or None (the
+        paper's): cap the rotational stiffness of contact components by the residuals of eq. 6
+        (:func:`residual_capped_stiffness`).
     skill : optional skill name (recorded, used by :meth:`for_skill`).
     **tphsmm_options : passed to :class:`lfd.tphsmm.TPHSMM` (``max_iter``, ``topology``, ...).
 
@@ -410,11 +610,13 @@ class ForcefulSkill:
         stiffness_prior: StiffnessPrior | str | None = "default",
         K_p: np.ndarray | None = None,
         K_d: np.ndarray | None = None,
-        reg: float | Sequence[float] = DEFAULT_REG,
+        reg: float | Sequence[float] | None = None,
         attractor_iterations: int = 2,
         stiffness_mean: str = "consistent",
         shrinkage: float = 0.8,
         warm_start: bool = False,
+        rotation_input: str = "arm",
+        residual_cap: tuple[float, float] | None = RESIDUAL_CAP,
         skill: str | None = None,
         **tphsmm_options,
     ):
@@ -460,6 +662,8 @@ class ForcefulSkill:
         for name, G in (("K_p", self.K_p), ("K_d", self.K_d)):
             if G.shape != (6, 6):
                 raise ValueError(f"{name}: expected a 6x6 gain, got shape {G.shape}")
+        if reg is None:
+            reg = SKILL_REG if manifold != "euclidean" else SKILL_REG[:3] + (SKILL_REG[3],) * 4
         self.reg = reg
         self.attractor_iterations = int(attractor_iterations)
         if stiffness_mean not in STIFFNESS_MEANS:
@@ -470,6 +674,18 @@ class ForcefulSkill:
             raise ValueError(f"shrinkage must be in [0, 1], got {shrinkage!r}")
         self.shrinkage = float(shrinkage)
         self.warm_start = bool(warm_start)
+        if rotation_input not in ("arm", "eq5"):
+            raise ValueError(f"rotation_input must be 'arm' or 'eq5', got {rotation_input!r}")
+        self.rotation_input = rotation_input
+        if residual_cap is not None:
+            try:
+                residual_cap = tuple(float(v) for v in residual_cap)
+            except (TypeError, ValueError):
+                residual_cap = (float("nan"),)
+            if len(residual_cap) != 2 or not all(np.isfinite(v) and v > 0 for v in residual_cap):
+                raise ValueError("residual_cap must be None or (torque_noise [Nm], min_spread "
+                                 f"[rad]), both > 0, got {residual_cap!r}")
+        self.residual_cap = residual_cap
         self.skill = skill
         self.tphsmm_options = dict(tphsmm_options)
         self.quat_reference = np.array([0.0, 1.0, 0.0, 0.0])
@@ -563,6 +779,7 @@ class ForcefulSkill:
         frames = [self.frames_from_poses(fp) for fp in frame_poses]
         x_list = [d.pose for d in demos]
         u_list = [control_input(d.twist, d.accel, d.wrench, self.K_d) for d in demos]
+        u_eq5 = u_list
         times = LearnTimes()
         man = self.tp_manifold
         options = dict(self.tphsmm_options)
@@ -608,10 +825,15 @@ class ForcefulSkill:
                     stiff = _consistent_stiffness(x_list, u_list, model.responsibilities,
                                                   self.objective, self.bounds,
                                                   self.stiffness_prior)
+                if self.residual_cap is not None:
+                    stiff.K = residual_capped_stiffness(stiff.K, demos, model.responsibilities,
+                                                        mus, u_list, *self.residual_cap)
                 times.stiffness += time.perf_counter() - t1
                 history.append(stiff.K.copy())
                 S_k = np.linalg.inv(stiff.K)
                 S_steps = [np.einsum("tk,kij->tij", r, S_k) for r in model.responsibilities]
+                if self.rotation_input == "arm":
+                    u_list = arm_rotation_inputs(demos, model.responsibilities, u_eq5, S_steps)
             elif it < self.attractor_iterations:
                 break  # nothing to iterate on
         self.model = model
@@ -639,12 +861,7 @@ class ForcefulSkill:
         true when the motion term of eq. 5's input, ``|K_d x' + x''|``, exceeds
         :data:`FREE_MOTION_RATIO` times the wrench term ``|f|`` (translational parts,
         responsibility-weighted means over all samples)."""
-        num_m = sum(r.T @ np.linalg.norm(u[:, :3] + d.wrench[:, :3], axis=1)
-                    for r, u, d in zip(resp, u_list, demos, strict=True))
-        num_f = sum(r.T @ np.linalg.norm(d.wrench[:, :3], axis=1)
-                    for r, d in zip(resp, demos, strict=True))
-        self.motion_term = num_m / np.maximum(sum(r.sum(axis=0) for r in resp), 1e-12)
-        self.force_term = num_f / np.maximum(sum(r.sum(axis=0) for r in resp), 1e-12)
+        self.motion_term, self.force_term = motion_and_force_terms(demos, resp, u_list)
         self.free_motion = self.motion_term > FREE_MOTION_RATIO * self.force_term
 
     def _fit_gripper(self, demos: list[Demo], resp: list[np.ndarray]) -> None:
@@ -743,6 +960,8 @@ class ForcefulSkill:
             "attractor_iterations": self.attractor_iterations,
             "stiffness_mean": self.stiffness_mean,
             "shrinkage": self.shrinkage,
+            "rotation_input": self.rotation_input,
+            "residual_cap": None if self.residual_cap is None else list(self.residual_cap),
             "bounds": {k: np.asarray(getattr(b, k), dtype=float).tolist()
                        for k in ("trans_min", "trans_max", "rot_min", "rot_max")},
             "stiffness_prior": None if self.stiffness_prior is None else {
@@ -778,6 +997,9 @@ class ForcefulSkill:
                 reg=float(reg[0]) if reg.size == 1 else reg,
                 attractor_iterations=meta["attractor_iterations"],
                 stiffness_mean=meta["stiffness_mean"], shrinkage=meta["shrinkage"],
+                # archives written before these options existed were learned without them
+                rotation_input=meta.get("rotation_input", "eq5"),
+                residual_cap=meta.get("residual_cap"),
                 skill=meta["skill"],
                 **meta["tphsmm_options"],
             )

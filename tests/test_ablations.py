@@ -82,7 +82,8 @@ def test_registry_names_and_plugin():
     import lfd.eval.methods as M
     import lfd.eval.trials as E
 
-    expected = ({"ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid"}
+    expected = ({"ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid",
+                 "ours-eq5rot", "ours-nocap"}
                 | {f"ours-N{n}" for n in A.N_GRID} | {f"ours-M{m}" for m in A.M_GRID})
     assert set(A.EVALUATION_METHODS) == expected
     assert E.METHODS is M.METHODS  # one registry, complete once lfd.eval.trials is imported

@@ -178,9 +178,14 @@ class StubWorld:
 
 @pytest.fixture(scope="module")
 def stub_skill():
+    # the synthetic demonstrations have no spread relative to their goal frame, so there the
+    # covariances are the regulariser itself and set how hard the LQT tracks; the TP-HSMM's
+    # generic 1e-6 keeps these executor tests' scenes as they were written (a skill's default,
+    # lfd.skill.SKILL_REG, is 100 times tighter in position, for real demonstrations' scatter)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return ForcefulSkill(("robot", "object"), 6, skill="synthetic").fit(synthetic_demos())
+        return ForcefulSkill(("robot", "object"), 6, skill="synthetic",
+                             reg=1e-6).fit(synthetic_demos())
 
 
 def _perceive(demo):
@@ -424,19 +429,27 @@ def test_fig7_disturbances_are_recovered(insert_skill, kind):
         e = np.linalg.norm(tr.samples["pose"][:, :2] - tr.samples["ref_pose"][:, :2], axis=1)
         before = (t > 0.8) & (t < 1.15)
         during = (t > 1.35) & (t < 1.65)
-        after = (t > 1.85) & (t < 2.3)  # the push ends at 1.8 s; the shaft meets the gear ~2.4 s
-        late = (t > 2.2) & (t < 2.3)
+        # the push ends at 1.8 s; the windows end where the shaft meets the gear (a lateral
+        # force on the wrist, ~2.3-2.4 s, depending on how the Viterbi re-timed the approach)
+        fxy = np.linalg.norm(tr.samples["wrench"][:, :2], axis=1)
+        t_meet = min(2.3, t[(t > 1.85) & (fxy > 0.5)].min())
+        after = (t > 1.85) & (t < t_meet)
+        late = (t > t_meet - 0.1) & (t < t_meet)
         assert e[during].max() > 2e-3 + 2 * e[before].max()  # the push displaced the tool ...
         # ... and it comes back to the reference: the deviation decays (at the prior's ~1000 N/m
         # in the free directions, measured 1.8 mm 0.1 s after the release, 0.22 mm 0.5 s after)
         # to within 0.5 mm and to a fifth of the displacement before the shaft meets the gear
         ea = e[after]
-        # it may grow again only up to the tracking error the approach had before the push
+        # it may grow again only up to the tracking error of the same approach without the push
         # (+0.1 mm): where the approach's feed-forward gain is ramped below 1
         # (lfd.execution.feedforward_gains) the tool lags its moving reference a little
+        _, tr0 = _run(insert_skill, 77)
+        t0 = tr0.samples["time"]
+        e0 = np.linalg.norm(tr0.samples["pose"][:, :2] - tr0.samples["ref_pose"][:, :2], axis=1)
+        undisturbed = np.interp(t[after], t0, e0)
         grows = np.diff(ea) >= 1e-5
-        assert np.all(ea[1:][grows] < e[before].max() + 1e-4), \
-            "the deviation grows again after the push beyond the approach's tracking error"
+        assert np.all(ea[1:][grows] < np.maximum(undisturbed[1:][grows], e[before].max()) + 1e-4), \
+            "the deviation grows again after the push beyond the undisturbed tracking error"
         assert e[late].max() < min(5e-4, 0.2 * e[during].max())
     else:
         def make_lift(task):

@@ -13,7 +13,9 @@ from lfd.demo import Demo
 from lfd.io import FormatError, save_archive
 from lfd.manifolds import R3S3, quat_exp, quat_mul
 from lfd.skill import (
+    CONTACT_FORCE,
     DEFAULT_BOUNDS,
+    FREE_MOTION_RATIO,
     SKILL_KIND,
     TABLE_I,
     ForcefulSkill,
@@ -93,13 +95,23 @@ def test_table_i_matches_the_paper():
 def test_fit_shapes_bounds_and_times(skill, demos):
     N = skill.n_components
     assert skill.is_fitted and skill.K.shape == (N, 6, 6)
-    for K in skill.K:
+    contact = (skill.motion_term <= FREE_MOTION_RATIO * skill.force_term) & (
+        skill.force_term >= CONTACT_FORCE)
+    for k, K in enumerate(skill.K):
         ev_t = np.linalg.eigvalsh(K[:3, :3])
         ev_r = np.linalg.eigvalsh(K[3:, 3:])
         assert ev_t.min() >= DEFAULT_BOUNDS.trans_min * (1 - 1e-4)
         assert ev_t.max() <= DEFAULT_BOUNDS.trans_max * (1 + 1e-4)
-        assert ev_r.min() >= DEFAULT_BOUNDS.rot_min * (1 - 1e-4)
+        assert ev_r.max() <= DEFAULT_BOUNDS.rot_max * (1 + 1e-4)
+        # the residual cap may lower the rotation below the bound, in contact only
+        if not contact[k]:
+            assert ev_r.min() >= DEFAULT_BOUNDS.rot_min * (1 - 1e-4)
         assert np.allclose(K[:3, 3:], 0.0)
+    # without the cap every eigenvalue is within the bounds
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        uncapped = ForcefulSkill(("robot", "object"), 6, residual_cap=None).fit(demos)
+    assert np.linalg.eigvalsh(uncapped.K[:, 3:, 3:]).min() >= DEFAULT_BOUNDS.rot_min * (1 - 1e-4)
     lt = skill.learn_times
     assert lt.attractor > 0 and lt.stiffness > 0 and lt.total >= lt.attractor + lt.stiffness
     assert len(skill.model.responsibilities) == len(demos)

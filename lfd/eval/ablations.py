@@ -24,6 +24,13 @@ defaults (so the variants stay valid when the defaults change) and is executed e
     ``stiffness_mean="model"``, ``attractor_iterations=0``: the paper's single learning pass
     (eq. 6 with the attractor model's mean, no re-estimation of the attractors) instead of
     lfd's self-consistent means (see :mod:`lfd.skill`). Two options, one choice.
+``ours-eq5rot``
+    ``rotation_input="eq5"``: eq. 5's rotational input (unit inertia, damping 40) in contact
+    too, instead of the arm's own (:func:`lfd.skill.arm_rotation_inputs`).
+``ours-nocap``
+    ``residual_cap=None``: the rotational stiffness of contact components from eq. 6's
+    regression alone, without the cap by its residuals
+    (:func:`lfd.skill.residual_capped_stiffness`).
 ``ours-euclid``
     ``manifold="euclidean"``: the TP-HSMM on 7-vectors (quaternion as a 4-vector, pbdlib
     style) instead of R^3 x S^3 (paper Sec. V-A.3, Riemannian manifold).
@@ -192,6 +199,10 @@ ABLATIONS: dict[str, Ablation] = {a.name: a for a in (
     Ablation("ours-singlepass", "learning", "the paper's single pass: eq. 6 with the attractor "
              "model's mean, no re-estimation", {"stiffness_mean": "model",
                                                 "attractor_iterations": 0}),
+    Ablation("ours-eq5rot", "stiffness", "eq. 5's unit-inertia rotational input in contact "
+             "instead of the arm's", {"rotation_input": "eq5"}),
+    Ablation("ours-nocap", "stiffness", "no cap of the rotational stiffness by eq. 6's "
+             "residuals in contact", {"residual_cap": None}),
     Ablation("ours-euclid", "manifold", "Euclidean TP-HSMM on R^7 (quaternion as a 4-vector) "
              "instead of R^3 x S^3", {"manifold": "euclidean"}),
 )}

@@ -111,7 +111,8 @@ def applies(method: str, skill: str) -> bool:
 VARIANTS: dict[str, dict] = {
     "ours": {},
     "paper": {"stiffness_mean": "model", "attractor_iterations": 0, "objective": "paper",
-              "stiffness_prior": None, "shrinkage": 0.0},
+              "stiffness_prior": None, "shrinkage": 0.0, "rotation_input": "eq5",
+              "residual_cap": None},
     "pose": {"use_force": False},
     "pose-stiff": {"use_force": False},
 }
@@ -174,6 +175,24 @@ DEVIATIONS: tuple[Deviation, ...] = (
               "directions, so in the others an irrelevant frame looks as certain as the "
               "relevant one and pulls the product",
               None),
+    Deviation("ForcefulSkill(rotation_input)",
+              "eq. 5's input u = K_d x' + x'' - f (unit inertia, damping 40) in eq. 6 everywhere",
+              "\"arm\": in contact, the rotational input is the arm's own, Lambda alpha + "
+              "D(K, Lambda) omega - tau (nominal wrist inertia, the controller's modal critical "
+              "damping at the learned stiffness); translation and free motion keep eq. 5's",
+              "about the wrist eq. 5's unit-inertia motion terms are tens of times the contact "
+              "torques (hundredths of a Nm when slide_peg's chamfers turn the peg), so eq. 6 "
+              "regressed the wrist's motion instead of its compliance",
+              "ours-eq5rot"),
+    Deviation("ForcefulSkill(residual_cap)",
+              "K_k from eq. 6's regression alone",
+              "rotational stiffness of a contact component capped at (sd(tau_v) + 0.005 Nm) / "
+              "s_v along each direction v where eq. 6's residuals spread by s_v > 1 deg",
+              "where the torque is at the sensor's noise the regression's slope is attenuated "
+              "(errors in the variables) and the 40 Nm/rad bound wins: the skill held the peg "
+              "at the demonstrations' mean angle, which the unseen teeth of a new scene do not "
+              "share (slide_peg 0-1/10 in tuning)",
+              "ours-nocap"),
     Deviation("ExecutionConfig(force_blend)",
               "eq. 8 with the stiffness K_{s*_t} of the active component (it jumps at switches)",
               "the two components' spring forces blended across a switch",
@@ -228,6 +247,14 @@ SHARED_DEVIATIONS: tuple[Deviation, ...] = (
               "eigenvalues in [400, 3000] N/m and [40, 300] Nm/rad",
               "the Franka's range; in free space the data hardly constrain K, and a soft K makes "
               "the attractor lead the motion (the arm cuts corners)",
+              None),
+    Deviation("ForcefulSkill(reg)",
+              "not stated (a TP-HSMM's covariances need a regulariser)",
+              "(0.1 mm)^2 per translational, 1e-6 rad^2 per rotational direction",
+              "the generic 1e-6 in every unit is (1 mm)^2 in position, as large as the scatter "
+              "with which the demonstrations place a precise stage (slide_peg's attach, 1 mm "
+              "tolerance): every frame looked equally uncertain, and the attach landed half a "
+              "new start's offset from the shaft",
               None),
     Deviation("ForcefulSkill gripper channel",
               "not described",

@@ -28,7 +28,8 @@ __all__ = ["FIXED_GROUPS", "VARIANTS", "SIGNIFICANCE", "CURVE_DROP", "skill_colo
 #: The groups of one-change variants (``ours`` is the "reference"; N and M are the curves).
 FIXED_GROUPS = ("stiffness", "objective", "learning", "manifold")
 #: The one-change variants the text has a sentence for.
-VARIANTS = ("ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid")
+VARIANTS = ("ours-fixedK", "ours-noprior", "ours-paperobj", "ours-singlepass", "ours-euclid",
+            "ours-eq5rot", "ours-nocap")
 #: Level of Fisher's exact test at which a variant is called "significantly" better or worse.
 SIGNIFICANCE = 0.05
 #: A curve "drops" where the success rate falls by at least this much from one value of N or M

@@ -616,7 +616,8 @@ ANALYSIS_BOUNDS = StiffnessBounds()
 #: The paper's procedure (Sec. V-A): attractors with the initial gains, one pass, the residual
 #: of eq. 6 with the attractor model's mean, least squares (the well-posed reading of eq. 7).
 PAPER_PROCEDURE: dict = {"stiffness_mean": "model", "attractor_iterations": 0,
-                         "objective": "wls", "bounds": ANALYSIS_BOUNDS, "stiffness_prior": None}
+                         "objective": "wls", "bounds": ANALYSIS_BOUNDS, "stiffness_prior": None,
+                         "rotation_input": "eq5", "residual_cap": None}
 
 #: The MAP prior of the stiffness shown in Fig. 5 (:class:`lfd.stiffness.StiffnessPrior`): the
 #: skills' default, :data:`lfd.skill.DEFAULT_PRIOR` (towards 1000 N/m and 40 Nm/rad, as strong
