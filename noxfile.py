@@ -84,36 +84,38 @@ def data(session: nox.Session) -> None:
 
 
 #: The precomputed sweeps the book reads from data/results (each also records its own command).
-#: A sweep on a base seed drawn afresh after the defaults were frozen says ``--seed S
-#: --seed-drawn YYYY-MM-DD`` (table2_100: ``lfd.paper.success.sweep_command()``); the others still
-#: run on tuning seeds (``--tuning``, and their records and pages say so) until theirs are drawn.
+#: Every sweep runs on a base seed drawn afresh (``secrets.randbelow``) after the defaults were
+#: frozen and says so: ``--seed S --seed-drawn YYYY-MM-DD`` (table2_100:
+#: ``lfd.paper.success.sweep_command()``).
 SWEEPS = [
     ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods",
-     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "351531135",
+     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "2071289763",
      "--seed-drawn", "2026-12-22", "--perception", "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_exact", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "20", "--seed", "2046175829", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "20", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
      "exact", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_calibrated", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "20", "--seed", "2046175829", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "20", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
      "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_camera", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "20", "--seed", "2046175829", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "20", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
      "camera", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_camera2x", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "20", "--seed", "2046175829", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "20", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
      "camera2x", "--jobs", "2"],
-    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "0", "--tuning", "--jobs", "2"],
-    ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "0", "--tuning", "--jobs", "2"],
-    ["lfd", "assembly", "--seed", "0", "--tuning",
-     "--out", "data/results/assembly/assembly_seed0.mp4",
-     "--json", "data/results/assembly/assembly_seed0.json",
-     "--stills", "data/results/assembly/stills_seed0"],
+    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "528183142", "--seed-drawn",
+     "2026-12-22", "--jobs", "2"],
+    ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "1160507998", "--seed-drawn",
+     "2026-12-22", "--jobs", "2"],
+    ["lfd", "assembly", "--seed", "1730980964", "--seed-drawn", "2026-12-22",
+     "--out", "data/results/assembly/assembly_seed1730980964.mp4",
+     "--json", "data/results/assembly/assembly_seed1730980964.json",
+     "--stills", "data/results/assembly/stills_seed1730980964"],
 ]  # fmt: skip
 
 

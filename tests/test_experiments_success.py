@@ -96,14 +96,15 @@ def test_paper_table2_is_the_papers():
 
 
 def test_seeds_are_fresh():
-    """The lead's seeds drawn on 2026-12-22 for the reports, not tuning seeds, each with its
-    date; the book's Table II runs on a tuning seed (labelled) until the defaults are frozen."""
+    """The seeds drawn on 2026-12-22 after the defaults were frozen, not tuning seeds, each
+    with its date; the book's Table II runs on the report seed."""
     from lfd.provenance import TUNING_SEEDS, check_seed_drawn
 
-    assert (X.REPORT_SEED, X.SWEEP_SEED) == (1718548738, 351531135)
+    assert (X.REPORT_SEED, X.SWEEP_SEED) == (771008853, 2071289763)
     assert check_seed_drawn(X.SWEEP_SEED, X.SWEEP_SEED_DRAWN) == "2026-12-22"
     assert X.REPORT_SEED not in TUNING_SEEDS and X.SWEEP_SEED not in TUNING_SEEDS
-    assert X.TABLE2_SEED in TUNING_SEEDS and X.TABLE2_SEED_DRAWN is None
+    assert X.TABLE2_SEED == X.REPORT_SEED
+    assert check_seed_drawn(X.TABLE2_SEED, X.TABLE2_SEED_DRAWN) == "2026-12-22"
     assert X.REPORT_SEED != X.SWEEP_SEED
 
 
@@ -141,7 +142,7 @@ def test_sweep_command_default():
     cmd = X.sweep_command()
     assert cmd == ("lfd sweep trials --name table2_100 --skills "
                    "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
-                   "pose,replay,paper,ours,manual,pose-stiff --trials 100 --seed 351531135 "
+                   "pose,replay,paper,ours,manual,pose-stiff --trials 100 --seed 2071289763 "
                    "--seed-drawn 2026-12-22 --perception calibrated")
     assert "--dir" in X.sweep_command(results_dir="/tmp/x")
 
