@@ -64,7 +64,7 @@ DIR_ENV = "LFD_ROBUSTNESS_DIR"
 #: Methods, trials per cell and base seed of the command printed when a level's sweep is missing
 #: and no other level's record says how the sweeps were run (the lead's choice of a fresh seed).
 SWEEP_METHODS: tuple[str, ...] = ("pose", "replay", "paper", "ours", "manual")
-SWEEP_TRIALS = 20
+SWEEP_TRIALS = 10
 SWEEP_SEED = 1613353810
 #: The date :data:`SWEEP_SEED` was drawn (``secrets.randbelow``, after the defaults were frozen).
 SWEEP_SEED_DRAWN = "2026-12-22"
