@@ -152,7 +152,7 @@ SWEEPS = [
      "camera2x", "--jobs", "2"],
     ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "528183142", "--seed-drawn",
      "2026-12-22", "--jobs", "2"],
-    ["lfd", "sweep", "ablations", "--trials", "20", "--seed", "1160507998", "--seed-drawn",
+    ["lfd", "sweep", "ablations", "--trials", "10", "--seed", "1160507998", "--seed-drawn",
      "2026-12-22", "--jobs", "2"],
     # the chain still runs on the tuning seed 0 (its page says so); its fresh seed, drawn
     # 2026-12-22, is 1730980964 (the page's SEED and these names change with it)
