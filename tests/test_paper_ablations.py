@@ -31,7 +31,7 @@ def test_verdict_words_and_significance():
                             "successes": [9, 2], "trials": [10, 10]})
     v = page.comparison_values(cmp, summary)
     assert set(v) == {"v_fixedK", "v_noprior", "v_paperobj", "v_singlepass", "v_euclid",
-                      "ours_counts"}
+                      "v_eq5rot", "v_nocap", "ours_counts"}
     assert v["ours_counts"] == "a 9/10"
 
 
