@@ -55,7 +55,11 @@ PACKAGE_DIR = Path(lfd.__file__).resolve().parent
 #: section 11, issue 12): no reported result may use them. 2021 was the seed of the book's page
 #: *Table II* while the defaults were still being changed (a fresh seed has replaced it); 11-14
 #: tuned the rotation in contact (``lfd.skill``'s ``rotation_input``, ``residual_cap``, reg).
-TUNING_SEEDS: tuple[int, ...] = (0, 1, 3, 7, 11, 12, 13, 14, 1000, 2000, 2021, 3000)
+#: The five large ones were the fresh seeds of the results reported before mount_gear's teacher
+#: slid the gear to the tunnel's end wall (:data:`lfd.sim.teacher.SLIDE_END_FORCE`): that change
+#: came from the failures of the 100-trial sweep on 2071289763, so all five are retired.
+TUNING_SEEDS: tuple[int, ...] = (0, 1, 3, 7, 11, 12, 13, 14, 1000, 2000, 2021, 3000,
+                                 715013975, 771008853, 1160507998, 1613353810, 2071289763)
 
 #: Subpackages of lfd whose every file can change a result: the simulation (scenes, teacher,
 #: controller) and the evaluation (methods, baselines, trials, sweeps).

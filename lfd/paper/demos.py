@@ -220,6 +220,19 @@ def plot_tremor(demo: Demo, axes=None, t0: float | None = None, span: float = 0.
     return axes
 
 
+def tunnel_end_force(demos: Sequence[Demo]) -> float:
+    """Mean force [N] along mount_gear's tunnel (fixture y) that the sensor reads in the push
+    stage: the end wall's push-back on the key that the teacher keeps against it, over ``demos``."""
+    from lfd.manifolds import quat_to_matrix
+
+    forces = []
+    for d in demos:
+        R = quat_to_matrix(np.asarray(d.parts["casing"]).reshape(-1, 7)[-1, 3:])
+        push = d.stage == list(d.meta["stage_names"]).index("push")
+        forces.append(-(d.wrench[push, :3] @ R)[:, 1].mean())
+    return float(np.mean(forces))
+
+
 def skill_overview(demos: Sequence[Demo], skill: str | None = None):
     """One figure per skill: positions over time, top and side views of the paths, the z force
     with the scene's thresholds, and the teacher's stage stiffness (z)."""

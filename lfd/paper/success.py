@@ -122,8 +122,9 @@ PAPER_ROWS: dict[str, str] = {"pose": "pose", "replay": "replay", "paper": "ours
                               "ours": "ours", "manual": "manual"}
 #: Base seed of the book's Table II run, and the date it was drawn (None: a tuning seed): drawn
 #: with ``secrets.randbelow`` after lfd's defaults were frozen (the rotation in contact,
-#: 2026-12-22), never looked at before the report. :data:`REPORT_SEED` is the same seed.
-TABLE2_SEED = 771008853
+#: 2026-12-22; redrawn the same day after mount_gear's teacher change), never looked at before
+#: the report. :data:`REPORT_SEED` is the same seed.
+TABLE2_SEED = 708626015
 TABLE2_SEED_DRAWN: str | None = "2026-12-22"
 REPORT_SEED = TABLE2_SEED
 #: Environment variable that sets the trials per cell of the Table II page (:func:`page_trials`;
@@ -139,7 +140,7 @@ SWEEP_TRIALS = 100
 SWEEP_METHODS: tuple[str, ...] = TABLE2_METHODS + SENSITIVITY_METHODS
 #: Drawn by the lead with ``secrets.randbelow`` on :data:`SWEEP_SEED_DRAWN`, after the defaults
 #: were frozen (the sweep's command says ``--seed-drawn`` with that date).
-SWEEP_SEED = 2071289763
+SWEEP_SEED = 1113676838
 SWEEP_SEED_DRAWN: str | None = "2026-12-22"
 #: Environment variable that points :func:`resolve_sweep` to another sweep (a file stem such as
 #: ``/tmp/pilot/table2_100``, one of its two files, or a directory holding ``table2_100.*``).

@@ -103,6 +103,7 @@ from lfd.manifolds import min_jerk, quat_conj, quat_exp, quat_log, quat_mul, qua
 from lfd.sim.tasks import params as P
 from lfd.sim.tasks.common import Task, tcp_down
 from lfd.sim.tasks.insert_shaft import GEAR_Z0
+from lfd.sim.tasks.mount_gear import TUNNEL_END_Y
 from lfd.sim.tasks.slide_peg import RIB_TOP, SHAFT_TOP, WASHER_TOP
 
 __all__ = [
@@ -214,6 +215,14 @@ PUSH_FORCE: dict[str, float] = {
     "mount_gear": 12.0,
     "slide_peg": 10.0,
 }
+
+#: Force along mount_gear's tunnel with which the teacher keeps the key against the tunnel's end
+#: wall [N]: a person slides the gear until it stops, and keeps it there while pushing it down.
+#: The end is felt, not seen: the teacher's slide set-point lies beyond the wall by this force
+#: over the hand's stiffness along the tunnel. Without it the key stops where the teacher's eye
+#: put it, half a millimetre short of the wall, and a skill whose perceived frame is off by as
+#: much leaves the key's back end on the tunnel floor's edge, so the push cannot reach the latch.
+SLIDE_END_FORCE = 1.5
 
 
 def stage_stiffness(skill: str, stage: str, R: np.ndarray | None = None) -> tuple[np.ndarray,
@@ -327,12 +336,15 @@ def _script_mount_gear(task) -> list[HandSegment]:
     F = PUSH_FORCE["mount_gear"]
     kz = HAND_STIFFNESS["mount_gear"]["push"].k_trans[2]
     g = lambda y, z: task.tcp_for_gear(task.gear_target(y, z))  # noqa: E731
-    push = g(0.0, floor - P.MOUNT_LATCH_TRAVEL - F / kz)
+    # the key's end meets the end wall at gear y = TUNNEL_END_Y - key half-length (0.5 mm)
+    ky = HAND_STIFFNESS["mount_gear"]["slide"].k_trans[1]
+    end = (TUNNEL_END_Y - 0.5 * P.GEAR_KEY_SIZE[1]) + SLIDE_END_FORCE / ky
+    push = g(end, floor - P.MOUNT_LATCH_TRAVEL - F / kz)
     return [
         HandSegment("approach", 1.0, g(-P.MOUNT_SLIDE, P.CASING_TOP + 0.012), free=True,
                     aim=False),
         HandSegment("approach", 0.8, g(-P.MOUNT_SLIDE, floor + 0.0015)),
-        HandSegment("slide", 1.5, g(0.0, floor + 0.001)),
+        HandSegment("slide", 1.5, g(end, floor + 0.001)),
         HandSegment("push", 0.8, push),
         HandSegment("push", 0.6, push),
     ]
