@@ -35,12 +35,12 @@ def _env() -> dict[str, str]:
 
 @nox.session(python=PYTHON)
 def tests(session: nox.Session) -> None:
-    """Fast tests (math, simulation integration); the default session (~ a few minutes). The
-    check that the stored results match the code (``results_fresh``) is not among them until
-    the sweeps are rerun on the current code."""
+    """Fast tests (math, simulation integration); the default session (~ a few minutes). They
+    include the check that every stored result was computed from the current code and
+    demonstrations (``results_fresh``): a change that alters results fails them until
+    ``nox -s sweeps`` is rerun."""
     _install(session)
-    session.run("pytest", "-m", "not slow and not stale_check", "-n", "2", *session.posargs,
-                env=_env())
+    session.run("pytest", "-m", "not slow", "-n", "2", *session.posargs, env=_env())
 
 
 @nox.session(python=PYTHON)

@@ -2,12 +2,9 @@
 demonstrations: its recorded ``provenance.results_hash`` is :func:`lfd.provenance.results_hash`
 now. A failure names the file; the remedy is to rerun ``nox -s sweeps``.
 
-Marked ``stale_check`` and left out of the default run (``pyproject.toml``'s ``addopts`` and
-``nox -s tests``): every stored result is stale today (they were computed before records carried
-a results hash, and the code that computes them is still being changed). ``nox -s
-results_fresh`` runs it; once the sweeps are rerun on frozen defaults, the default run includes
-it (drop ``stale_check`` from the deselection), so that any change that alters results fails the
-tests until ``nox -s sweeps`` is rerun.
+Marked ``stale_check`` (``nox -s results_fresh`` runs it alone) and part of the default run
+(``nox -s tests``): any change that alters results fails the tests until ``nox -s sweeps`` is
+rerun and the new results are committed.
 """
 
 from __future__ import annotations
