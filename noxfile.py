@@ -68,13 +68,24 @@ BUILD_DIRS = {"normal": "book", "classroom": "book/_build/classroom"}
 
 def _build_book(session: nox.Session, mode: str) -> None:
     """Build the book in ``mode``, record each page's execution time (book/_times/<mode>.json,
-    read by the intro page), then re-read the intro page so that it shows the new times."""
+    read by the intro page), then re-read the intro page so that it shows the new times.
+
+    Classroom mode first executes the pages into the build's cache, as many at a time as there
+    are CPUs (``lfd.cli.book_execute``), records their times and then builds once: every page
+    but the intro comes from the cache, and the intro reads the new times in that one pass. The
+    reference build executes its pages one at a time inside jupyter-book (its pages report
+    timings that another page running beside them would change)."""
     env = {**_env(), "LFD_CLASSROOM": "1" if mode == "classroom" else "0"}
     out = BUILD_DIRS[mode]
+    cache = f"{out}/_build/.jupyter_cache"
     build = ["jupyter-book", "build", "book", "-W", "-n", "--keep-going", "--path-output", out]
+    if mode == "classroom":
+        session.run("python", "-m", "lfd.cli.book_execute", cache, env=env)
+        session.run("python", "-m", "lfd.cli.book_times", mode, cache, env=env)
+        session.run(*build, *session.posargs, env=env)
+        return
     session.run(*build, *session.posargs, env=env)
-    session.run("python", "-m", "lfd.cli.book_times", mode, f"{out}/_build/.jupyter_cache",
-                env=env)
+    session.run("python", "-m", "lfd.cli.book_times", mode, cache, env=env)
     os.utime("book/intro.md")  # intro executes on every read (mystnb execution_mode: force)
     session.run(*build, *session.posargs, env=env)
 
