@@ -10,7 +10,7 @@ executes its pages one at a time inside jupyter-book, so that its timings are no
 another page.
 
 A page that fails stops the run (its traceback is printed, the command exits non-zero), as it
-fails the build: exercises' solutions are executed cells like any other.
+would fail the build: exercises' solutions are executed cells like any other.
 """
 
 from __future__ import annotations
@@ -113,8 +113,9 @@ def execute(book: str | Path, cache_dir: str | Path, jobs: int | None = None,
     Raises
     ------
     RuntimeError
-        If a page fails (after printing its traceback); nothing more is started, the pages
-        already running finish (and are cached)."""
+        If a page fails (after printing its traceback); the pages still waiting are dropped
+        (one already handed to a worker may still start), those running finish and are
+        cached."""
     from jupyter_cache import get_cache
     from jupyter_cache.base import CacheBundleIn
 
