@@ -39,8 +39,8 @@ def _config(book: Path) -> dict:
 def read_page(path: str | Path, extensions=()) -> nbformat.NotebookNode:
     """A MyST page as the notebook myst-nb reads from it (its reader, the book's MyST
     extensions), so that its jupyter-cache key is the one the build looks up."""
-    from myst_nb.core.read import read_myst_markdown_notebook
-    from myst_parser.config.main import MdParserConfig
+    from myst_nb.core.read import read_myst_markdown_notebook  # deferred: loads Sphinx
+    from myst_parser.config.main import MdParserConfig  # deferred: as above
 
     text = Path(path).read_text("utf8")
     return read_myst_markdown_notebook(text, config=MdParserConfig(enable_extensions=set(
@@ -58,9 +58,9 @@ def pending(book: str | Path, cache_dir: str | Path) -> list[tuple[str, Path]]:
     """The pages of ``book``'s table of contents that the build would execute (not in the
     cache at ``cache_dir`` with their current code), longest first by the last recorded times
     of either mode (``book/_times``), as ``(page, path)``."""
-    from jupyter_cache import get_cache
+    from jupyter_cache import get_cache  # deferred: loads SQLAlchemy
 
-    from lfd.paper.book_times import toc_pages  # not in the workers: it imports pandas
+    from lfd.paper.book_times import toc_pages  # deferred: pandas
 
     book = Path(book).resolve()
     extensions = (_config(book).get("parse") or {}).get("myst_enable_extensions", [])
@@ -94,7 +94,7 @@ def children_cpu_seconds() -> float:
 def _run(path: str, extensions: list[str], timeout: int) -> tuple[str, float, float, str | None]:
     """Execute one page as myst-nb does (in a worker process): its notebook as JSON text, its
     seconds, the CPU seconds of its kernel (and the kernel's children) and its traceback."""
-    from jupyter_cache.executors.utils import single_nb_execution
+    from jupyter_cache.executors.utils import single_nb_execution  # deferred: nbclient
 
     nb = read_page(path, extensions)
     timeout = (nb.metadata.get("mystnb") or {}).get("execution_timeout", timeout)
@@ -116,8 +116,8 @@ def execute(book: str | Path, cache_dir: str | Path, jobs: int | None = None,
         If a page fails (after printing its traceback); the pages still waiting are dropped
         (one already handed to a worker may still start), those running finish and are
         cached."""
-    from jupyter_cache import get_cache
-    from jupyter_cache.base import CacheBundleIn
+    from jupyter_cache import get_cache  # deferred: loads SQLAlchemy
+    from jupyter_cache.base import CacheBundleIn  # deferred: as above
 
     book = Path(book).resolve()
     config = _config(book)

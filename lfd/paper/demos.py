@@ -16,6 +16,7 @@ import pandas as pd
 from scipy import signal
 
 from lfd.demo import Demo, load_demos
+from lfd.manifolds import quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.teacher import HAND_STIFFNESS, PUSH_FORCE, STAGE_NAMES
 
@@ -223,8 +224,6 @@ def plot_tremor(demo: Demo, axes=None, t0: float | None = None, span: float = 0.
 def tunnel_end_force(demos: Sequence[Demo]) -> float:
     """Mean force [N] along mount_gear's tunnel (fixture y) that the sensor reads in the push
     stage: the end wall's push-back on the key that the teacher keeps against it, over ``demos``."""
-    from lfd.manifolds import quat_to_matrix
-
     forces = []
     for d in demos:
         R = quat_to_matrix(np.asarray(d.parts["casing"]).reshape(-1, 7)[-1, 3:])
