@@ -424,12 +424,9 @@ def test_mount_gear_teacher_slides_the_key_to_the_end_wall(dataset):
     """The teacher slides the gear until it stops and keeps it there while pushing down: the key
     ends at the tunnel's end wall (the wall is 0.5 mm past the seat's centre), and the sensor
     sees the wall's push-back along the tunnel, about SLIDE_END_FORCE."""
-    from lfd.manifolds import quat_to_matrix
+    from lfd.paper.demos import tunnel_force
     from lfd.sim.teacher import SLIDE_END_FORCE
 
     for d in dataset["mount_gear"]:
         assert d.meta["check"]["metrics"]["key_from_end_mm"] > 0.2
-        casing = np.asarray(d.parts["casing"])  # the fixture pose per step
-        R = quat_to_matrix(casing.reshape(-1, 7)[-1, 3:])
-        f_tunnel = (d.wrench[_stage_rows(d, "push"), :3] @ R)[:, 1]  # fixture y = tunnel axis
-        assert -2.0 * SLIDE_END_FORCE < f_tunnel.mean() < -0.4 * SLIDE_END_FORCE
+        assert -2.0 * SLIDE_END_FORCE < tunnel_force(d) < -0.4 * SLIDE_END_FORCE

@@ -36,6 +36,8 @@ __all__ = [
     "stiffness_table",
     "push_force_summary",
     "plot_hand_vs_sensor",
+    "tunnel_force",
+    "tunnel_end_force",
 ]
 
 #: Colours of successive demonstrations.
@@ -221,15 +223,18 @@ def plot_tremor(demo: Demo, axes=None, t0: float | None = None, span: float = 0.
     return axes
 
 
+def tunnel_force(demo: Demo) -> float:
+    """Mean force [N] along mount_gear's tunnel (fixture +y) that the sensor reads in the push
+    stage of ``demo``: the end wall's push-back on the key is negative."""
+    R = quat_to_matrix(np.asarray(demo.parts["casing"]).reshape(-1, 7)[-1, 3:])
+    push = demo.stage == list(demo.meta["stage_names"]).index("push")
+    return float((demo.wrench[push, :3] @ R)[:, 1].mean())
+
+
 def tunnel_end_force(demos: Sequence[Demo]) -> float:
-    """Mean force [N] along mount_gear's tunnel (fixture y) that the sensor reads in the push
-    stage: the end wall's push-back on the key that the teacher keeps against it, over ``demos``."""
-    forces = []
-    for d in demos:
-        R = quat_to_matrix(np.asarray(d.parts["casing"]).reshape(-1, 7)[-1, 3:])
-        push = d.stage == list(d.meta["stage_names"]).index("push")
-        forces.append(-(d.wrench[push, :3] @ R)[:, 1].mean())
-    return float(np.mean(forces))
+    """The end wall's push-back [N] on the key that the teacher keeps against it
+    (:func:`tunnel_force`, sign flipped), averaged over ``demos``."""
+    return float(np.mean([-tunnel_force(d) for d in demos]))
 
 
 def skill_overview(demos: Sequence[Demo], skill: str | None = None):
