@@ -75,6 +75,7 @@ from lfd.sim.robot import (
     Q_HOME,
     TORQUE_LIMITS,
     TORQUE_RATE_LIMIT,
+    JointFriction,
     PinocchioPanda,
     check_pose,
     check_vec,
@@ -444,6 +445,11 @@ class CartesianImpedanceController:
         Saturation [Nm] (7) and rate limit [Nm/s] (Franka: 87/12 Nm, 1000 Nm/s).
     lambda_reg:
         Regulariser of ``Lambda^-1 = J M^-1 J^T + lambda_reg I`` (singularity robustness).
+    friction:
+        The controller's model of the joint friction (:class:`lfd.sim.robot.JointFriction`) or
+        ``None`` (default: none). Its torque ``tau_f(qdot)`` is fed forward like gravity (added
+        after the rate limit, before the saturation): ``tau = ... + g(q) + tau_f(qdot)``. Not in
+        teaching mode.
 
     The target is held until the next :meth:`set_target`; :meth:`torque` is called once per
     control period with the measured joint state.
@@ -465,6 +471,7 @@ class CartesianImpedanceController:
         lambda_reg: float = 1e-6,
         damping_ratio: float = 1.0,
         damping_refresh: float = DAMPING_REFRESH,
+        friction: JointFriction | None = None,
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
@@ -480,6 +487,9 @@ class CartesianImpedanceController:
         if not (np.isfinite(damping_refresh) and damping_refresh > 0):
             raise ValueError(f"damping_refresh must be positive, got {damping_refresh}")
         self.kin = kinematics
+        self.friction = friction
+        self._g_f = np.zeros(7)  # g + tau_f and nle + tau_f (with a friction model)
+        self._nle_f = np.zeros(7)
         self.model = kinematics.model
         self.data = self.model.createData()
         self.frame = kinematics.tcp_frame
@@ -669,11 +679,18 @@ class CartesianImpedanceController:
             jdqd = pin.getFrameClassicalAcceleration(
                 model, data, fid, pin.LOCAL_WORLD_ALIGNED
             ).vector
+            nle, grav = data.nle, data.g
+            if self.friction is not None:
+                # fed forward with gravity: nle - g (the Coriolis terms) is unchanged
+                tf = self.friction(qd)
+                np.add(grav, tf, out=self._g_f)
+                np.add(nle, tf, out=self._nle_f)
+                nle, grav = self._nle_f, self._g_f
             ok = _impedance_kernel(
                 J,
                 data.M,
-                data.nle,
-                data.g,
+                nle,
+                grav,
                 jdqd,
                 data.oMf[fid].homogeneous,
                 q,

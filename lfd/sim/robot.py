@@ -87,6 +87,8 @@ __all__ = [
     "GRIPPER_TENDON",
     "HAND_BODY",
     "JOINT_DAMPING",
+    "JOINT_FRICTION",
+    "JointFriction",
     "PAD_FRICTION",
     "PandaModel",
     "PinocchioPanda",
@@ -174,7 +176,18 @@ TCP_OFFSET = np.array([0.0, 0.0, 0.1034])
 """TCP position in the hand frame [m] (``panda_hand_tcp`` of the URDF)."""
 Q_HOME = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 """The ``default`` configuration of the Panda SRDF (hand pointing down)."""
-for _const in (TORQUE_LIMITS, ARMATURE, JOINT_DAMPING, TCP_OFFSET, Q_HOME):
+JOINT_FRICTION = np.array([
+    [0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489],  # phi1 [Nm]
+    [5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336],  # phi2 [s/rad]
+    [0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526],  # phi3 [rad/s]
+])
+"""Identified joint friction of a real Panda (Gaz, Cognetti, Oliva, Robuffo Giordano, De Luca,
+"Dynamic Identification of the Franka Emika Panda Robot With Retrieval of Feasible Parameters
+Using Penalty-Based Optimization", IEEE RA-L 4(4), 2019; the values of their published model,
+rows ``phi1, phi2, phi3`` per joint): the torque ``tau_f(qdot)`` of :class:`JointFriction` that
+the motors spend on friction at the torque interface. Used by the *plant* levels of
+:data:`lfd.sim.tasks.params.PLANT`, never by the ``ideal`` plant."""
+for _const in (TORQUE_LIMITS, ARMATURE, JOINT_DAMPING, TCP_OFFSET, Q_HOME, JOINT_FRICTION):
     _const.setflags(write=False)  # module constants: read-only
 del _const
 ROBOT_CONTYPE = 2
@@ -590,6 +603,20 @@ class PinocchioPanda:
         self.q_lower = model.lowerPositionLimit.copy()
         self.q_upper = model.upperPositionLimit.copy()
 
+    def add_payload(self, mass: float, com, inertia=None) -> None:
+        """Add a rigid load held at the TCP to the model (as a Franka's ``setLoad``): ``mass``
+        [kg] with its centre ``com`` (3, m, in the TCP frame) and ``inertia`` (3x3 about the
+        centre, TCP axes; default 0). Changes ``M``, ``Lambda`` and ``g`` of every user of the
+        model (the controller included); kinematics are unchanged."""
+        c = check_vec(com, 3, "com")
+        Ic = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
+        if not (math.isfinite(mass) and mass >= 0) or Ic.shape != (3, 3):
+            raise ValueError(f"payload needs mass >= 0 and a 3x3 inertia, got {mass}, {Ic.shape}")
+        tcp = self.model.frames[self.tcp_frame]
+        load = pin.Inertia(float(mass), c, 0.5 * (Ic + Ic.T))
+        j = tcp.parentJoint
+        self.model.inertias[j] = self.model.inertias[j] + tcp.placement.act(load)
+
     def _q(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)):
@@ -633,6 +660,65 @@ class PinocchioPanda:
         if not self.model.existFrame(frame):
             raise ValueError(f"unknown frame {frame!r}")
         return self.model.getFrameId(frame)
+
+
+# --------------------------------------------------------------------------------------------
+# Joint friction (plant levels; the controller's friction compensation)
+# --------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _sigmoid_friction(qd, phi, offset, out):  # pragma: no cover - numba
+    """``out[i] = phi1_i / (1 + exp(-phi2_i (qd_i + phi3_i))) - offset_i`` (7 joints)."""
+    for i in range(7):
+        out[i] = phi[0, i] / (1.0 + math.exp(-phi[1, i] * (qd[i] + phi[2, i]))) - offset[i]
+
+
+class JointFriction:
+    """Sigmoid joint friction of Gaz et al. (RA-L 2019), per joint ``i``:
+
+        tau_f,i(qdot_i) = phi1_i / (1 + exp(-phi2_i (qdot_i + phi3_i)))
+                          - phi1_i / (1 + exp(-phi2_i phi3_i))
+
+    the torque the motor spends on friction (zero at rest by construction: the constant is the
+    published model's own offset). The friction torque ON the joint is ``-tau_f``. Its limits
+    are the Coulomb levels ``coulomb() = (phi1 (1 - s), phi1 s)``, ``s = 1 / (1 + exp(-phi2
+    phi3))`` (for qdot -> +inf and the magnitude for qdot -> -inf); its slope at rest, about
+    ``phi1 phi2 / 4`` (0.7-2 Nm s/rad), is a viscous friction at the slow speeds of the skills.
+
+    Parameters
+    ----------
+    phi:
+        (3, 7) ``phi1, phi2, phi3`` per joint (default :data:`JOINT_FRICTION`).
+    scale:
+        Scalar or 7 factors of the amplitudes ``phi1`` (``2``: twice the friction; a model's
+        amplitude error).
+    """
+
+    def __init__(self, phi=None, scale=1.0) -> None:
+        phi = JOINT_FRICTION if phi is None else np.asarray(phi, dtype=float)
+        if phi.shape != (3, 7) or not np.all(np.isfinite(phi)):
+            raise ValueError(f"phi must be a finite (3, 7) array, got shape {phi.shape}")
+        k = np.broadcast_to(np.asarray(scale, dtype=float), (7,))
+        if not np.all(np.isfinite(k)) or np.any(k < 0):
+            raise ValueError(f"friction scale must be >= 0, got {scale}")
+        self.phi = phi.copy()
+        self.phi[0] = self.phi[0] * k
+        self.phi.setflags(write=False)
+        self._s = 1.0 / (1.0 + np.exp(-self.phi[1] * self.phi[2]))
+        self._offset = self.phi[0] * self._s
+        self._out = np.zeros(7)
+
+    def __call__(self, qd, out=None) -> np.ndarray:
+        """``tau_f(qd)`` (7,): into ``out`` (no allocation) or a buffer of this object (valid
+        until the next call)."""
+        o = self._out if out is None else out
+        _sigmoid_friction(np.asarray(qd, dtype=float), self.phi, self._offset, o)
+        return o
+
+    def coulomb(self) -> np.ndarray:
+        """(2, 7): the friction's magnitude for qdot -> +inf (row 0) and qdot -> -inf (row 1)."""
+        return np.stack([self.phi[0] * (1.0 - self._s), self._offset])
 
 
 @dataclass

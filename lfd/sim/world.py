@@ -69,6 +69,7 @@ from lfd.sim.robot import (
     ROOT_BODY,
     TCP_BODY,
     TCP_SITE,
+    JointFriction,
     PinocchioPanda,
     attach_panda,
     panda_spec,
@@ -299,6 +300,11 @@ class World:
     kinematics:
         The controller's model; default: :class:`PinocchioPanda` from the URDF with the base pose
         and gravity of ``model`` (pass another one to study model mismatch).
+    plant_friction:
+        Joint friction of the plant beyond the model's (:class:`lfd.sim.robot.JointFriction`,
+        the plant levels of :data:`lfd.sim.tasks.params.PLANT`): ``-tau_f(qdot)`` written to the
+        arm joints' ``qfrc_applied`` before every step, from that step's joint velocities.
+        ``None`` (default): none, and ``qfrc_applied`` is left alone.
     **controller:
         Keyword arguments of :class:`lfd.sim.impedance.CartesianImpedanceController`.
 
@@ -314,6 +320,7 @@ class World:
         ft_noise: tuple[float, float] = (0.0, 0.0),
         seed: int | np.random.Generator | None = None,
         kinematics: PinocchioPanda | None = None,
+        plant_friction: JointFriction | None = None,
         **controller,
     ) -> None:
         self.model = model
@@ -372,6 +379,8 @@ class World:
             else PinocchioPanda(base_pose=base, gravity=self._gravity)
         )
         self.controller = CartesianImpedanceController(self.kinematics, self.dt, **controller)
+        self.plant_friction = plant_friction
+        self._fric = np.zeros(7)
         self._obs_data = self.kinematics.model.createData()
         self._obs_frame = self.kinematics.tcp_frame
 
@@ -676,11 +685,15 @@ class World:
         if n < 0:
             raise ValueError(f"n must be >= 0, got {n}")
         t_end = d.time + (n - 0.5) * self.dt
+        friction, fric = self.plant_friction, self._fric
         for _ in range(n):
             if views is not None:
                 views[2][:] = torque(views[0], views[1])
             else:
                 d.ctrl[self._acts] = torque(d.qpos[self._qs], d.qvel[self._vs])
+            if friction is not None:
+                friction(d.qvel[self._vs], fric)
+                d.qfrc_applied[self._vs] = -fric
             if flange_wrench:
                 self._update_flange_wrench()
             mj_step(m, d)

@@ -24,7 +24,14 @@ import mujoco
 import numpy as np
 
 from lfd.manifolds import matrix_to_quat, pose_mul, quat_conj, quat_log, quat_mul, quat_to_matrix
-from lfd.sim.robot import GRIPPER_MAX_WIDTH, Q_HOME, TCP_BODY, attach_panda
+from lfd.sim.robot import (
+    ARM_JOINTS,
+    GRIPPER_MAX_WIDTH,
+    Q_HOME,
+    TCP_BODY,
+    JointFriction,
+    attach_panda,
+)
 from lfd.sim.tasks import params as P
 from lfd.sim.world import World, look_at_quat, workcell_spec
 
@@ -39,6 +46,8 @@ __all__ = [
     "check_part_offset",
     "perceive",
     "perception_errors",
+    "plant_draws",
+    "apply_plant",
     "jittered_start",
     "subtree_mask",
     "pose_from",
@@ -327,6 +336,46 @@ def perception_errors(seed: int, level: P.PerceptionLevel) -> dict[str, np.ndarr
     return {f: z[i] * level.scaled() for i, f in enumerate(P.PERCEIVED_FRAMES)}
 
 
+def plant_draws(seed: int, level: P.PlantLevel) -> dict[str, np.ndarray]:
+    """The plant's deviations from the controller's model in trial ``seed`` at ``level``
+    (:class:`lfd.sim.tasks.params.PlantLevel`): standard normals of the trial's plant stream
+    (``default_rng([seed, PLANT_STREAM])``, independent of the scene's and the perception's
+    draws, always drawn in this order) scaled by the level. ``mass`` (8: relative, per body of
+    :data:`~lfd.sim.tasks.params.PLANT_BODIES`), ``com`` (8, 3: m), ``friction_model`` (7:
+    relative error of the controller's friction amplitudes), ``payload_mass`` (1: relative),
+    ``payload_com`` (3: m, TCP axes). All zero at ``ideal``."""
+    rng = np.random.default_rng([int(seed), P.PLANT_STREAM])
+    nb = len(P.PLANT_BODIES)
+    z = rng.standard_normal(nb + 3 * nb + 7 + 1 + 3)
+    return {"mass": z[:nb] * level.sigma_mass,
+            "com": z[nb:4 * nb].reshape(nb, 3) * level.sigma_com,
+            "friction_model": z[4 * nb:4 * nb + 7] * level.sigma_friction_model,
+            "payload_mass": z[4 * nb + 7:4 * nb + 8] * level.sigma_payload_mass,
+            "payload_com": z[4 * nb + 8:] * level.sigma_payload_com}
+
+
+def apply_plant(spec: mujoco.MjSpec, level: P.PlantLevel, draws: dict[str, np.ndarray]) -> None:
+    """Make the robot of ``spec`` (in place, before compiling) the plant of ``level``: the
+    inertial parameters of :data:`~lfd.sim.tasks.params.PLANT_BODIES` moved by ``draws``
+    (:func:`plant_draws`; inertia tensors scaled with the mass) and the arm joints' stiction
+    (``frictionloss``). The sigmoid friction is the world's (``World(plant_friction=...)``).
+    Nothing changes at ``ideal``."""
+    if level.ideal:
+        return
+    for i, name in enumerate(P.PLANT_BODIES):
+        b = spec.body(name)
+        k = 1.0 + float(draws["mass"][i])
+        if k <= 0:
+            raise ValueError(f"plant level {level.name!r}: mass factor {k} of {name} <= 0")
+        b.mass = b.mass * k
+        b.fullinertia = np.asarray(b.fullinertia) * k
+        b.ipos = np.asarray(b.ipos) + draws["com"][i]
+    if level.friction_scale > 0 and level.stiction > 0:
+        c = JointFriction(scale=level.friction_scale).coulomb().min(axis=0)
+        for i, name in enumerate(ARM_JOINTS):
+            spec.joint(name).frictionloss = float(level.stiction * c[i])
+
+
 def perceive(pose: np.ndarray, error: np.ndarray) -> np.ndarray:
     """``pose`` as perceived with the registration ``error = (dx, dy, dz, dyaw)``: moved by
     (dx, dy, dz) in the world and turned by dyaw about the world's vertical (left-multiplied
@@ -411,10 +460,15 @@ class Task(ABC):
     start_width: float = GRIPPER_MAX_WIDTH
 
     def __init__(self, seed: int = 0, *, ft_noise: bool = True, part_offset=None,
-                 perception: str = P.DEFAULT_PERCEPTION):
+                 perception: str = P.DEFAULT_PERCEPTION, plant: str = P.DEFAULT_PLANT):
         t0 = time.perf_counter()
         offset = check_part_offset(part_offset, self.name)
         level = P.perception_level(perception)
+        #: the trial's plant level and its deviations from the controller's model
+        self.plant = P.plant_level(plant)
+        self.plant_draws = plant_draws(int(seed), self.plant)
+        #: name of the part held in the hand (set by :meth:`hand_attach`), if any
+        self.held_part: str | None = None
         self.seed = int(seed)
         self.rand = TrialRandom(self.seed)
         self.info = self.rand.info
@@ -432,6 +486,7 @@ class Task(ABC):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
             attach_panda(spec)
+        apply_plant(spec, self.plant, self.plant_draws)
         with slider_excludes(spec):
             self.build(spec)
             #: the fixture pose the trial draws (before ``part_offset``): the start follows it
@@ -442,9 +497,11 @@ class Task(ABC):
         self._add_cameras(spec)
         fstd = self.rand.uniform("ft_noise_force", *P.FT_NOISE_FORCE) if ft_noise else 0.0
         tstd = self.rand.uniform("ft_noise_torque", *P.FT_NOISE_TORQUE) if ft_noise else 0.0
-        self.world = TaskWorld.from_spec(spec, ft_noise=(fstd, tstd), seed=self.rand.rng)
+        self.world = TaskWorld.from_spec(spec, ft_noise=(fstd, tstd), seed=self.rand.rng,
+                                         **self._plant_options())
         self.model = self.world.model
         self.data = self.world.data
+        self._add_payload_model()
         self._resolve()
         # initial configuration: jittered TCP pose and null-space posture
         start, posture = jittered_start(self.rand, self._start_pose_of_trial())
@@ -459,6 +516,10 @@ class Task(ABC):
         self.world.post_hooks.append(self.monitor)
         self.start_tcp = self.world.observe().tcp_pose
         self.info["perception"] = level.name
+        self.info["plant"] = self.plant.name
+        if not self.plant.ideal:
+            self.info["plant_draws"] = {k: np.asarray(v).round(6).tolist()
+                                        for k, v in self.plant_draws.items()}
         self.info["perception_error"] = {f: [float(v) for v in e]
                                          for f, e in self.perception_error.items()}
         self.build_time = time.perf_counter() - t0
@@ -502,6 +563,39 @@ class Task(ABC):
         e = np.array(errs)
         return {"perception_pos_mm": float(1e3 * np.linalg.norm(e[:, :3], axis=1).mean()),
                 "perception_yaw_deg": float(np.degrees(np.abs(e[:, 3]).mean()))}
+
+    def _plant_options(self) -> dict:
+        """World options of the plant level: the plant's sigmoid friction and the
+        controller's friction feed-forward (none at ``ideal``)."""
+        lv = self.plant
+        opts = {}
+        if lv.friction_scale > 0:
+            opts["plant_friction"] = JointFriction(scale=lv.friction_scale)
+        if lv.compensation > 0:
+            k = lv.compensation * (1.0 + self.plant_draws["friction_model"])
+            opts["friction"] = JointFriction(scale=np.maximum(k, 0.0))
+        return opts
+
+    def _add_payload_model(self) -> None:
+        """The controller's estimate of the held part (:attr:`held_part`) as a load of its
+        model, at plant levels where the part weighs on the arm (see :class:`PlantLevel`)."""
+        if not self.plant.payload_model or self.held_part is None:
+            return
+        m, d = self.model, self.data
+        bid = m.body(self.held_part).id
+        mujoco.mj_forward(m, d)
+        tcp = m.body(TCP_BODY).id
+        R_tcp = d.xmat[tcp].reshape(3, 3)
+        mass = float(m.body_subtreemass[bid])
+        com = R_tcp.T @ (d.subtree_com[bid] - d.xpos[tcp])  # true centre, TCP axes
+        R_part = R_tcp.T @ d.ximat[bid].reshape(3, 3)
+        inertia = R_part @ np.diag(m.body_inertia[bid]) @ R_part.T  # the part's own body
+        draws = self.plant_draws
+        est_mass = mass * max(0.0, 1.0 + float(draws["payload_mass"][0]))
+        self.world.kinematics.add_payload(est_mass, com + draws["payload_com"], inertia)
+        self.info["payload_true"] = {"mass": round(mass, 6), "com": com.round(6).tolist()}
+        self.info["payload_model"] = {"mass": round(est_mass, 6),
+                                      "com": (com + draws["payload_com"]).round(6).tolist()}
 
     @abstractmethod
     def check(self) -> tuple[bool, str, dict]:
@@ -661,7 +755,10 @@ class Task(ABC):
         b.name = name
         b.pos = list(pose_in_tcp[:3])
         b.quat = list(pose_in_tcp[3:])
-        b.gravcomp = 1.0
+        # ideal plant: the weight compensated exactly; otherwise it weighs on the arm and the
+        # controller carries an estimate (Task._add_payload_model)
+        b.gravcomp = 0.0 if self.plant.payload_model else 1.0
+        self.held_part = name
         return b
 
     def result_record(self, success: bool, reason: str, metrics: dict) -> dict:

@@ -284,3 +284,110 @@ def perception_level(name: str) -> PerceptionLevel:
     except (KeyError, TypeError):
         raise ValueError(f"unknown perception level {name!r}; known: "
                          f"{', '.join(PERCEPTION)}") from None
+
+
+# ------------------------------------------------------------------------------------------
+# Plant: the simulated robot is not the controller's model (DESIGN section 11, issue 13)
+# ------------------------------------------------------------------------------------------
+#: Bodies of the robot whose inertial parameters the plant levels perturb (the arm's links and
+#: the hand; the hand is below the wrist sensor, whose calibration uses the plant's true mass).
+PLANT_BODIES = tuple(f"panda_link{i}" for i in range(1, 8)) + ("panda_hand",)
+
+
+@dataclass(frozen=True)
+class PlantLevel:
+    """How the simulated robot (MuJoCo, the *plant*) differs from the controller's model of it
+    (Pinocchio from the same URDF, :class:`lfd.sim.robot.PinocchioPanda`).
+
+    Joint friction, in the plant only
+        The identified sigmoid friction of Gaz et al. (RA-L 2019,
+        :data:`lfd.sim.robot.JOINT_FRICTION`, :class:`lfd.sim.robot.JointFriction`) times
+        ``friction_scale``, applied at every 1 ms step as ``qfrc_applied = -tau_f(qdot)`` from
+        the joint velocities at the start of the step (explicit: its slope at rest, at most
+        ~2 Nm s/rad times ``friction_scale``, is far inside the stability limit 2 I / dt of the
+        0.05-0.1 kg m^2 armatures). The sigmoid is a smooth fit to motion data and vanishes at
+        rest by construction; a harmonic drive does not: it holds a breakaway torque. That part
+        is MuJoCo's ``frictionloss`` (an exact Coulomb constraint, with stiction; the scenes'
+        noslip iterations keep it from creeping) of ``stiction`` times the sigmoid's smaller
+        Coulomb level per joint (:meth:`lfd.sim.robot.JointFriction.coulomb`), scaled alike.
+    The controller's friction compensation
+        The controller adds ``compensation`` times the identified sigmoid to its torques (a
+        Franka user's friction feed-forward from the published model), each joint's amplitude
+        wrong by a factor ``1 + sigma_friction_model z_i``: the stiction is not compensated
+        (no model of it is published).
+    Inertial parameters
+        The plant's link and hand masses are the URDF's (which are those identified by Gaz et
+        al., tables VIII-IX of their supplementary material) times ``1 + sigma_mass z``, the
+        centres of mass moved by ``sigma_com z`` per axis (inertia tensors scaled with the mass);
+        the controller keeps the URDF's. Only combinations of them are identifiable (the base
+        parameters): the individual values retrieved are one feasible set among many.
+    The held part
+        At ``ideal`` the plant compensates its weight exactly (MuJoCo ``gravcomp``, as a
+        ``setLoad`` with the truth). At the other levels the part weighs on the arm and the
+        controller's model carries it as a load (:meth:`lfd.sim.robot.PinocchioPanda.add_payload`)
+        of mass ``m (1 + sigma_payload_mass z)`` and centre moved by ``sigma_payload_com z`` per
+        axis: a payload estimated from a CAD model or a rough identification. The wrist F/T
+        sensor still measures the truth (its calibration uses the plant's hand and part).
+
+    Every ``z`` is a standard normal of the trial's plant stream
+    (``default_rng([seed, PLANT_STREAM])``, :func:`lfd.sim.tasks.common.plant_draws`), so every
+    other draw, and so the scene, is the same at every level, and one seed gives the same error
+    directions at every level (common random numbers). ``ideal`` (all zero) is today's plant,
+    bit for bit. ``source`` says where the numbers come from.
+    """
+
+    name: str
+    friction_scale: float  #: x the identified sigmoid, in the plant
+    stiction: float  #: frictionloss = this x friction_scale x the sigmoid's smaller Coulomb level
+    compensation: float  #: x the identified sigmoid, fed forward by the controller
+    sigma_friction_model: float  #: relative std of the controller's amplitude per joint
+    sigma_mass: float  #: relative std of the plant's link and hand masses
+    sigma_com: float  #: m, std of the plant's centres of mass per axis
+    sigma_payload_mass: float  #: relative std of the controller's estimate of the part's mass
+    sigma_payload_com: float  #: m, std of its estimate of the part's centre per axis
+    source: str
+
+    @property
+    def ideal(self) -> bool:
+        """The plant is the controller's own model (no change to today's simulation)."""
+        return (self.friction_scale == 0 and self.compensation == 0 and self.sigma_mass == 0
+                and self.sigma_com == 0 and not self.payload_model)
+
+    @property
+    def payload_model(self) -> bool:
+        """The held part weighs on the arm and the controller carries an estimate of it."""
+        return self.name != "ideal"
+
+
+_IDENTIFIED = dict(
+    stiction=0.5, compensation=1.0, sigma_friction_model=0.2, sigma_mass=0.05,
+    sigma_com=0.005, sigma_payload_mass=0.1, sigma_payload_com=0.005)
+
+#: Plant levels by name (:class:`PlantLevel`).
+PLANT: dict[str, PlantLevel] = {lv.name: lv for lv in (
+    PlantLevel("ideal", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+               "the plant is the controller's model (unit tests; the results before issue 13)"),
+    PlantLevel("identified", 1.0, **_IDENTIFIED,
+               source="a real Panda as identified by Gaz et al. (RA-L 2019): their sigmoid "
+                      "friction (phi1 0.3-1.3 Nm) in the plant and, with each joint's "
+                      "amplitude off by 20 % (1 sd; the spread between their successive "
+                      "published fits), in the controller's feed-forward; stiction at rest "
+                      "half the sigmoid's Coulomb level (0.06-0.35 Nm; an assumption: the "
+                      "sigmoid has none); masses 5 % and centres 5 mm (1 sd) from the URDF's; "
+                      "the part's mass 10 % and centre 5 mm off in the controller's load"),
+    PlantLevel("identified2x", 2.0, **_IDENTIFIED,
+               source="twice the identified friction in the plant (a worn or cold joint; the "
+                      "robustness margin), the controller's feed-forward unchanged"),
+)}
+#: The plant of ``lfd evaluate``, ``lfd run`` and the sweeps.
+DEFAULT_PLANT = "ideal"
+#: Second entropy word of the plant stream (``default_rng([seed, PLANT_STREAM])``).
+PLANT_STREAM = 0x706C6E74  # "plnt"
+
+
+def plant_level(name: str) -> PlantLevel:
+    """The :class:`PlantLevel` called ``name``; ``ValueError`` naming the known ones."""
+    try:
+        return PLANT[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown plant level {name!r}; known: {', '.join(PLANT)}") from None
