@@ -14,11 +14,12 @@ from urllib.parse import urlsplit
 
 from lfd.cli import CliError
 from lfd.provenance import TUNING_SEEDS, check_seed_drawn
-from lfd.sim.tasks.params import DEFAULT_PERCEPTION, PERCEPTION
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, DEFAULT_PLANT, PERCEPTION, PLANT
 
 __all__ = ["usable_cores", "count", "seed", "reported_seed", "unique_names", "jobs",
            "output_file", "video_file", "scheduler_reachable", "rendering_available",
-           "VIDEO_SUFFIXES", "MAX_TRIALS", "add_perception"]
+           "VIDEO_SUFFIXES", "MAX_TRIALS", "add_perception",
+           "add_plant"]
 
 #: Video containers the recorder writes (:class:`lfd.sim.render.VideoRecorder`).
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -166,3 +167,11 @@ def add_perception(parser) -> None:
     parser.add_argument("--perception", default=DEFAULT_PERCEPTION, choices=list(PERCEPTION),
                         help=f"registration error of the perceived frames (default "
                              f"{DEFAULT_PERCEPTION}; see lfd.sim.tasks.params.PERCEPTION)")
+
+
+def add_plant(parser) -> None:
+    """Add ``--plant LEVEL`` (how the simulated robot differs from the controller's model, one
+    of :data:`lfd.sim.tasks.params.PLANT`; default ``ideal``) to ``parser``."""
+    parser.add_argument("--plant", default=DEFAULT_PLANT, choices=list(PLANT),
+                        help=f"the robot's friction, inertia and payload errors (default "
+                             f"{DEFAULT_PLANT}; see lfd.sim.tasks.params.PLANT)")

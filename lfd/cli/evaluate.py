@@ -39,6 +39,7 @@ def _parser() -> ArgumentParser:
                     help="Dask scheduler address (e.g. tcp://host:8786); overrides --jobs")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     checks.add_perception(ap)
+    checks.add_plant(ap)
     return ap
 
 
@@ -64,6 +65,6 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
         checks.jobs(a.jobs, a.force_jobs)
     rows, _ = run_trials(skills, methods, a.trials, a.seed, None if out is None else str(out),
                          a.jobs, progress=not a.quiet, scheduler=a.scheduler, resume=a.resume,
-                         perception=a.perception)
+                         perception=a.perception, plant=a.plant)
     print(format_table(rows, SUMMARY_COLUMNS))
     return 0

@@ -9,9 +9,12 @@
     label of their responsibilities; the labels serve this report only). ``--out`` saves the
     skill (``lfd.skill`` archive).
 
-``lfd run SKILL --method M --seed S [--perception L] [--disturb D] [--video F] [--trace F]``
-    One trial of a method on a fresh scene ``make(SKILL, S, perception=LEVEL)`` (the method is
-    given the frames of LEVEL, default ``calibrated``: :data:`lfd.sim.tasks.params.PERCEPTION`;
+``lfd run SKILL --method M --seed S [--perception L] [--plant P] [--disturb D] [--video F]
+[--trace F]``
+    One trial of a method on a fresh scene ``make(SKILL, S, perception=LEVEL, plant=P)`` (the
+    method is given the frames of LEVEL, default ``calibrated``:
+    :data:`lfd.sim.tasks.params.PERCEPTION`, and runs on the robot of plant level P, default
+    ``ideal``: :data:`lfd.sim.tasks.params.PLANT`;
     ``--skill-file PATH`` runs a saved skill): prints success and reason (the
     scene's physical check) and, for ``ours``/``pose``, the re-plan timing; ``--trace`` saves
     the execution trace (``lfd.trace`` npz), ``--video`` an MP4/GIF of the close-up camera.
@@ -147,6 +150,7 @@ def _run_parser() -> ArgumentParser:
     p.add_argument("--replan-hz", type=float, default=None, help="re-plan rate (ours/pose)")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     checks.add_perception(p)
+    checks.add_plant(p)
     return p
 
 
@@ -181,7 +185,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
             kind = "force-based (ours)" if loaded.use_force else "pose-based (pose)"
             raise CliError(f"--skill-file {a.skill_file} holds a {kind} skill; run it with "
                            f"--method {'ours' if loaded.use_force else 'pose'}")
-    task = make(a.skill, a.seed, perception=a.perception)
+    task = make(a.skill, a.seed, perception=a.perception, plant=a.plant)
     if a.disturb:
         task.world.pre_hooks.append(make_disturbance(a.disturb, task))
     rec = None
@@ -196,7 +200,7 @@ def run_main(argv: Sequence[str] | None = None) -> int:
         trace = SkillExecutor(skill, task.world, task.frames, task.T, cfg,
                               meta={"method": a.method, "seed": a.seed,
                                     "disturbance": a.disturb or "",
-                                    "perception": a.perception}).run()
+                                    "perception": a.perception, "plant": a.plant}).run()
         out = {"replan": trace.replan_stats()}
     else:
         out = METHODS[a.method](task, a.seed) or {}
@@ -229,7 +233,8 @@ def run_main(argv: Sequence[str] | None = None) -> int:
             return o
 
         print(json.dumps(plain({"skill": a.skill, "method": a.method, "seed": a.seed,
-                                "perception": a.perception, "disturbance": a.disturb,
+                                "perception": a.perception, "plant": a.plant,
+                                "disturbance": a.disturb,
                                 "success": bool(ok), "reason": reason,
                                 "metrics": metrics, "method_out": out, "wall_s": wall})))
     return 0 if ok else 1

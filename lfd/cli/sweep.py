@@ -85,6 +85,7 @@ def _parser() -> ArgumentParser:
     p.add_argument("--trials", type=int, default=10, help="trials per cell (default 10)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     checks.add_perception(p)
+    checks.add_plant(p)
     _common(p)
     p = sub.add_parser("new-poses", help=KINDS["new-poses"])
     p.add_argument("--name", default=new_poses.NAME, help=f"file stem (default {new_poses.NAME})")
@@ -144,7 +145,7 @@ def _run(a) -> list[dict]:
         backend = _backend(a)
         summary, _ = sweeps.run_sweep(a.name, skills, methods, a.trials, a.seed,
                                       results_dir=a.dir, seed_drawn=drawn,
-                                      perception=a.perception, **backend)
+                                      perception=a.perception, plant=a.plant, **backend)
         return summary
     if a.kind == "new-poses":
         skills = checks.unique_names(_names(a.skills), "--skills")

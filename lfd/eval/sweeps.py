@@ -61,7 +61,7 @@ from lfd import provenance
 from lfd.eval.journal import ResumeError, TrialJournal, journal_path
 from lfd.eval.parallel import TrialError, TrialsFailed, map_trials
 from lfd.io import write_atomic
-from lfd.sim.tasks.params import DEFAULT_PERCEPTION, perception_level
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, DEFAULT_PLANT, perception_level, plant_level
 
 __all__ = ["DEFAULT_DIR", "TRIAL_COLUMNS", "SUMMARY_COLUMNS", "wilson_interval",
            "summarize", "SweepResult", "run_cells", "map_journalled", "journal_stamp",
@@ -76,8 +76,8 @@ DEFAULT_DIR = Path("data/results")
 
 #: Columns of the per-trial CSV, in order.
 TRIAL_COLUMNS = ["skill", "method", "trial", "seed", "perception", "perception_pos_mm",
-                 "perception_yaw_deg", "success", "reason", "metrics", "applicable", "error",
-                 "wall_s"]
+                 "perception_yaw_deg", "plant", "success", "reason", "metrics", "applicable",
+                 "error", "wall_s"]
 
 #: Columns of :func:`summarize`, in order.
 SUMMARY_COLUMNS = ["skill", "method", "trials", "successes", "rate", "ci_low", "ci_high",
@@ -304,14 +304,16 @@ def perception_fields(record: Mapping) -> dict:
 
 def sweep_trial(spec: dict) -> dict:
     """One trial of a sweep from its spec (``skill``, ``method``, ``trial``, ``seed``, optional
-    ``perception``, default :data:`lfd.sim.tasks.params.DEFAULT_PERCEPTION`): runs
+    ``perception``, default :data:`lfd.sim.tasks.params.DEFAULT_PERCEPTION`, optional ``plant``,
+    default :data:`lfd.sim.tasks.params.DEFAULT_PLANT`): runs
     :func:`lfd.eval.trials.run_trial` and returns the CSV row (metrics as JSON text)."""
     from lfd.eval import trials  # deferred: trials -> ablations -> this runner
 
     r = trials.run_trial(spec["skill"], spec["method"], spec["seed"],
-                         perception=spec.get("perception", DEFAULT_PERCEPTION))
+                         perception=spec.get("perception", DEFAULT_PERCEPTION),
+                         plant=spec.get("plant", DEFAULT_PLANT))
     return {"skill": spec["skill"], "method": spec["method"], "trial": spec["trial"],
-            "seed": spec["seed"], **perception_fields(r),
+            "seed": spec["seed"], **perception_fields(r), "plant": r.get("plant", ""),
             "success": bool(r["success"]), "reason": r["reason"],
             "metrics": metrics_json(r["metrics"]),
             "applicable": bool(r.get("applicable", True)), "error": "",
@@ -539,10 +541,10 @@ def seed_args(seed: int, seed_drawn: str | None) -> list[str]:
 
 
 def _command(name, skills, methods, trials, seed, results_dir, seed_drawn=None,
-             perception=DEFAULT_PERCEPTION) -> str:
+             perception=DEFAULT_PERCEPTION, plant=DEFAULT_PLANT) -> str:
     args = ["lfd", "sweep", "trials", "--name", name, "--skills", ",".join(skills),
             "--methods", ",".join(methods), "--trials", str(trials),
-            *seed_args(seed, seed_drawn), "--perception", perception]
+            *seed_args(seed, seed_drawn), "--perception", perception, "--plant", plant]
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
     return shlex.join(args)
@@ -550,22 +552,27 @@ def _command(name, skills, methods, trials, seed, results_dir, seed_drawn=None,
 
 def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
                   seed: int = 0, results_dir: str | Path | None = None,
-                  seed_drawn: str | None = None, perception: str = DEFAULT_PERCEPTION) -> str:
+                  seed_drawn: str | None = None, perception: str = DEFAULT_PERCEPTION,
+                  plant: str = DEFAULT_PLANT) -> str:
     """The command line (run from the repository root) that :func:`run_sweep` records for these
     arguments: ``lfd sweep trials --name NAME --skills ... --methods ... --trials N --seed S``
-    and ``--seed-drawn DATE`` or ``--tuning`` (:func:`seed_args`), ``--perception LEVEL``, plus
+    and ``--seed-drawn DATE`` or ``--tuning`` (:func:`seed_args`), ``--perception LEVEL``,
+    ``--plant LEVEL``, plus
     ``--dir DIR`` unless it is :data:`DEFAULT_DIR`."""
     return _command(name, list(skills), list(methods), int(trials), int(seed),
-                    DEFAULT_DIR if results_dir is None else results_dir, seed_drawn, perception)
+                    DEFAULT_DIR if results_dir is None else results_dir, seed_drawn, perception,
+                    plant)
 
 
 def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: int,
               seed: int = 0, *, n_jobs: int = -1, scheduler=None, progress: bool = True,
               results_dir: str | Path | None = None, on_error: str = "raise",
               journal: bool = False, resume: bool = False, seed_drawn: str | None = None,
-              perception: str = DEFAULT_PERCEPTION) -> tuple[list[dict], list[dict]]:
+              perception: str = DEFAULT_PERCEPTION,
+              plant: str = DEFAULT_PLANT) -> tuple[list[dict], list[dict]]:
     """Run ``trials`` seeded trials of every skill x method and keep the results (see the module
-    docstring); every method is given the frames of the ``perception`` level.
+    docstring); every method is given the frames of the ``perception`` level and runs on the
+    robot of the ``plant`` level (both recorded in the JSON's ``params``).
 
     Parameters
     ----------
@@ -602,16 +609,17 @@ def run_sweep(name: str, skills: Sequence[str], methods: Sequence[str], trials: 
     skills, methods = tr.resolve_names(skills, methods)
     results_dir = DEFAULT_DIR if results_dir is None else Path(results_dir)
     level = perception_level(perception).name
+    plant = plant_level(plant).name
     specs = [{"skill": s, "method": m, "trial": i, "seed": tr.trial_seed(seed, i),
-              "perception": level}
+              "perception": level, "plant": plant}
              for s in skills for i in range(int(trials)) for m in methods]
     import lfd.eval.sweeps as this  # deferred: picklable by reference even when run as __main__
 
     res = run_cells(name, this.sweep_trial, specs, columns=TRIAL_COLUMNS,
                     params={"seed": int(seed), "skills": skills, "methods": methods,
-                            "trials": int(trials), "perception": level},
+                            "trials": int(trials), "perception": level, "plant": plant},
                     command=_command(name, skills, methods, trials, seed, results_dir,
-                                     seed_drawn, level),
+                                     seed_drawn, level, plant),
                     results_dir=results_dir, n_jobs=n_jobs, scheduler=scheduler,
                     progress=progress, on_error=on_error,
                     cells=[(s, m) for s in skills for m in methods],

@@ -45,14 +45,15 @@ from lfd.eval.sweeps import (
 )
 from lfd.sim import oracle
 from lfd.sim.tasks import SKILLS, make
-from lfd.sim.tasks.params import DEFAULT_PERCEPTION, perception_level
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, DEFAULT_PLANT, perception_level, plant_level
 
 __all__ = ["METHODS", "MethodFn", "register", "run_trials", "run_trial", "trial_seed",
            "resolve_names", "SUMMARY_COLUMNS", "trial_rows", "trials_csv_path"]
 
 #: Columns of :func:`run_trials`' summary (the CSV of ``lfd evaluate --out``), in order.
 SUMMARY_COLUMNS = ["skill", "method", "trials", "successes", "rate", "failures", "seed",
-                   "perception", "perception_pos_mm", "perception_yaw_deg", "wall_s_per_trial"]
+                   "perception", "perception_pos_mm", "perception_yaw_deg", "plant",
+                   "wall_s_per_trial"]
 
 
 def trial_seed(seed: int, i: int) -> int:
@@ -95,24 +96,28 @@ def _method_pose_oracle(task, seed: int):
 
 
 def run_trial(skill: str, method: str, seed: int, disturbance=None, *,
-              perception: str = DEFAULT_PERCEPTION) -> dict:
+              perception: str = DEFAULT_PERCEPTION, plant: str = DEFAULT_PLANT) -> dict:
     """One trial: build the scene from ``seed``, run ``method``, settle, check.
 
     ``disturbance``: optional callable ``(task, rng) -> hook`` whose hook is installed as a
     pre-step hook of the world (see :mod:`lfd.sim.disturbances`). ``perception``: the level of
-    the frames the method is given (:data:`lfd.sim.tasks.params.PERCEPTION`). Returns a record
+    the frames the method is given (:data:`lfd.sim.tasks.params.PERCEPTION`); ``plant``: the
+    robot's deviation from the controller's model (:data:`lfd.sim.tasks.params.PLANT`). Returns a
+    record
     with ``success``, ``reason``, metrics, the randomisation ``info`` (with the perception
-    errors), ``perception`` (the level and the trial's mean frame errors) and wall times.
+    errors and the plant's draws), ``perception`` (the level and the trial's mean frame
+    errors), ``plant`` (the level) and wall times.
     """
     fn = get_method(method)
     level = perception_level(perception).name
+    plant = plant_level(plant).name
     if not applies(method, skill):
         return {"skill": skill, "method": method, "seed": seed, "success": False,
                 "applicable": False, "reason": "n/a", "metrics": {}, "info": {},
                 "method_out": {}, "build_s": 0.0, "run_s": 0.0,
-                "perception": {"level": level}}
+                "perception": {"level": level}, "plant": plant}
     t0 = time.perf_counter()
-    task = make(skill, seed, perception=level)
+    task = make(skill, seed, perception=level, plant=plant)
     if disturbance is not None:
         task.world.pre_hooks.append(disturbance(task, np.random.default_rng(seed + 1)))
     t1 = time.perf_counter()
@@ -123,19 +128,19 @@ def run_trial(skill: str, method: str, seed: int, disturbance=None, *,
     return {"skill": skill, "method": method, "seed": seed, "success": bool(ok),
             "applicable": True, "reason": reason, "metrics": metrics, "info": dict(task.info),
             "method_out": out, "build_s": t1 - t0, "run_s": t2 - t1,
-            "perception": {"level": level, **task.perception_summary()}}
+            "perception": {"level": level, **task.perception_summary()}, "plant": plant}
 
 
 def _job(skill: str, methods: Sequence[str], seed: int,
-         perception: str = DEFAULT_PERCEPTION) -> list[dict]:
-    return [run_trial(skill, m, seed, perception=perception) for m in methods]
+         perception: str = DEFAULT_PERCEPTION, plant: str = DEFAULT_PLANT) -> list[dict]:
+    return [run_trial(skill, m, seed, perception=perception, plant=plant) for m in methods]
 
 
 def _job_spec(spec: dict) -> list[dict]:
     """One job of :func:`run_trials` from its spec (``skill``, ``methods``, ``trial``, ``seed``,
-    ``perception``)."""
+    ``perception``, ``plant``)."""
     return _job(spec["skill"], spec["methods"], spec["seed"],
-                spec.get("perception", DEFAULT_PERCEPTION))
+                spec.get("perception", DEFAULT_PERCEPTION), spec.get("plant", DEFAULT_PLANT))
 
 
 def _mean_perception(records: Sequence[dict], key: str) -> float:
@@ -160,21 +165,23 @@ def resolve_names(skills: Sequence[str], methods: Sequence[str]) -> tuple[list[s
 def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed: int = 0,
                out_csv: str | None = None, n_jobs: int = 1, progress: bool = True,
                scheduler=None, *, resume: bool = False,
-               perception: str = DEFAULT_PERCEPTION) -> tuple[list[dict], list[dict]]:
+               perception: str = DEFAULT_PERCEPTION,
+               plant: str = DEFAULT_PLANT) -> tuple[list[dict], list[dict]]:
     """Run ``trials`` seeded trials of every skill x method; one summary row per (skill, method).
 
     Columns (:data:`SUMMARY_COLUMNS`): ``skill, method, trials, successes, rate, failures``
     ("reason:count;..."), ``seed``, ``perception`` (the level every method was given,
     :data:`lfd.sim.tasks.params.PERCEPTION`), ``perception_pos_mm`` and ``perception_yaw_deg``
     (the mean absolute registration error of the perceived frames over the cell's trials),
-    ``wall_s_per_trial``; ``successes`` is None and ``rate`` NaN for a method that does not
-    apply to the skill. Jobs (one per skill and trial, all
-    methods on the same scene) run through :func:`lfd.eval.parallel.map_trials`: in this process
-    in order when ``n_jobs == 1`` (default), on the local cores with joblib otherwise (``-1`` =
-    all), or on the Dask cluster ``scheduler`` (address, ``Client`` or cluster) when given; the
-    records come back in job order, identical on every backend. A failing job does not stop the
-    others: :class:`lfd.eval.parallel.TrialsFailed` is raised at the end (after the files are
-    written), naming each failed job's skill, methods and seed.
+    ``plant`` (the robot's level, :data:`lfd.sim.tasks.params.PLANT`), ``wall_s_per_trial``;
+    ``successes`` is None and ``rate`` NaN for a method that does not apply to the skill. Jobs
+    (one per skill and trial, all methods on the same scene) run through
+    :func:`lfd.eval.parallel.map_trials`: in this process in order when ``n_jobs == 1``
+    (default), on the local cores with joblib otherwise (``-1`` = all), or on the Dask cluster
+    ``scheduler`` (address, ``Client`` or cluster) when given; the records come back in job
+    order, identical on every backend. A failing job does not stop the others:
+    :class:`lfd.eval.parallel.TrialsFailed` is raised at the end (after the files are written),
+    naming each failed job's skill, methods and seed.
 
     ``out_csv``: also write the summary there and the per-trial rows to ``<stem>.trials.csv``
     (:data:`lfd.eval.sweeps.TRIAL_COLUMNS`, a failed job's trials with reason ``error``), both
@@ -185,10 +192,11 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
     """
     skills, methods = resolve_names(skills, methods)
     level = perception_level(perception).name
+    plant = plant_level(plant).name
     import lfd.eval.trials as this  # deferred: picklable by reference even when run as __main__
 
     jobs = [{"skill": s, "methods": list(methods), "trial": i, "seed": trial_seed(seed, i),
-             "perception": level}
+             "perception": level, "plant": plant}
             for s in skills for i in range(int(trials))]
     journal = journal_path(out_csv) if out_csv else None
     out = map_journalled(this._job_spec, jobs, journal, resume=resume, n_jobs=n_jobs,
@@ -203,7 +211,8 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
                 rows.append({"skill": s, "method": m, "trials": len(rs), "successes": None,
                              "rate": float("nan"), "failures": "N/A", "seed": int(seed),
                              "perception": level, "perception_pos_mm": float("nan"),
-                             "perception_yaw_deg": float("nan"), "wall_s_per_trial": 0.0})
+                             "perception_yaw_deg": float("nan"), "plant": plant,
+                             "wall_s_per_trial": 0.0})
                 continue
             fails = Counter(r["reason"] for r in rs if not r["success"])
             rows.append({
@@ -214,6 +223,7 @@ def run_trials(skills: Sequence[str], methods: Sequence[str], trials: int, seed:
                 "seed": int(seed), "perception": level,
                 "perception_pos_mm": _mean_perception(rs, "perception_pos_mm"),
                 "perception_yaw_deg": _mean_perception(rs, "perception_yaw_deg"),
+                "plant": plant,
                 "wall_s_per_trial": round(float(np.mean([r["build_s"] + r["run_s"]
                                                          for r in rs])), 3),
             })
@@ -248,7 +258,7 @@ def trial_rows(jobs: Sequence[dict], out: Sequence, skills: Sequence[str],
                 rows.append(error_row(res, **base))
                 continue
             r = res[k]
-            rows.append({**base, **perception_fields(r),
+            rows.append({**base, **perception_fields(r), "plant": r.get("plant", ""),
                          "success": bool(r["success"]), "reason": r["reason"],
                          "metrics": metrics_json(r["metrics"]),
                          "applicable": bool(r.get("applicable", True)), "error": "",
