@@ -48,6 +48,7 @@ __all__ = [
     "perception_errors",
     "plant_draws",
     "apply_plant",
+    "plant_world_options",
     "jittered_start",
     "subtree_mask",
     "pose_from",
@@ -376,6 +377,20 @@ def apply_plant(spec: mujoco.MjSpec, level: P.PlantLevel, draws: dict[str, np.nd
             spec.joint(name).frictionloss = float(level.stiction * c[i])
 
 
+def plant_world_options(level: P.PlantLevel, draws: dict[str, np.ndarray]) -> dict:
+    """Keywords of :class:`lfd.sim.world.World` for ``level`` and its ``draws``
+    (:func:`plant_draws`): the plant's sigmoid friction (``plant_friction``) and the
+    controller's friction feed-forward (``friction``, amplitudes off by ``draws``). Empty at
+    ``ideal``."""
+    opts = {}
+    if level.friction_scale > 0:
+        opts["plant_friction"] = JointFriction(scale=level.friction_scale)
+    if level.compensation > 0:
+        k = level.compensation * (1.0 + draws["friction_model"])
+        opts["friction"] = JointFriction(scale=np.maximum(k, 0.0))
+    return opts
+
+
 def perceive(pose: np.ndarray, error: np.ndarray) -> np.ndarray:
     """``pose`` as perceived with the registration ``error = (dx, dy, dz, dyaw)``: moved by
     (dx, dy, dz) in the world and turned by dyaw about the world's vertical (left-multiplied
@@ -565,16 +580,7 @@ class Task(ABC):
                 "perception_yaw_deg": float(np.degrees(np.abs(e[:, 3]).mean()))}
 
     def _plant_options(self) -> dict:
-        """World options of the plant level: the plant's sigmoid friction and the
-        controller's friction feed-forward (none at ``ideal``)."""
-        lv = self.plant
-        opts = {}
-        if lv.friction_scale > 0:
-            opts["plant_friction"] = JointFriction(scale=lv.friction_scale)
-        if lv.compensation > 0:
-            k = lv.compensation * (1.0 + self.plant_draws["friction_model"])
-            opts["friction"] = JointFriction(scale=np.maximum(k, 0.0))
-        return opts
+        return plant_world_options(self.plant, self.plant_draws)
 
     def _add_payload_model(self) -> None:
         """The controller's estimate of the held part (:attr:`held_part`) as a load of its
