@@ -47,6 +47,10 @@ Randomisation of a trial (``np.random.default_rng(seed)``; values recorded in ``
   error of the trial's perception level (:data:`PERCEPTION`), drawn from a stream of its own
   (``np.random.default_rng([seed, PERCEPTION_STREAM])``) so that every other draw, and so the
   scene, is the same at every level
+* the plant (the robot's deviation from the controller's model) at the trial's plant level
+  (:data:`PLANT`): link masses and centres, the controller's friction amplitudes and payload
+  estimate, standard normals of a stream of their own (``default_rng([seed, PLANT_STREAM])``);
+  nothing at ``ideal``
 * initial robot pose: TCP xyz + U(+-``JITTER_START_XY``), yaw + U(+-``JITTER_START_YAW``); the
   joint configuration is found by IK started from Q_HOME + U(+-``JITTER_POSTURE``) per joint and
   becomes the controller's null-space posture.
