@@ -488,6 +488,15 @@ class ExecutionConfig:
         most ``grasp_force`` [N] (the position-servoed fingers then squeeze the part, like
         Franka's ``grasp(width, force)``); open components move to the learned opening.
     gripper_debounce : a gripper change is sent once requested for this long [s].
+    tracking_integral : gain [1/s] of an integral action on the free-motion tracking error (0,
+        the default: off; issue 13, a candidate): every 10 ms sample at which the commanded
+        feed-forward gain is >= 0.5 (the component moves freely), the anchor's position error
+        ``(y*_c - o_t) - x`` (what eq. 8 was asked to reach, minus the offset itself, less the
+        measured position) is integrated into an offset ``o_t`` added to the commanded
+        position, while the reference moves slower than ``tracking_integral_speed`` [m/s] (a
+        steady-state error, not the lag of a fast move); in contact it is held, so the offset
+        learned while approaching (gravity, payload and friction errors of the robot's model)
+        carries into the contact. ``tracking_integral_max`` [m] bounds its norm.
     """
 
     replan_hz: float = 100.0
@@ -515,6 +524,9 @@ class ExecutionConfig:
     grasp_force: float = 60.0
     move_force: float = 70.0
     gripper_debounce: float = 0.03
+    tracking_integral: float = 0.0
+    tracking_integral_max: float = 0.02
+    tracking_integral_speed: float = 0.02
 
     def __post_init__(self):
         if self.feedforward not in FEEDFORWARD:
@@ -533,7 +545,8 @@ class ExecutionConfig:
         for name in ("transition_steps_per_m", "rotation_length", "transition_gate",
                      "max_transition", "outlier_sigma", "transition_persistence", "blend_max",
                      "free_motion_ratio", "grasp_margin", "grasp_force", "move_force",
-                     "gripper_debounce"):
+                     "gripper_debounce", "tracking_integral", "tracking_integral_max",
+                     "tracking_integral_speed"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -897,6 +910,7 @@ class RunState:
     switch: SwitchBlend | None = None  #: the blend after the last component switch
     offset: np.ndarray | None = None  #: force_blend's anchor offset ``o`` (None: zero)
     offset_cmd: np.ndarray | None = None  #: the offset of the last command (the observation's)
+    track: np.ndarray | None = None  #: tracking_integral's position offset (None: off)
     blend_pair: tuple[int, int] | None = None  #: force_blend's components ``(a, b)``
     replan_blend: ReplanBlend | None = None  #: force_blend's move after a changed pair
     # gripper
@@ -1151,6 +1165,15 @@ class SkillExecutor:
             self.hsmm.observe(_log_gauss_row(y, gmm.means, gmm.Linv, gmm.logdet, gmm.floor))
         if self.inertia is not None:
             st.Lam = self.inertia(o.q)
+        ki = self.cfg.tracking_integral
+        if (ki > 0.0 and ell > 0 and st.ff >= 0.5
+                and np.linalg.norm(st.ref.twist[:3]) < self.cfg.tracking_integral_speed):
+            if st.track is None:
+                st.track = np.zeros(3)
+            st.track += ki * DT * (st.cmd.pose[:3] - st.track - x[:3])
+            n = np.linalg.norm(st.track)
+            if n > self.cfg.tracking_integral_max:
+                st.track *= self.cfg.tracking_integral_max / n
         self._blend_stiffness()
         self._record_sample(ell, o, k, K, D, y)
 
@@ -1335,6 +1358,8 @@ class SkillExecutor:
             cmd.pose[:] = ref.pose
         else:  # compiled Exp of one pose, in place (R3S3.exp's operations, the same bits)
             exp_pose(ref.pose, st.offset, cmd.pose)
+        if st.track is not None:
+            cmd.pose[:3] += st.track
         self._gripper(k, tau)
         if st.gains_changed:
             self.world.command(cmd.pose, cmd.twist, cmd.accel, st.K_cmd)

@@ -142,3 +142,25 @@ def test_tracking_error_grows_with_the_plants_friction():
     idf = tracking_error("identified", 3, **kw)
     assert ideal["free_mm"] < 0.1 and abs(ideal["contact_force_mm"]) < 0.1
     assert idf["free_mm"] > 10 * ideal["free_mm"] and idf["plant"] == "identified"
+
+
+def test_a_sweep_records_the_plant(tmp_path):
+    import json
+
+    from lfd.eval.sweeps import run_sweep
+
+    _, rows = run_sweep("unit", ["pick_shaft"], ["oracle"], 1, seed=3, n_jobs=1,
+                        progress=False, results_dir=tmp_path, plant="identified")
+    meta = json.loads((tmp_path / "unit.json").read_text())
+    assert meta["plant"] == "identified" and "--plant identified" in meta["command"]
+    assert rows[0]["plant"] == "identified"
+
+
+def test_tracking_integral_is_an_option_off_by_default():
+    from lfd.eval.methods import METHODS
+    from lfd.execution import ExecutionConfig
+
+    assert ExecutionConfig().tracking_integral == 0.0
+    with pytest.raises(ValueError, match="tracking_integral"):
+        ExecutionConfig(tracking_integral=-1.0)
+    assert "ours-track" in METHODS

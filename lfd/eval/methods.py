@@ -366,3 +366,19 @@ def _method(name: str) -> MethodFn:
 EVALUATION_METHODS = {name: _method(name) for name in VARIANTS}
 for _name, _fn in EVALUATION_METHODS.items():
     register(_name, _fn)
+
+
+#: Gain [1/s] of ``ours-track``'s integral action (:attr:`ExecutionConfig.tracking_integral`).
+TRACKING_INTEGRAL_GAIN = 5.0
+
+
+def _method_ours_track(task, seed: int):
+    """``ours`` with the integral action on the free-motion tracking error (issue 13, a
+    candidate; :attr:`lfd.execution.ExecutionConfig.tracking_integral`)."""
+    cfg = ExecutionConfig(**{**CONFIGS.get("ours", {}),
+                             "tracking_integral": TRACKING_INTEGRAL_GAIN})
+    out, _ = run_skill_method("ours", task, cfg)
+    return out
+
+
+register("ours-track", _method_ours_track)

@@ -544,7 +544,9 @@ def _command(name, skills, methods, trials, seed, results_dir, seed_drawn=None,
              perception=DEFAULT_PERCEPTION, plant=DEFAULT_PLANT) -> str:
     args = ["lfd", "sweep", "trials", "--name", name, "--skills", ",".join(skills),
             "--methods", ",".join(methods), "--trials", str(trials),
-            *seed_args(seed, seed_drawn), "--perception", perception, "--plant", plant]
+            *seed_args(seed, seed_drawn), "--perception", perception]
+    if plant != DEFAULT_PLANT:  # the JSON's params record it always
+        args += ["--plant", plant]
     if Path(results_dir) != DEFAULT_DIR:
         args += ["--dir", str(results_dir)]
     return shlex.join(args)
@@ -557,7 +559,7 @@ def sweep_command(name: str, skills: Sequence[str], methods: Sequence[str], tria
     """The command line (run from the repository root) that :func:`run_sweep` records for these
     arguments: ``lfd sweep trials --name NAME --skills ... --methods ... --trials N --seed S``
     and ``--seed-drawn DATE`` or ``--tuning`` (:func:`seed_args`), ``--perception LEVEL``,
-    ``--plant LEVEL``, plus
+    ``--plant LEVEL`` (unless the default: the JSON's ``params`` always record it), plus
     ``--dir DIR`` unless it is :data:`DEFAULT_DIR`."""
     return _command(name, list(skills), list(methods), int(trials), int(seed),
                     DEFAULT_DIR if results_dir is None else results_dir, seed_drawn, perception,
