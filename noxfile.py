@@ -35,12 +35,12 @@ def _env() -> dict[str, str]:
 
 @nox.session(python=PYTHON)
 def tests(session: nox.Session) -> None:
-    """Fast tests (math, simulation integration); the default session (~ a few minutes). The
-    check that the stored results match the code (``results_fresh``) is not among them until
-    the sweeps are rerun on the current code."""
+    """Fast tests (math, simulation integration); the default session (~ a few minutes). They
+    include the check that every stored result was computed from the current code and
+    demonstrations (``results_fresh``): a change that alters results fails them until
+    ``nox -s sweeps`` is rerun."""
     _install(session)
-    session.run("pytest", "-m", "not slow and not stale_check", "-n", "2", *session.posargs,
-                env=_env())
+    session.run("pytest", "-m", "not slow", "-n", "2", *session.posargs, env=_env())
 
 
 @nox.session(python=PYTHON)
@@ -68,13 +68,24 @@ BUILD_DIRS = {"normal": "book", "classroom": "book/_build/classroom"}
 
 def _build_book(session: nox.Session, mode: str) -> None:
     """Build the book in ``mode``, record each page's execution time (book/_times/<mode>.json,
-    read by the intro page), then re-read the intro page so that it shows the new times."""
+    read by the intro page), then re-read the intro page so that it shows the new times.
+
+    Classroom mode first executes the pages into the build's cache, as many at a time as there
+    are CPUs (``lfd.cli.book_execute``), records their times and then builds once: every page
+    but the intro comes from the cache, and the intro reads the new times in that one pass. The
+    reference build executes its pages one at a time inside jupyter-book (its pages report
+    timings that another page running beside them would change)."""
     env = {**_env(), "LFD_CLASSROOM": "1" if mode == "classroom" else "0"}
     out = BUILD_DIRS[mode]
+    cache = f"{out}/_build/.jupyter_cache"
     build = ["jupyter-book", "build", "book", "-W", "-n", "--keep-going", "--path-output", out]
+    if mode == "classroom":
+        session.run("python", "-m", "lfd.cli.book_execute", cache, env=env)
+        session.run("python", "-m", "lfd.cli.book_times", mode, cache, env=env)
+        session.run(*build, *session.posargs, env=env)
+        return
     session.run(*build, *session.posargs, env=env)
-    session.run("python", "-m", "lfd.cli.book_times", mode, f"{out}/_build/.jupyter_cache",
-                env=env)
+    session.run("python", "-m", "lfd.cli.book_times", mode, cache, env=env)
     os.utime("book/intro.md")  # intro executes on every read (mystnb execution_mode: force)
     session.run(*build, *session.posargs, env=env)
 
@@ -132,34 +143,32 @@ def data(session: nox.Session) -> None:
 SWEEPS = [
     ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods",
-     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "2071289763",
+     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "1113676838",
      "--seed-drawn", "2026-12-22", "--perception", "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_exact", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
      "exact", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_calibrated", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
      "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_camera", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
      "camera", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_camera2x", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1613353810", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
      "camera2x", "--jobs", "2"],
     ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "528183142", "--seed-drawn",
      "2026-12-22", "--jobs", "2"],
-    ["lfd", "sweep", "ablations", "--trials", "10", "--seed", "1160507998", "--seed-drawn",
+    ["lfd", "sweep", "ablations", "--trials", "10", "--seed", "394592891", "--seed-drawn",
      "2026-12-22", "--jobs", "2"],
-    # the chain still runs on the tuning seed 0 (its page says so); its fresh seed, drawn
-    # 2026-12-22, is 1730980964 (the page's SEED and these names change with it)
-    ["lfd", "assembly", "--seed", "0", "--tuning",
-     "--out", "data/results/assembly/assembly_seed0.mp4",
-     "--json", "data/results/assembly/assembly_seed0.json",
-     "--stills", "data/results/assembly/stills_seed0"],
+    ["lfd", "assembly", "--seed", "1730980964", "--seed-drawn", "2026-12-22",
+     "--out", "data/results/assembly/assembly_seed1730980964.mp4",
+     "--json", "data/results/assembly/assembly_seed1730980964.json",
+     "--stills", "data/results/assembly/stills_seed1730980964"],
 ]  # fmt: skip
 
 

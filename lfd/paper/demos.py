@@ -16,6 +16,7 @@ import pandas as pd
 from scipy import signal
 
 from lfd.demo import Demo, load_demos
+from lfd.manifolds import quat_to_matrix
 from lfd.sim.tasks import params as P
 from lfd.sim.teacher import HAND_STIFFNESS, PUSH_FORCE, STAGE_NAMES
 
@@ -218,6 +219,17 @@ def plot_tremor(demo: Demo, axes=None, t0: float | None = None, span: float = 0.
     axes[1].set_ylabel("PSD [(m/s)$^2$/Hz]")
     axes[1].set_xlim(0, f[-1])
     return axes
+
+
+def tunnel_end_force(demos: Sequence[Demo]) -> float:
+    """Mean force [N] along mount_gear's tunnel (fixture y) that the sensor reads in the push
+    stage: the end wall's push-back on the key that the teacher keeps against it, over ``demos``."""
+    forces = []
+    for d in demos:
+        R = quat_to_matrix(np.asarray(d.parts["casing"]).reshape(-1, 7)[-1, 3:])
+        push = d.stage == list(d.meta["stage_names"]).index("push")
+        forces.append(-(d.wrench[push, :3] @ R)[:, 1].mean())
+    return float(np.mean(forces))
 
 
 def skill_overview(demos: Sequence[Demo], skill: str | None = None):
