@@ -497,6 +497,25 @@ class ExecutionConfig:
         steady-state error, not the lag of a fast move); in contact it is held, so the offset
         learned while approaching (gravity, payload and friction errors of the robot's model)
         carries into the contact. ``tracking_integral_max`` [m] bounds its norm.
+    wrench_integral : gain [1/s] of the wrench-balance integral (default 10; 0: off, as for
+        ``paper`` and ``pose``, :data:`lfd.eval.methods.CONFIGS`). It makes a robot that is not
+        its controller's model behave as the model (issue 13). On the model, eq. 8 balances the
+        arm's inertia, the spring, the damper and the wrench ``f`` the wrist sensor measures:
+        ``K Log_x(a) + D (a' - x') + Lambda (a'' - x'') + f = 0`` (``a`` the anchor the skill
+        commands, ``x'`` and ``x''`` measured, finite differences over 10 ms). On the real robot
+        friction, stiction and inertial errors add a wrench ``d`` that the sensor does not see,
+        and the residual ``r`` of that balance is ``-d``. Every 10 ms sample integrates ``u +=
+        wrench_integral * dt * r`` and the following commands add ``u`` to eq. 8's spring (the
+        anchor moved by ``K^-1 u``), so ``u -> -d`` in free motion and in contact alike: the
+        sensor tells the contact's wrench apart from the model's error, which an integral of the
+        position error cannot (it would cancel the skill's own compliant yield, and it cannot
+        act in contact). The virtual attractor needs no change: it is computed from the same
+        balance, so it sees the anchor the skill commanded once ``u = -d``.
+        The balance needs the arm's model: without one (``SkillExecutor(inertia=None)``, a
+        world that tracks its commands exactly) the integral is off.
+        ``wrench_integral_max`` (force [N], torque [Nm]) bounds the norms of ``u``;
+        ``wrench_integral_speed`` > 0 [m/s] integrates only while the TCP moves slower (a
+        candidate that leaves the moves' friction uncompensated: an ablation, not the default).
     """
 
     replan_hz: float = 100.0
@@ -527,6 +546,9 @@ class ExecutionConfig:
     tracking_integral: float = 0.0
     tracking_integral_max: float = 0.02
     tracking_integral_speed: float = 0.02
+    wrench_integral: float = 10.0
+    wrench_integral_max: tuple = (20.0, 2.0)
+    wrench_integral_speed: float = 0.0
 
     def __post_init__(self):
         if self.feedforward not in FEEDFORWARD:
@@ -546,10 +568,15 @@ class ExecutionConfig:
                      "max_transition", "outlier_sigma", "transition_persistence", "blend_max",
                      "free_motion_ratio", "grasp_margin", "grasp_force", "move_force",
                      "gripper_debounce", "tracking_integral", "tracking_integral_max",
-                     "tracking_integral_speed"):
+                     "tracking_integral_speed", "wrench_integral", "wrench_integral_speed"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        m = self.wrench_integral_max
+        if (not isinstance(m, (tuple, list)) or len(m) != 2
+                or not all(np.isfinite(c) and c >= 0 for c in m)):
+            raise ValueError("wrench_integral_max must be (force [N], torque [Nm]), both finite "
+                             f"and >= 0, got {m!r}")
 
 
 def critical_damping_inertia(K: np.ndarray, Lam: np.ndarray, zeta: float = 1.0) -> np.ndarray:
@@ -911,6 +938,12 @@ class RunState:
     offset: np.ndarray | None = None  #: force_blend's anchor offset ``o`` (None: zero)
     offset_cmd: np.ndarray | None = None  #: the offset of the last command (the observation's)
     track: np.ndarray | None = None  #: tracking_integral's position offset (None: off)
+    wrench_u: np.ndarray | None = None  #: wrench_integral's wrench ``u`` (None: off)
+    wrench_shift: np.ndarray | None = None  #: ``K^-1 u``, the anchor's move for ``u``
+    wrench_dirty: bool = False  #: ``u`` or ``K`` changed since ``wrench_shift``
+    anchor: np.ndarray | None = None  #: the skill's anchor of the last command (before ``u``)
+    accel_error: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """commanded minus measured acceleration over the last interval (finite differences)"""
     blend_pair: tuple[int, int] | None = None  #: force_blend's components ``(a, b)``
     replan_blend: ReplanBlend | None = None  #: force_blend's move after a changed pair
     # gripper
@@ -1012,6 +1045,8 @@ class SkillExecutor:
                                  f"{1 / self.dt:g} Hz")
             self.replan_every = int(round(every))  #: control steps per re-plan (0: none)
         self.inertia = _default_inertia(world) if inertia is None else inertia
+        #: the wrench-balance integral's gain (0 without an arm model: no balance to form)
+        self._wrench_gain = self.cfg.wrench_integral if self.inertia is not None else 0.0
         m = skill.model
         self.hsmm = OnlineViterbi(m.log_pi, m.log_trans, m.dur_mean, m.dur_std, self.T)
         self.terminal = _terminal_component(skill)
@@ -1043,6 +1078,8 @@ class SkillExecutor:
         if bar is not None:
             bar.close()
         st.trace.meta["lqt_convergence_warnings"] = int(st.lqt_warnings)
+        if st.wrench_u is not None:
+            st.trace.meta["wrench_integral_u"] = [round(float(c), 4) for c in st.wrench_u]
         st.trace.meta["replan"] = st.trace.replan_stats()
         return st.trace.finish()
 
@@ -1174,8 +1211,30 @@ class SkillExecutor:
             n = np.linalg.norm(st.track)
             if n > self.cfg.tracking_integral_max:
                 st.track *= self.cfg.tracking_integral_max / n
+        if self._wrench_gain > 0.0 and ell > 0:
+            self._integrate_wrench(x, v, f)
         self._blend_stiffness()
         self._record_sample(ell, o, k, K, D, y)
+
+    def _integrate_wrench(self, x: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
+        """:attr:`ExecutionConfig.wrench_integral`: integrate the residual of eq. 8's balance
+        over the last interval into ``u``."""
+        st, cfg = self.state, self.cfg
+        if st.wrench_u is None:
+            st.wrench_u = np.zeros(6)
+        r = (st.K_cmd @ log_pose(x, st.anchor, np.empty(6)) + st.D_cmd @ (st.cmd.twist - v)
+             + f)
+        r += st.Lam @ st.accel_error
+        if cfg.wrench_integral_speed > 0 and np.linalg.norm(v[:3]) > cfg.wrench_integral_speed:
+            return
+        u = st.wrench_u
+        u += self._wrench_gain * DT * r
+        for sl, bound in ((slice(0, 3), cfg.wrench_integral_max[0]),
+                          (slice(3, 6), cfg.wrench_integral_max[1])):
+            n = np.linalg.norm(u[sl])
+            if n > bound:
+                u[sl] *= bound / n
+        st.wrench_dirty = True
 
     def _virtual_attractor(self, ell: int, x: np.ndarray, v: np.ndarray,
                            f: np.ndarray) -> np.ndarray:
@@ -1186,6 +1245,7 @@ class SkillExecutor:
         a = (v - st.v_prev) / DT if ell > 0 else np.zeros(6)
         ar = (cmd.twist - st.cmd_twist_prev) / DT if ell > 0 else np.zeros(6)
         st.v_prev, st.cmd_twist_prev = v.copy(), cmd.twist.copy()
+        st.accel_error = ar - a
         K, D = st.K_cmd, st.D_cmd
         # Exp of one pose: the compiled exp_pose (R3S3.exp's operations, the same bits)
         if not self.skill.use_force:
@@ -1360,6 +1420,16 @@ class SkillExecutor:
             exp_pose(ref.pose, st.offset, cmd.pose)
         if st.track is not None:
             cmd.pose[:3] += st.track
+        if self._wrench_gain > 0.0:
+            if st.anchor is None:
+                st.anchor = cmd.pose.copy()
+            else:
+                st.anchor[:] = cmd.pose
+            if st.wrench_u is not None:
+                if st.wrench_shift is None or st.wrench_dirty or st.gains_changed:
+                    st.wrench_shift = np.linalg.solve(st.K_cmd, st.wrench_u)
+                    st.wrench_dirty = False
+                exp_pose(st.anchor, st.wrench_shift, cmd.pose)
         self._gripper(k, tau)
         if st.gains_changed:
             self.world.command(cmd.pose, cmd.twist, cmd.accel, st.K_cmd)

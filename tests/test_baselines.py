@@ -85,7 +85,7 @@ def test_linear_reference_rejects_bad_input():
 @pytest.mark.parametrize("skill,seed", [("insert_shaft", 11), ("insert_shaft", 12),
                                         ("slide_peg", 11), ("slide_peg", 12)])
 def test_manual_succeeds(skill, seed):
-    r = trials.run_trial(skill, "manual", seed)
+    r = trials.run_trial(skill, "manual", seed, plant="ideal")  # the program, not the robot
     assert r["success"], (r["reason"], r["metrics"])
     assert r["method_out"]["stages"][-1] == "push"
 

@@ -383,7 +383,7 @@ def insert_skill():
     from lfd.sim.tasks import make
     from lfd.sim.teacher import demonstrate
 
-    demos = [demonstrate(make("insert_shaft", 500 + i), 900 + i) for i in range(2)]
+    demos = [demonstrate(make("insert_shaft", 500 + i, plant="ideal"), 900 + i) for i in range(2)]
     assert all(d.meta["success"] for d in demos)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -393,10 +393,12 @@ def insert_skill():
 def _run(skill, seed, disturbance=None):
     from lfd.sim.tasks import make
 
-    task = make("insert_shaft", seed)
+    # Alg. 1 on the controller's own model, as the paper's figures (lfd.paper.adaptation)
+    task = make("insert_shaft", seed, plant="ideal")
     if disturbance is not None:
         task.world.pre_hooks.append(disturbance(task))
-    tr = SkillExecutor(skill, task.world, task.frames, task.T).run()
+    tr = SkillExecutor(skill, task.world, task.frames, task.T,
+                       ExecutionConfig(wrench_integral=0.0)).run()
     task.run()
     return task, tr
 

@@ -126,11 +126,12 @@ def skill():
 
 @pytest.mark.sim
 def test_recording_does_not_change_the_run(skill):
-    from lfd.execution import SkillExecutor
+    from lfd.execution import ExecutionConfig, SkillExecutor
     from lfd.sim.tasks import make
 
-    task = make("insert_shaft", 33)
-    plain = SkillExecutor(skill, task.world, task.frames, task.T).run()
+    task = make("insert_shaft", 33, plant=A.ADAPTATION_PLANT)
+    plain = SkillExecutor(skill, task.world, task.frames, task.T,
+                          ExecutionConfig(**A.ADAPTATION_CONFIG)).run()
     rec = A.run_adaptation("insert_shaft", "ours", 33, (), snapshot_at=[1.0, 3.0],
                            skill_model=skill)
     for k in ("pose", "ref_pose", "component", "wrench"):

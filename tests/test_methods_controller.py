@@ -97,11 +97,11 @@ def test_paper_sets_each_option_of_the_papers_text():
     assert sk.objective == "paper" and sk.stiffness_prior is None and sk.shrinkage == 0.0
     cfg = methods.method_config("paper")
     assert cfg.force_blend is False and cfg.feedforward == "always"
+    assert cfg.wrench_integral == 0.0  # the paper shifted frames by hand (not reproduced)
     # everything else is ours'
-    assert {k: v for k, v in dataclasses.asdict(cfg).items()
-            if k not in ("force_blend", "feedforward")} == {
-        k: v for k, v in dataclasses.asdict(ExecutionConfig()).items()
-        if k not in ("force_blend", "feedforward")}
+    changed = ("force_blend", "feedforward", "wrench_integral")
+    assert {k: v for k, v in dataclasses.asdict(cfg).items() if k not in changed} == {
+        k: v for k, v in dataclasses.asdict(ExecutionConfig()).items() if k not in changed}
     assert methods.method_config("ours") == ExecutionConfig()
 
 
@@ -124,7 +124,9 @@ def test_deviations_are_exactly_where_ours_and_paper_differ():
             named.add((owner, n))
             assert getattr(a, n) != getattr(b, n), (dev.option, n)
         assert dev.paper and dev.ours and dev.reason
-        if dev.ablation is not None:
+        if dev.ablation in methods.COMPENSATION_CANDIDATES:  # an execution candidate
+            assert names[0] in methods.COMPENSATION_CANDIDATES[dev.ablation], dev.option
+        elif dev.ablation is not None:
             ab = ablations.ablation(dev.ablation)
             assert set(ab.options) == set(names), dev.option
     # every option the paper row changes is listed

@@ -80,7 +80,7 @@ def test_a_task_at_the_identified_level():
     assert t.world.plant_friction is not None and t.world.controller.friction is not None
     assert t.info["plant"] == "identified" and t.info["payload_true"]["mass"] == 0.23
     assert t.info["payload_model"]["mass"] != 0.23
-    ideal = make("insert_shaft", 5)
+    ideal = make("insert_shaft", 5, plant="ideal")
     assert ideal.model.body_gravcomp[ideal.model.body("shaft").id] == 1.0
     assert ideal.world.plant_friction is None and ideal.world.controller.friction is None
     # the scene's own draws do not depend on the plant level
@@ -110,10 +110,9 @@ def _final_state(skill, method, **kw):
 
 @pytest.mark.parametrize("skill,method", sorted(RECORDED))
 def test_ideal_is_bit_identical_to_before(skill, method):
-    """The ``ideal`` plant, and no plant argument, are the simulation before the plant levels
-    bit for bit (a whole trial, against the state recorded on main)."""
-    assert _final_state(skill, method) == _final_state(skill, method, plant="ideal") \
-        == RECORDED[(skill, method)]
+    """The ``ideal`` plant is the simulation before the plant levels bit for bit (a whole
+    trial, against the state recorded on main)."""
+    assert _final_state(skill, method, plant="ideal") == RECORDED[(skill, method)]
 
 
 def test_trials_record_the_plant(tmp_path):
@@ -150,10 +149,19 @@ def test_a_sweep_records_the_plant(tmp_path):
     from lfd.eval.sweeps import run_sweep
 
     _, rows = run_sweep("unit", ["pick_shaft"], ["oracle"], 1, seed=3, n_jobs=1,
-                        progress=False, results_dir=tmp_path, plant="identified")
+                        progress=False, results_dir=tmp_path, plant="identified2x")
     meta = json.loads((tmp_path / "unit.json").read_text())
-    assert meta["plant"] == "identified" and "--plant identified" in meta["command"]
-    assert rows[0]["plant"] == "identified"
+    assert meta["plant"] == "identified2x" and "--plant identified2x" in meta["command"]
+    assert rows[0]["plant"] == "identified2x"
+    _, rows = run_sweep("unit", ["pick_shaft"], ["oracle"], 1, seed=3, n_jobs=1,
+                        progress=False, results_dir=tmp_path)  # the default: not on the line
+    meta = json.loads((tmp_path / "unit.json").read_text())
+    assert meta["plant"] == P.DEFAULT_PLANT and "--plant" not in meta["command"]
+
+
+def test_the_default_plant_is_identified_and_the_demos_are_recorded_on_the_ideal_one():
+    assert P.DEFAULT_PLANT == "identified" and make("pick_shaft", 3).plant.name == "identified"
+    assert P.RECORDING_PLANT == "ideal"
 
 
 def test_tracking_integral_is_an_option_off_by_default():

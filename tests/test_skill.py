@@ -254,7 +254,7 @@ def test_learn_from_the_teacher_and_report_stiffness():
     from lfd.sim.tasks import make
     from lfd.sim.teacher import demonstrate
 
-    demos = [demonstrate(make("grasp_gear", 100 + i), 7 + i) for i in range(2)]
+    demos = [demonstrate(make("grasp_gear", 100 + i, plant="ideal"), 7 + i) for i in range(2)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sk = ForcefulSkill.for_skill("grasp_gear").fit(demos)

@@ -159,7 +159,7 @@ def test_peg_chamfers_turn_a_compliant_peg_into_the_gap():
     gap under a light push; at the default 40 Nm/rad it stands on the flanks."""
     from lfd.sim.tasks.slide_peg import RIB_TOP
 
-    soft = make("slide_peg", 1)
+    soft = make("slide_peg", 1, plant="ideal")
     _, ang0 = soft.peg_local()
     assert abs(ang0) > 2 * P.PEG_TEETH_TOL  # starts well off the gaps
     z, ang = _peg_push(soft, 0.02)
@@ -182,7 +182,7 @@ def test_gear_needs_a_push():
 
 @pytest.mark.parametrize("skill", SKILLS)
 def test_oracle_succeeds(skill):
-    task = make(skill, 11)
+    task = make(skill, 11, plant="ideal")  # the scene's physics, on the controller's own model
     pen = _min_contact_dist(task)
     oracle.run_oracle(task)
     task.run()
@@ -226,7 +226,7 @@ def test_evaluate_csv(tmp_path):
 
     assert trial_seed(0, 1) == trial_seed(0, 1) != trial_seed(0, 2)
     out = tmp_path / "e.csv"
-    df, recs = run_trials(["pick_shaft"], ["oracle"], 1, seed=7, out_csv=str(out),
+    df, recs = run_trials(["pick_shaft"], ["oracle"], 1, seed=7, out_csv=str(out), plant="ideal",
                           progress=False)
     back = pd.read_csv(out)
     assert list(back.columns[:5]) == ["skill", "method", "trials", "successes", "rate"]

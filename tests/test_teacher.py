@@ -46,7 +46,7 @@ def short_demo():
     from lfd.sim.tasks import make
     from lfd.sim.teacher import demonstrate
 
-    return demonstrate(make("grasp_gear", 11), 5)
+    return demonstrate(make("grasp_gear", 11, plant="ideal"), 5)
 
 
 def _band(v: np.ndarray, fs: float = 100.0) -> tuple[float, float, float]:
@@ -160,9 +160,9 @@ def test_demonstrations_are_deterministic():
     from lfd.sim.tasks import make
     from lfd.sim.teacher import demonstrate
 
-    a = demonstrate(make("pick_shaft", 3), 9)
-    b = demonstrate(make("pick_shaft", 3), 9)
-    c = demonstrate(make("pick_shaft", 3), 10)
+    a = demonstrate(make("pick_shaft", 3, plant="ideal"), 9)
+    b = demonstrate(make("pick_shaft", 3, plant="ideal"), 9)
+    c = demonstrate(make("pick_shaft", 3, plant="ideal"), 10)
     for name in ("t", "pose", "twist", "accel", "wrench", "gripper", "stage"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     for name in a.parts:
@@ -179,8 +179,8 @@ def test_tremor_shows_in_the_8_12_hz_band_and_only_with_tremor():
     from lfd.sim.teacher import TeacherParams, demonstrate
 
     calm = TeacherParams(tremor_force_rms=(0.0, 0.0), tremor_torque_rms=(0.0, 0.0))
-    shaky = demonstrate(make("mount_gear", 2), 4)
-    still = demonstrate(make("mount_gear", 2), 4, calm)
+    shaky = demonstrate(make("mount_gear", 2, plant="ideal"), 4)
+    still = demonstrate(make("mount_gear", 2, plant="ideal"), 4, calm)
     p_shaky, r_shaky, _ = _band(shaky.twist[:, :3])
     p_still, _, _ = _band(still.twist[:, :3])
     assert r_shaky > 20.0  # a peak above the higher frequencies
@@ -191,11 +191,11 @@ def test_an_unknown_skill_and_a_used_task_are_refused():
     from lfd.sim.tasks import make
     from lfd.sim.teacher import demonstrate, hand_script
 
-    task = make("grasp_gear", 0)
+    task = make("grasp_gear", 0, plant="ideal")
     task.name = "juggle"
     with pytest.raises(ValueError, match="no script for skill 'juggle'"):
         hand_script(task)
-    task = make("grasp_gear", 0)
+    task = make("grasp_gear", 0, plant="ideal")
     task.world.step(3)
     with pytest.raises(ValueError, match="fresh task"):
         demonstrate(task, 0)
@@ -255,7 +255,7 @@ def test_generate_demos_discards_failures_and_reproduces(tmp_path, monkeypatch):
     from lfd.sim.tasks import make
     from lfd.sim.teacher import demonstrate
 
-    again = demonstrate(make("grasp_gear", f["task_seed"]), f["teacher_seed"])
+    again = demonstrate(make("grasp_gear", f["task_seed"], plant="ideal"), f["teacher_seed"])
     again.meta.update(attempt=1, dataset_seed=5)
     again.save(tmp_path / "redo.npz")
     assert content_digest(tmp_path / "redo.npz") == f["sha256"]

@@ -337,6 +337,13 @@ def _view(skill: str, seed: int) -> Task:
     v.perception_error = perception_errors(v.seed, v.perception)
     v.info["perception"] = v.perception.name
     v.info["perception_error"] = {f: [float(x) for x in e] for f, e in v.perception_error.items()}
+    # the chain runs on the ideal plant (the robot is its controller's model): its scene holds
+    # every part at once and carries them by welds, which the plant levels' payload model of a
+    # single held part (Task._add_payload_model) does not cover yet
+    v.plant = P.PLANT["ideal"]
+    v.plant_draws = {}
+    v.held_part = None
+    v.info["plant"] = v.plant.name
     return v
 
 

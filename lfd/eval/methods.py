@@ -21,9 +21,10 @@ The methods of this module
     lfd's variant of the paper's method: :class:`lfd.skill.ForcefulSkill` (attractor TP-HSMM +
     optimised stiffness, paper Sec. V-A, Table I's frames and N) learned from
     ``<demo root>/<skill>`` with lfd's defaults, executed with online adaptation
-    (:mod:`lfd.execution`, Alg. 1, default :class:`~lfd.execution.ExecutionConfig`). Where it
-    departs from the paper's text is :data:`DEVIATIONS` (with the reason and the ablation that
-    measures each).
+    (:mod:`lfd.execution`, Alg. 1, default :class:`~lfd.execution.ExecutionConfig`, whose
+    wrench-balance integral removes the tracking error of a robot that is not its controller's
+    model). Where it departs from the paper's text is :data:`DEVIATIONS` (with the reason and the
+    ablation that measures each).
 ``paper``
     The method as the paper writes it: the single learning pass (eq. 6 with the attractor
     model's means, ``stiffness_mean="model"``, ``attractor_iterations=0``), eq. 7 literally
@@ -36,12 +37,18 @@ The methods of this module
     The pose-based baseline (Rozo et al. 2020; paper Sec. VI-C): the same TP-HSMM on the
     demonstrated poses, same frames and N, executed by the same online Viterbi + LQT at the
     paper's initial gains (400 N/m, 40 Nm/rad, :data:`lfd.skill.POSE_BASELINE_STIFFNESS`), with
-    the pose itself as the observation.
+    the pose itself as the observation and without the wrench-balance integral (which reads the
+    force sensor that the pose-based method does not use).
 ``pose-stiff``
     A sensitivity run, not a row of the paper: ``pose`` executed at ours' free-space stiffness,
     the centre of the MAP prior that ours' stiffness takes where the data do not excite it
     (:data:`lfd.skill.DEFAULT_PRIOR`: 1000 N/m, 40 Nm/rad; :data:`EXECUTION_STIFFNESS`), so
     that a reader sees whether stiffness alone would make the pose-based skill succeed.
+
+``ours-nowrench``, ``ours-track``, ``ours-wrenchstatic``
+    The candidates for removing the robot model's tracking error (:data:`COMPENSATION_CANDIDATES`):
+    ``ours`` without the wrench-balance integral, with an integral of the free-motion position
+    error instead, and with the wrench integral only while the tool is nearly at rest.
 
 Every method (these, :mod:`lfd.eval.baselines`' ``replay`` and ``manual``, the oracle) is
 executed by the same impedance controller with the same damping rule and limits
@@ -119,7 +126,9 @@ VARIANTS: dict[str, dict] = {
 
 #: Method name -> :class:`~lfd.execution.ExecutionConfig` options (others: the defaults).
 CONFIGS: dict[str, dict] = {
-    "paper": {"force_blend": False, "feedforward": "always"},
+    "paper": {"force_blend": False, "feedforward": "always", "wrench_integral": 0.0},
+    "pose": {"wrench_integral": 0.0},
+    "pose-stiff": {"wrench_integral": 0.0},
 }
 
 #: Method name -> execution stiffness (6x6) replacing the learned one in every component:
@@ -209,6 +218,16 @@ DEVIATIONS: tuple[Deviation, ...] = (
               "component at the threshold (press_pcb's descent onto the board) from flipping "
               "with sub-millimetre registration error of the demonstrations' frames",
               None),
+    Deviation("ExecutionConfig(wrench_integral)",
+              "\"a manual shift in the object frame\" for two skills, to compensate the "
+              "impedance controller's tracking error from the robot's model mismatch",
+              "the residual of eq. 8's balance with the wrist sensor's wrench is integrated "
+              "(10 /s) into a wrench added to the spring, in free motion and in contact, for "
+              "every skill",
+              "friction, stiction and inertial errors of a real arm add a wrench the sensor does "
+              "not see; nothing per skill is typed by hand, and the sensor tells the contact's "
+              "force apart from the model's error (a position integral cannot, ours-track)",
+              "ours-nowrench"),
 )
 
 #: Where both ``ours`` and ``paper`` depart from the paper's text (lfd's loop, not a choice
@@ -370,15 +389,28 @@ for _name, _fn in EVALUATION_METHODS.items():
 
 #: Gain [1/s] of ``ours-track``'s integral action (:attr:`ExecutionConfig.tracking_integral`).
 TRACKING_INTEGRAL_GAIN = 5.0
+#: Speed [m/s] below which ``ours-wrenchstatic`` integrates (:attr:`ExecutionConfig.
+#: wrench_integral_speed`).
+WRENCH_STATIC_SPEED = 0.01
+
+#: The execution candidates of the robot-model compensation (issue 13) by evaluation name: the
+#: :class:`~lfd.execution.ExecutionConfig` fields each sets on top of ``ours``' (the default,
+#: ``wrench_integral``, is measured against them on the robot-model page).
+COMPENSATION_CANDIDATES: dict[str, dict] = {
+    "ours-nowrench": {"wrench_integral": 0.0},
+    "ours-track": {"wrench_integral": 0.0, "tracking_integral": TRACKING_INTEGRAL_GAIN},
+    "ours-wrenchstatic": {"wrench_integral_speed": WRENCH_STATIC_SPEED},
+}
 
 
-def _method_ours_track(task, seed: int):
-    """``ours`` with the integral action on the free-motion tracking error (issue 13, a
-    candidate; :attr:`lfd.execution.ExecutionConfig.tracking_integral`)."""
-    cfg = ExecutionConfig(**{**CONFIGS.get("ours", {}),
-                             "tracking_integral": TRACKING_INTEGRAL_GAIN})
-    out, _ = run_skill_method("ours", task, cfg)
-    return out
+def _candidate(name: str) -> MethodFn:
+    def run(method, task):
+        cfg = ExecutionConfig(**{**CONFIGS.get("ours", {}), **COMPENSATION_CANDIDATES[name]})
+        return run_skill_method("ours", task, cfg)
+
+    return evaluation_method(name, run, f"Evaluation method {name!r}: ours with "
+                             f"{COMPENSATION_CANDIDATES[name]} (lfd.eval.methods).")
 
 
-register("ours-track", _method_ours_track)
+for _name in COMPENSATION_CANDIDATES:
+    register(_name, _candidate(_name))

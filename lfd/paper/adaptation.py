@@ -88,7 +88,15 @@ FIG6_SEED = 61
 FIG7_SEED = 71
 
 #: Fig. 6's executor options: the default executor with a tighter noise of the transition gate.
-FIG6_CONFIG = {"transition_noise": (0.003, 0.03)}
+FIG6_CONFIG = {"transition_noise": (0.003, 0.03), "wrench_integral": 0.0}
+#: The plant of the disturbance figures (Figs. 6 and 7) and their executor's options: the paper's
+#: conditions, the robot its controller's model and no wrench-balance integral
+#: (:attr:`lfd.execution.ExecutionConfig.wrench_integral`). The figures isolate the online
+#: adaptation's reaction to a push; the integral would reject a push above the sensor as a model
+#: error within a few tenths of a second (which is what it is for on a real arm, and what the
+#: Robot model page measures).
+ADAPTATION_PLANT = "ideal"
+ADAPTATION_CONFIG = {"wrench_integral": 0.0}
 #: Fig. 6's disturbance (the catalogue's ``unsensed-push-x``): 30 N along x above the wrist
 #: sensor, 0.5 s from 30 % of the skill.
 FIG6_PUSH = UNSENSED_PUSH
@@ -276,6 +284,7 @@ def run_adaptation(skill: str = "insert_shaft", method: str = "ours", seed: int 
     ``make(skill, seed)`` under the named ``disturbances`` (:func:`make_disturbances`; at most
     one of the contact-triggered kinds, and their forces must not overlap in time: the world
     holds one external wrench), with :class:`RecordingExecutor`; settle and check the scene.
+    The scene is on :data:`ADAPTATION_PLANT`; ``config`` defaults to :data:`ADAPTATION_CONFIG`.
     ``skill_model`` overrides the learned skill."""
     if method not in VARIANTS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(VARIANTS)}")
@@ -283,7 +292,9 @@ def run_adaptation(skill: str = "insert_shaft", method: str = "ours", seed: int 
     names = tuple(disturbances)
     model = learned_skill(skill, method) if skill_model is None else skill_model
     t0 = time.perf_counter()
-    task = make(skill, seed)
+    task = make(skill, seed, plant=ADAPTATION_PLANT)
+    if config is None:
+        config = ExecutionConfig(**ADAPTATION_CONFIG)
     hooks = make_disturbances(names, task)
     if sum(isinstance(h, ContactForce) for h in hooks) > 1:
         raise ValueError(f"at most one contact-triggered disturbance per run, got {names}")

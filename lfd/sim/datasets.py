@@ -13,7 +13,8 @@ Seeds. Attempt ``j`` of skill ``s`` with dataset seed ``S`` uses the task seed
 and the teacher seed ``derive_seed(s, S, j, 1)`` (timing, path bow, aim error, tremor):
 ``numpy.random.SeedSequence([S, index of s in TABLE_I_M, j, stream]).generate_state(1)[0]``.
 Both are recorded per file and per discarded attempt, so every demonstration can be redone alone
-(``demonstrate(make(skill, task_seed), teacher_seed)``).
+(``demonstrate(make(skill, task_seed, plant=RECORDING_PLANT), teacher_seed)``, on the ideal plant:
+:data:`lfd.sim.tasks.params.RECORDING_PLANT`).
 
 Reproducibility. On the same machine (same packages, single-threaded MuJoCo) a regeneration
 reproduces every array and every metadata value bit for bit. The manifest's ``sha256`` is the
@@ -39,7 +40,7 @@ from lfd.paths import demo_root
 from lfd.provenance import versions
 from lfd.sim import teacher
 from lfd.sim.tasks import make
-from lfd.sim.tasks.params import DEFAULT_PERCEPTION, perception_level
+from lfd.sim.tasks.params import DEFAULT_PERCEPTION, RECORDING_PLANT, perception_level
 
 __all__ = [
     "TABLE_I_M",
@@ -186,7 +187,7 @@ def generate_demos(
                 )
             ts = derive_seed(skill, seed, attempt, 0)
             hs = derive_seed(skill, seed, attempt, 1)
-            task = make(skill, ts, perception=level)
+            task = make(skill, ts, perception=level, plant=RECORDING_PLANT)
             demo = teacher.demonstrate(task, hs, params)
             demo.meta["attempt"] = attempt
             demo.meta["dataset_seed"] = int(seed)

@@ -384,7 +384,12 @@ PLANT: dict[str, PlantLevel] = {lv.name: lv for lv in (
                       "robustness margin), the controller's feed-forward unchanged"),
 )}
 #: The plant of ``lfd evaluate``, ``lfd run`` and the sweeps.
-DEFAULT_PLANT = "ideal"
+DEFAULT_PLANT = "identified"
+#: The plant the demonstrations are recorded on (:func:`lfd.sim.datasets.generate_demos`): the
+#: Table I dataset stays the one the paper's pages learn from (issue 14 keeps it), and the
+#: simulated teacher's hand (a 600 N/m spring on the hand in teaching mode) models a person who
+#: feels and overcomes the joints' friction, not the arm's own response to it.
+RECORDING_PLANT = "ideal"
 #: Second entropy word of the plant stream (``default_rng([seed, PLANT_STREAM])``).
 PLANT_STREAM = 0x706C6E74  # "plnt"
 
