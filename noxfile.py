@@ -143,39 +143,53 @@ def data(session: nox.Session) -> None:
 SWEEPS = [
     ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods",
-     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "1113676838",
+     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "1777718487",
      "--seed-drawn", "2026-12-22", "--perception", "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_exact", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1900148305", "--seed-drawn", "2026-12-22", "--perception",
      "exact", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_calibrated", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1900148305", "--seed-drawn", "2026-12-22", "--perception",
      "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_camera", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1900148305", "--seed-drawn", "2026-12-22", "--perception",
      "camera", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_camera2x", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
-     "--trials", "10", "--seed", "1451476341", "--seed-drawn", "2026-12-22", "--perception",
+     "--trials", "10", "--seed", "1900148305", "--seed-drawn", "2026-12-22", "--perception",
      "camera2x", "--jobs", "2"],
-    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "528183142", "--seed-drawn",
+    # the plant levels (robustness_calibrated is the identified level: same seed and perception)
+    ["lfd", "sweep", "trials", "--name", "plant_ideal", "--skills",
+     "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
+     "--trials", "10", "--seed", "1900148305", "--seed-drawn", "2026-12-22", "--perception",
+     "calibrated", "--plant", "ideal", "--jobs", "2"],
+    ["lfd", "sweep", "trials", "--name", "plant_identified2x", "--skills",
+     "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",
+     "--trials", "10", "--seed", "1900148305", "--seed-drawn", "2026-12-22", "--perception",
+     "calibrated", "--plant", "identified2x", "--jobs", "2"],
+    # the candidates for removing the tracking error, at the identified plant
+    ["lfd", "sweep", "trials", "--name", "plant_candidates", "--skills",
+     "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods",
+     "ours-nowrench,ours-track,ours-wrenchstatic", "--trials", "10", "--seed", "1900148305",
+     "--seed-drawn", "2026-12-22", "--perception", "calibrated", "--jobs", "2"],
+    ["lfd", "sweep", "ablations", "--trials", "10", "--seed", "1070625169", "--seed-drawn",
      "2026-12-22", "--jobs", "2"],
-    ["lfd", "sweep", "ablations", "--trials", "10", "--seed", "394592891", "--seed-drawn",
+    ["lfd", "sweep", "new-poses", "--trials", "5", "--seed", "187157869", "--seed-drawn",
      "2026-12-22", "--jobs", "2"],
-    ["lfd", "assembly", "--seed", "1730980964", "--seed-drawn", "2026-12-22",
-     "--out", "data/results/assembly/assembly_seed1730980964.mp4",
-     "--json", "data/results/assembly/assembly_seed1730980964.json",
-     "--stills", "data/results/assembly/stills_seed1730980964"],
+    ["lfd", "assembly", "--seed", "2110950668", "--seed-drawn", "2026-12-22",
+     "--out", "data/results/assembly/assembly_seed2110950668.mp4",
+     "--json", "data/results/assembly/assembly_seed2110950668.json",
+     "--stills", "data/results/assembly/stills_seed2110950668"],
 ]  # fmt: skip
 
 
 @nox.session(python=PYTHON)
 def sweeps(session: nox.Session) -> None:
     """Rerun the heavy sweeps under data/results (100-trial Table II, new part poses,
-    ablations, the whole assembly); ~45 min on 2 cores. Options after ``--`` go to every
+    ablations, the whole assembly); ~80 min on 2 cores. Options after ``--`` go to every
     ``lfd sweep`` (e.g. ``nox -s sweeps -- --resume`` continues interrupted sweeps); for other
     options run the commands of SWEEPS by hand."""
     _install(session)

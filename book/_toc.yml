@@ -22,6 +22,7 @@ parts:
       - file: new_poses
       - file: many_trials
       - file: robustness
+      - file: robot_model
       - file: ablations
       - file: assembly
   - caption: Appendix

@@ -172,3 +172,35 @@ def test_tracking_integral_is_an_option_off_by_default():
     with pytest.raises(ValueError, match="tracking_integral"):
         ExecutionConfig(tracking_integral=-1.0)
     assert "ours-track" in METHODS
+
+
+def test_wrench_integral_options_are_checked():
+    from lfd.execution import ExecutionConfig
+
+    assert ExecutionConfig().wrench_integral > 0  # ours' default
+    with pytest.raises(ValueError, match="wrench_integral_max"):
+        ExecutionConfig(wrench_integral_max=(20.0,))
+    with pytest.raises(ValueError, match="wrench_integral_max"):
+        ExecutionConfig(wrench_integral_max=(20.0, float("nan")))
+    with pytest.raises(ValueError, match="wrench_integral"):
+        ExecutionConfig(wrench_integral=-1.0)
+
+
+@pytest.mark.sim
+def test_the_wrench_integral_removes_the_identified_plants_error():
+    """press_pcb on the identified plant (tuning seed 3, trial 0): without the integral the
+    second press misses the pins; with it the board is pressed, and the integral's wrench is
+    what the model lacks, inside its bounds."""
+    from lfd.eval.methods import COMPENSATION_CANDIDATES, run_skill_method
+    from lfd.execution import ExecutionConfig
+
+    out = {}
+    for name, opts in (("ours", {}), ("ours-nowrench", COMPENSATION_CANDIDATES["ours-nowrench"])):
+        task = make("press_pcb", trial_seed(3, 0), plant="identified")
+        _, trace = run_skill_method("ours", task, ExecutionConfig(**opts))
+        task.run()
+        out[name] = (task.check()[:2], trace.meta.get("wrench_integral_u"))
+    assert out["ours"][0] == (True, "success")
+    assert out["ours-nowrench"][0][0] is False and out["ours-nowrench"][1] is None
+    u = np.asarray(out["ours"][1])
+    assert 0.5 < np.linalg.norm(u[:3]) <= 20.0 + 1e-9 and np.linalg.norm(u[3:]) <= 2.0 + 1e-9

@@ -65,7 +65,7 @@ DIR_ENV = "LFD_ROBUSTNESS_DIR"
 #: and no other level's record says how the sweeps were run (the lead's choice of a fresh seed).
 SWEEP_METHODS: tuple[str, ...] = ("pose", "replay", "paper", "ours", "manual")
 SWEEP_TRIALS = 10
-SWEEP_SEED = 1451476341
+SWEEP_SEED = 1900148305
 #: The date :data:`SWEEP_SEED` was drawn (``secrets.randbelow``, after the defaults were frozen).
 SWEEP_SEED_DRAWN = "2026-12-22"
 #: Order of the known methods in tables and legends.

@@ -122,9 +122,10 @@ PAPER_ROWS: dict[str, str] = {"pose": "pose", "replay": "replay", "paper": "ours
                               "ours": "ours", "manual": "manual"}
 #: Base seed of the book's Table II run, and the date it was drawn (None: a tuning seed): drawn
 #: with ``secrets.randbelow`` after lfd's defaults were frozen (the rotation in contact,
-#: 2026-12-22; redrawn the same day after mount_gear's teacher change), never looked at before
+#: 2026-12-22; redrawn the same day after mount_gear's teacher change, and again after the
+#: identified plant and the wrench-balance integral became the defaults), never looked at before
 #: the report. :data:`REPORT_SEED` is the same seed.
-TABLE2_SEED = 708626015
+TABLE2_SEED = 182182084
 TABLE2_SEED_DRAWN: str | None = "2026-12-22"
 REPORT_SEED = TABLE2_SEED
 #: Environment variable that sets the trials per cell of the Table II page (:func:`page_trials`;
@@ -140,7 +141,7 @@ SWEEP_TRIALS = 100
 SWEEP_METHODS: tuple[str, ...] = TABLE2_METHODS + SENSITIVITY_METHODS
 #: Drawn by the lead with ``secrets.randbelow`` on :data:`SWEEP_SEED_DRAWN`, after the defaults
 #: were frozen (the sweep's command says ``--seed-drawn`` with that date).
-SWEEP_SEED = 1113676838
+SWEEP_SEED = 1777718487
 SWEEP_SEED_DRAWN: str | None = "2026-12-22"
 #: Environment variable that points :func:`resolve_sweep` to another sweep (a file stem such as
 #: ``/tmp/pilot/table2_100``, one of its two files, or a directory holding ``table2_100.*``).
@@ -198,7 +199,7 @@ def records_frame(records: Sequence[Mapping]):
             raise ValueError(f"record lacks {', '.join(missing)}: {dict(r)!r:.200}")
         key = (r["skill"], r["method"])
         rows.append({"skill": r["skill"], "method": r["method"], "trial": count[key],
-                     "seed": int(r["seed"]), **perception_fields(r),
+                     "seed": int(r["seed"]), **perception_fields(r), "plant": r.get("plant", ""),
                      "success": bool(r["success"]),
                      "reason": str(r["reason"]), "metrics": dict(r.get("metrics", {})),
                      "applicable": bool(r.get("applicable", True)), "error": "",
@@ -527,6 +528,12 @@ def perception_values(trials) -> dict:
             else f"every method was given the perceived frames of level {level}" if levels else
             "these rows carry no perception level (written before lfd's perception model: "
             "the frames were exact)")
+    plants = ([str(x) for x in pd.unique(trials["plant"]) if str(x) not in ("", "nan")]
+              if "plant" in trials else [])
+    note += (f"; the robot was the plant {', '.join(f'`{p}`' for p in plants)} (the page *A robot "
+             "that is not its model*)" if plants else
+             "; these rows carry no plant level (written before lfd's plant levels: the robot "
+             "was its controller's model)")
     return {"perception_level": Md(level), "perception_pos_mm": pos,
             "perception_yaw_deg": yaw, "perception_note": Md(note)}
 
@@ -643,18 +650,22 @@ def ablation_counts(ablations, method: str, reference: str = "ours") -> str | No
     return "; ".join(parts) if parts else None
 
 
-def deviations_table(ablations=None, deviations: Sequence[Deviation] = DEVIATIONS) -> object:
+def deviations_table(ablations=None, deviations: Sequence[Deviation] = DEVIATIONS,
+                     extra: Mapping | None = None) -> object:
     """Where ``ours`` departs from the paper's text (:data:`lfd.eval.methods.DEVIATIONS`): the
     option, what the paper says, what ours does, why, the ablation that measures it and, if the
     ablation sweep's per-trial rows ``ablations`` (:func:`load_ablations`, or its pair) have its
     trials, its successes beside ours' on the same scenes (:func:`ablation_counts`); "not
     measured" otherwise. Each of these is one of the differences between the rows ``paper`` and
-    ``ours``."""
+    ``ours``. ``extra``: ablation name -> per-trial rows of another sweep that measures it
+    beside ``ours`` on the same scenes (the execution candidates of the page *A robot that is not
+    its model*, :attr:`lfd.paper.robot_model.PlantResults.candidates`)."""
     if isinstance(ablations, tuple):
         ablations = ablations[0]
+    extra = {} if extra is None else extra
     rows = []
     for d in deviations:
-        counts = ablation_counts(ablations, d.ablation)
+        counts = ablation_counts(extra.get(d.ablation, ablations), d.ablation)
         rows.append({"option": d.option, "the paper": d.paper, "ours": d.ours, "why": d.reason,
                      "ablation": f"`{d.ablation}`" if d.ablation else "none",
                      "ablation vs ours": counts or "not measured"})
