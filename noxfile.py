@@ -143,7 +143,7 @@ def data(session: nox.Session) -> None:
 SWEEPS = [
     ["lfd", "sweep", "trials", "--name", "table2_100", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods",
-     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "1777718487",
+     "pose,replay,paper,ours,manual,pose-stiff", "--trials", "100", "--seed", "647085946",
      "--seed-drawn", "2026-12-22", "--perception", "calibrated", "--jobs", "2"],
     ["lfd", "sweep", "trials", "--name", "robustness_exact", "--skills",
      "press_pcb,mount_gear,insert_shaft,slide_peg", "--methods", "pose,replay,paper,ours,manual",

@@ -497,7 +497,7 @@ class ExecutionConfig:
         steady-state error, not the lag of a fast move); in contact it is held, so the offset
         learned while approaching (gravity, payload and friction errors of the robot's model)
         carries into the contact. ``tracking_integral_max`` [m] bounds its norm.
-    wrench_integral : gain [1/s] of the wrench-balance integral (default 10; 0: off, as for
+    wrench_integral : gain [1/s] of the wrench-balance integral (default 40; 0: off, as for
         ``paper`` and ``pose``, :data:`lfd.eval.methods.CONFIGS`). It makes a robot that is not
         its controller's model behave as the model (issue 13). On the model, eq. 8 balances the
         arm's inertia, the spring, the damper and the wrench ``f`` the wrist sensor measures:
@@ -546,7 +546,7 @@ class ExecutionConfig:
     tracking_integral: float = 0.0
     tracking_integral_max: float = 0.02
     tracking_integral_speed: float = 0.02
-    wrench_integral: float = 10.0
+    wrench_integral: float = 40.0
     wrench_integral_max: tuple = (20.0, 2.0)
     wrench_integral_speed: float = 0.0
 
@@ -1220,11 +1220,11 @@ class SkillExecutor:
         """:attr:`ExecutionConfig.wrench_integral`: integrate the residual of eq. 8's balance
         over the last interval into ``u``."""
         st, cfg = self.state, self.cfg
-        if st.wrench_u is None:
-            st.wrench_u = np.zeros(6)
         r = (st.K_cmd @ log_pose(x, st.anchor, np.empty(6)) + st.D_cmd @ (st.cmd.twist - v)
              + f)
         r += st.Lam @ st.accel_error
+        if st.wrench_u is None:
+            st.wrench_u = np.zeros(6)
         if cfg.wrench_integral_speed > 0 and np.linalg.norm(v[:3]) > cfg.wrench_integral_speed:
             return
         u = st.wrench_u

@@ -58,8 +58,12 @@ PACKAGE_DIR = Path(lfd.__file__).resolve().parent
 #: The five large ones were the fresh seeds of the results reported before mount_gear's teacher
 #: slid the gear to the tunnel's end wall (:data:`lfd.sim.teacher.SLIDE_END_FORCE`): that change
 #: came from the failures of the 100-trial sweep on 2071289763, so all five are retired.
+#: 1777718487 was the 100-trial sweep's seed when the identified plant became the default: its
+#: first Press-PCB failures (an edge touching the board before the press) set the
+#: wrench-balance integral's gain, so it is retired too (its sweep was stopped, never reported).
 TUNING_SEEDS: tuple[int, ...] = (0, 1, 3, 7, 11, 12, 13, 14, 1000, 2000, 2021, 3000,
-                                 715013975, 771008853, 1160507998, 1613353810, 2071289763)
+                                 715013975, 771008853, 1160507998, 1613353810, 2071289763,
+                                 1777718487)
 
 #: Subpackages of lfd whose every file can change a result: the simulation (scenes, teacher,
 #: controller) and the evaluation (methods, baselines, trials, sweeps).

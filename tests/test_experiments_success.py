@@ -100,7 +100,7 @@ def test_seeds_are_fresh():
     with its date; the book's Table II runs on the report seed."""
     from lfd.provenance import TUNING_SEEDS, check_seed_drawn
 
-    assert (X.REPORT_SEED, X.SWEEP_SEED) == (182182084, 1777718487)
+    assert (X.REPORT_SEED, X.SWEEP_SEED) == (182182084, 647085946)
     assert check_seed_drawn(X.SWEEP_SEED, X.SWEEP_SEED_DRAWN) == "2026-12-22"
     assert X.REPORT_SEED not in TUNING_SEEDS and X.SWEEP_SEED not in TUNING_SEEDS
     assert X.TABLE2_SEED == X.REPORT_SEED
@@ -142,7 +142,7 @@ def test_sweep_command_default():
     cmd = X.sweep_command()
     assert cmd == ("lfd sweep trials --name table2_100 --skills "
                    "press_pcb,mount_gear,insert_shaft,slide_peg --methods "
-                   "pose,replay,paper,ours,manual,pose-stiff --trials 100 --seed 1777718487 "
+                   "pose,replay,paper,ours,manual,pose-stiff --trials 100 --seed 647085946 "
                    "--seed-drawn 2026-12-22 --perception calibrated")
     assert "--dir" in X.sweep_command(results_dir="/tmp/x")
 

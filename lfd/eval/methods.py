@@ -222,7 +222,7 @@ DEVIATIONS: tuple[Deviation, ...] = (
               "\"a manual shift in the object frame\" for two skills, to compensate the "
               "impedance controller's tracking error from the robot's model mismatch",
               "the residual of eq. 8's balance with the wrist sensor's wrench is integrated "
-              "(10 /s) into a wrench added to the spring, in free motion and in contact, for "
+              "(40 /s) into a wrench added to the spring, in free motion and in contact, for "
               "every skill",
               "friction, stiction and inertial errors of a real arm add a wrench the sensor does "
               "not see; nothing per skill is typed by hand, and the sensor tells the contact's "

@@ -141,7 +141,7 @@ SWEEP_TRIALS = 100
 SWEEP_METHODS: tuple[str, ...] = TABLE2_METHODS + SENSITIVITY_METHODS
 #: Drawn by the lead with ``secrets.randbelow`` on :data:`SWEEP_SEED_DRAWN`, after the defaults
 #: were frozen (the sweep's command says ``--seed-drawn`` with that date).
-SWEEP_SEED = 1777718487
+SWEEP_SEED = 647085946
 SWEEP_SEED_DRAWN: str | None = "2026-12-22"
 #: Environment variable that points :func:`resolve_sweep` to another sweep (a file stem such as
 #: ``/tmp/pilot/table2_100``, one of its two files, or a directory holding ``table2_100.*``).
