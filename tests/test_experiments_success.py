@@ -188,8 +188,12 @@ def test_incomplete_or_failed_sweep_is_an_error(loaded, sweep_dir, tmp_path):
     assert "Paper (as written)" not in X.success_table(res.summary).index
     bad = df.copy()
     bad.loc[3, "error"] = "RuntimeError: boom"
-    with pytest.raises(ValueError, match="1 trial.*boom"):
-        X.check_cells(bad)
+    assert X.check_cells(bad) == []  # a raised trial is no missing cell ...
+    r = bad.loc[3]
+    want = f"{r['skill']}/{r['method']} seed {r['seed']}: RuntimeError: boom"
+    assert X.raised_trials(bad) == [want]
+    note = X.missing_note({"missing": [], "raised": X.raised_trials(bad)})
+    assert "1 trial(s) raised" in note and "boom" in note  # ... and the page says so
 
 
 # --- tables ------------------------------------------------------------------------------------

@@ -76,7 +76,8 @@ __all__ = [
     "SWEEP_SEED", "SWEEP_SEED_DRAWN", "SWEEP_ENV", "ABLATIONS_NAME", "KEY_METRICS",
     "FORCE_BLIND", "FORCE_AWARE", "SuccessResults", "records_frame", "page_trials", "run_table2",
     "build_note", "sweep_command", "resolve_sweep", "load_table2_100", "check_cells",
-    "missing_note", "present_methods", "paper_count", "success_table", "failure_table",
+    "raised_trials", "missing_note", "present_methods", "paper_count", "success_table",
+    "failure_table",
     "sensitivity_table", "metric_table", "perception_values", "compare_with_paper",
     "comparison_display", "wilson_half_width", "load_ablations", "ablation_counts",
     "ablations_note", "deviations_table", "shared_deviations_table", "failure_summary",
@@ -344,26 +345,31 @@ def load_table2_100(path: str | os.PathLike | None = None,
     missing = check_cells(df, skills, methods, allow_missing=allow_missing)
     summary = summarize(df)
     return SuccessResults(df, summary, {**meta, "source": str((d / name).resolve()),
-                                        "missing": missing})
+                                        "missing": missing, "raised": raised_trials(df)})
 
 
 def check_cells(trials, skills: Sequence[str] = TABLE2_SKILLS,
                 methods: Sequence[str] = SWEEP_METHODS, allow_missing: bool = False) -> list[str]:
     """The (skill, method) cells ``skill/method`` that ``trials`` (per-trial rows) lacks.
 
-    Raises :class:`ValueError` naming them if there are any and not ``allow_missing``, and in
-    any case if trials raised (reason ``error``), naming the first."""
+    Raises :class:`ValueError` naming them if there are any and not ``allow_missing``. Trials
+    that raised (a non-empty ``error``) are not missing cells: :func:`raised_trials` lists them,
+    and the summaries count them apart (``errors``), never as trials."""
     have = set(zip(trials["skill"], trials["method"]))
     missing = [f"{s}/{m}" for s in skills for m in methods if (s, m) not in have]
     if missing and not allow_missing:
         raise ValueError(f"the sweep has no trials of {', '.join(missing)}")
-    if "error" in trials:
-        err = trials[trials["error"].fillna("").astype(str).str.len() > 0]
-        if len(err):
-            first = err.iloc[0]
-            raise ValueError(f"{len(err)} trial(s) of the sweep raised, e.g. {first['skill']}/"
-                             f"{first['method']} seed {first['seed']}: {first['error']}")
     return missing
+
+
+def raised_trials(trials) -> list[str]:
+    """``skill/method seed S: error`` of every trial of ``trials`` that raised instead of
+    reaching the scene's check (the sweep keeps it with reason ``error``)."""
+    if "error" not in trials:
+        return []
+    err = trials[trials["error"].fillna("").astype(str).str.len() > 0]
+    return [f"{r['skill']}/{r['method']} seed {r['seed']}: {r['error']}"
+            for _, r in err.iterrows()]
 
 
 def missing_note(meta: Mapping) -> Md:
@@ -371,8 +377,13 @@ def missing_note(meta: Mapping) -> Md:
     :func:`load_table2_100`): the methods without trials (and on which skills, if not all),
     and the command that writes the complete sweep; or that it has every cell."""
     missing = list(meta.get("missing") or [])
+    raised = list(meta.get("raised") or [])
+    note = (f" **{len(raised)} trial(s) raised** instead of reaching the scene's check, and are "
+            f"counted in no cell's trials: {'; '.join(f'`{r}`' for r in raised)}."
+            if raised else "")
     if not missing:
-        return Md("The stored sweep has every row of the table and of the sensitivity run.")
+        return Md("The stored sweep has every row of the table and of the sensitivity run."
+                  + note)
     by_method: dict[str, list[str]] = {}
     for cell in missing:
         s, m = cell.split("/", 1)
@@ -382,7 +393,7 @@ def missing_note(meta: Mapping) -> Md:
              for m, ss in by_method.items()]
     return Md(f"**The stored sweep lacks the rows {', '.join(parts)}**: it was written before "
               f"they were methods; the tables below show the rows it has. Rerun "
-              f"`{sweep_command()}` to complete it.")
+              f"`{sweep_command()}` to complete it." + note)
 
 
 # --- tables -----------------------------------------------------------------------------------
